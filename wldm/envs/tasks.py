@@ -1,0 +1,158 @@
+"""Task suites, task combinations, the held-out split and the success-count metric.
+
+A combination is written as its task letters, e.g. ``"DOBW"`` (Meta-World: close
+drawer, open door, push button, open window).  Everything here is pure Python /
+NumPy so that data and evaluation code can share it without importing a simulator.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A multi-task suite: its task letters, names, and its train/test combinations."""
+
+    name: str
+    letters: str  # canonical order of the task letters; index = task id
+    task_names: tuple[str, ...]
+    combo_length: int
+    ordered: bool  # True: every permutation is a combination; False: canonical order only
+    test_combos: tuple[str, ...]
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.letters)
+
+    def all_combos(self) -> tuple[str, ...]:
+        """Every valid combination of the suite, in a fixed order."""
+        if self.ordered:
+            perms = itertools.permutations(self.letters, self.combo_length)
+        else:
+            perms = itertools.combinations(self.letters, self.combo_length)
+        return tuple("".join(p) for p in perms)
+
+    def train_combos(self) -> tuple[str, ...]:
+        """Combinations used for training: all valid ones minus the held-out test set."""
+        return tuple(c for c in self.all_combos() if c not in self.test_combos)
+
+    def parse(self, combo: str | Sequence[int]) -> tuple[int, ...]:
+        """Turn ``"DOBW"`` (or a sequence of task ids) into task ids, validating it.
+
+        Raises:
+            ValueError: unknown letters, repeats, wrong length, or (for suites without
+                ordering) letters out of the canonical order.
+        """
+        if isinstance(combo, str):
+            unknown = sorted(set(combo) - set(self.letters))
+            if unknown:
+                raise ValueError(
+                    f"{self.name}: unknown task letter(s) {unknown} in {combo!r}; "
+                    f"expected letters from {self.letters!r}"
+                )
+            ids = tuple(self.letters.index(ch) for ch in combo)
+        else:
+            ids = tuple(int(i) for i in combo)
+            bad = [i for i in ids if not 0 <= i < self.n_tasks]
+            if bad:
+                raise ValueError(f"{self.name}: task ids {bad} outside [0, {self.n_tasks})")
+        text = "".join(self.letters[i] for i in ids)
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"{self.name}: combination {text!r} repeats a task")
+        if len(ids) != self.combo_length:
+            raise ValueError(
+                f"{self.name}: combination {text!r} has {len(ids)} tasks, "
+                f"expected {self.combo_length}"
+            )
+        if not self.ordered and list(ids) != sorted(ids):
+            raise ValueError(
+                f"{self.name}: combination {text!r} is not in the canonical order "
+                f"{self.letters!r}"
+            )
+        return ids
+
+    def format(self, ids: Sequence[int]) -> str:
+        """Task ids back to letters."""
+        return "".join(self.letters[int(i)] for i in ids)
+
+
+METAWORLD = Suite(
+    name="metaworld",
+    letters="DOBW",
+    task_names=("drawer-close", "door-open", "button-press", "window-open"),
+    combo_length=4,
+    ordered=True,
+    test_combos=("ODWB", "DOBW", "DBWO", "WBOD", "BDOW", "BDWO", "BWDO"),
+)
+
+KITCHEN = Suite(
+    name="kitchen",
+    letters="MKBTLSH",
+    task_names=(
+        "microwave",
+        "kettle",
+        "bottom burner",
+        "top burner",
+        "light switch",
+        "slide cabinet",
+        "hinge cabinet",
+    ),
+    combo_length=4,
+    ordered=False,
+    test_combos=("MBTH", "MBLS", "MBTL", "KBTH", "MTLH", "KBLS", "KBTS"),
+)
+
+SUITES: dict[str, Suite] = {s.name: s for s in (METAWORLD, KITCHEN)}
+
+
+def get_suite(name: str) -> Suite:
+    """Look a suite up by name (``"metaworld"`` or ``"kitchen"``)."""
+    try:
+        return SUITES[name]
+    except KeyError:
+        raise ValueError(f"unknown suite {name!r}; expected one of {sorted(SUITES)}") from None
+
+
+def ordered_success_count(completion_step: np.ndarray, demo_tasks: np.ndarray) -> np.ndarray:
+    """How many tasks of the demonstrated sequence were completed in that order.
+
+    Walks the completion events in time; a pointer into ``demo_tasks`` advances when
+    the completed task is the next expected one.  Because a task's first completion
+    is its only event, this is the longest prefix of ``demo_tasks`` whose completion
+    steps are non-decreasing (tasks completing in the same step count in demo order).
+
+    Args:
+        completion_step: ``[*B, n_tasks]`` int, the step each task was first
+            completed at, or a negative value if it never was.
+        demo_tasks: ``[*B, N]`` int task ids of the demonstration, in order.
+
+    Returns:
+        ``[*B]`` int64 ordered success counts.
+    """
+    completion_step = np.asarray(completion_step)
+    demo_tasks = np.asarray(demo_tasks, dtype=np.int64)
+    steps = np.take_along_axis(completion_step, demo_tasks, axis=-1)  # [*B, N]
+    done = steps >= 0
+    prev = np.concatenate([np.zeros_like(steps[..., :1]), steps[..., :-1]], axis=-1)
+    in_order = done & (steps >= prev)
+    return np.cumprod(in_order, axis=-1).sum(-1).astype(np.int64)
+
+
+def set_success_count(completed: np.ndarray, demo_tasks: np.ndarray) -> np.ndarray:
+    """How many tasks of the demonstration were completed, in any order.
+
+    Args:
+        completed: ``[*B, n_tasks]`` bool completion flags.
+        demo_tasks: ``[*B, N]`` int task ids of the demonstration.
+
+    Returns:
+        ``[*B]`` int64 counts.
+    """
+    completed = np.asarray(completed, dtype=bool)
+    demo_tasks = np.asarray(demo_tasks, dtype=np.int64)
+    return np.take_along_axis(completed, demo_tasks, axis=-1).sum(-1).astype(np.int64)
