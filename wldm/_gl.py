@@ -31,3 +31,23 @@ def configure_gl() -> None:
         return
     os.environ["MUJOCO_GL"] = backend
     os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+
+
+def check_render_backend() -> None:
+    """Raise a clear error if MuJoCo was imported with a windowed backend on a headless machine.
+
+    That happens when ``mujoco`` (e.g. through ``torchrl``) is imported before
+    ``wldm`` and ``MUJOCO_GL`` is unset.
+    """
+    import platform
+
+    from mujoco import gl_context
+
+    chosen = getattr(gl_context, "_MUJOCO_GL", "")
+    if platform.system() == "Linux" and chosen in ("", "glfw", "glx") and not os.environ.get("DISPLAY"):
+        wanted = choose_gl_backend() or "egl"
+        raise RuntimeError(
+            "MuJoCo was imported before wldm could select a headless OpenGL backend "
+            f"(MUJOCO_GL={chosen or 'unset'}, no DISPLAY). Import wldm before torchrl/mujoco, "
+            f"or run with MUJOCO_GL={wanted}."
+        )

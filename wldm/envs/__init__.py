@@ -1,0 +1,30 @@
+"""Multi-task environments, their scripted experts, and TorchRL transforms."""
+
+import gymnasium as gym
+
+from wldm.envs.tasks import KITCHEN, METAWORLD, SUITES, Suite, get_suite, ordered_success_count, set_success_count
+
+if "wldm/MetaWorldMulti-v0" not in gym.registry:
+    gym.register(
+        id="wldm/MetaWorldMulti-v0",
+        entry_point="wldm.envs.metaworld_multi:MetaWorldMultiEnv",
+    )
+
+
+def make_env(*args, **kwargs):
+    """See :func:`wldm.envs.factory.make_env` (imported lazily: it pulls in torchrl)."""
+    from wldm.envs.factory import make_env as _make_env
+
+    return _make_env(*args, **kwargs)
+
+
+__all__ = [
+    "KITCHEN",
+    "METAWORLD",
+    "SUITES",
+    "Suite",
+    "get_suite",
+    "make_env",
+    "ordered_success_count",
+    "set_success_count",
+]

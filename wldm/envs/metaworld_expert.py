@@ -15,6 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from metaworld.policies.sawyer_button_press_topdown_v3_policy import (
     SawyerButtonPressTopdownV3Policy,
 )
@@ -120,3 +123,51 @@ class MetaWorldExpert:
         )
         delta = np.clip(self.gain * (target - hand), -1.0, 1.0) + self._noise
         return np.concatenate([np.clip(delta, -1.0, 1.0), [1.0]]).astype(np.float32)
+
+
+class MetaWorldExpertPolicy(TensorDictModuleBase):
+    """The scripted expert as a TorchRL policy: ``td -> td`` writing ``"action"`` and ``"current_task"``.
+
+    Works on any batch shape; keeps one :class:`MetaWorldExpert` per batch element and
+    starts a fresh one (with a new seed from its own generator) wherever ``"is_init"``
+    is set, so it runs inside a ``Collector`` over single or batched envs made by
+    :func:`wldm.envs.make_env` (which adds the ``InitTracker``).
+
+    Reads ``"observation"``, ``"task_completed"``, ``"task_order"`` (the demanded
+    order, from the env) and ``"is_init"``.
+
+    Args:
+        seed: seed of the per-episode seeds.
+        config: the expert's randomness.
+    """
+
+    in_keys = ["observation", "task_completed", "task_order", "is_init"]
+    out_keys = ["action", "current_task"]
+
+    def __init__(self, seed: int | None = None, config: ExpertConfig = ExpertConfig()) -> None:
+        super().__init__()
+        self._seeds = np.random.default_rng(seed)
+        self.config = config
+        self._experts: list[MetaWorldExpert | None] = []
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        obs = tensordict.get("observation").reshape(-1, tensordict.get("observation").shape[-1])
+        obs = obs.detach().cpu().double().numpy()
+        completed = tensordict.get("task_completed").reshape(obs.shape[0], -1).cpu().numpy()
+        order = tensordict.get("task_order").reshape(obs.shape[0], -1).cpu().numpy()
+        is_init = tensordict.get("is_init").reshape(obs.shape[0]).cpu().numpy()
+        if len(self._experts) != obs.shape[0]:
+            self._experts = [None] * obs.shape[0]
+        actions = np.empty((obs.shape[0], 4), dtype=np.float32)
+        current = np.empty(obs.shape[0], dtype=np.int64)
+        for i in range(obs.shape[0]):
+            if is_init[i] or self._experts[i] is None:
+                seed = int(self._seeds.integers(2**31))
+                self._experts[i] = MetaWorldExpert(order[i], seed=seed, config=self.config)
+            actions[i] = self._experts[i].act(obs[i], completed[i])
+            current[i] = self._experts[i].current_task
+        device = tensordict.device
+        tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, 4))
+        tensordict.set("current_task", torch.as_tensor(current, device=device).reshape(batch))
+        return tensordict

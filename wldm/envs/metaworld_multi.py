@@ -30,6 +30,7 @@ import numpy as np
 
 import wldm  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
+from wldm._gl import check_render_backend
 
 from wldm.envs.metaworld_scene import HAND_HIGH, HAND_INIT, HAND_LOW, SceneLayout, build_model
 from wldm.envs.tasks import METAWORLD, ordered_success_count
@@ -287,6 +288,7 @@ class MetaWorldMultiEnv(gym.Env):
         height = self.height if height is None else int(height)
         key = (height, width)
         if key not in self._renderers:
+            check_render_backend()
             self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
         renderer = self._renderers[key]
         renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)

@@ -1,0 +1,98 @@
+"""``make_env``: the TorchRL env of a suite, with the project's transforms."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torchrl.data import Binary, Composite, Unbounded
+from torchrl.envs import Compose, DoubleToFloat, InitTracker, TransformedEnv
+from torchrl.envs.gym_like import default_info_dict_reader
+from torchrl.envs.libs.gym import GymWrapper
+
+from wldm.envs.metaworld_multi import DEFAULT_CAMERA, DEFAULT_MAX_EPISODE_STEPS, MetaWorldMultiEnv
+from wldm.envs.metaworld_scene import SceneLayout
+from wldm.envs.tasks import get_suite
+from wldm.envs.transforms import DemoVideo, RenderPixels, TaskProgress
+
+
+def _info_reader(n_tasks: int, combo_length: int) -> default_info_dict_reader:
+    spec = Composite(
+        task_completed=Binary(n=n_tasks, shape=(n_tasks,), dtype=torch.bool),
+        task_completion_step=Unbounded(shape=(n_tasks,), dtype=torch.int64),
+        task_order=Unbounded(shape=(combo_length,), dtype=torch.int64),
+        shape=(),
+    )
+    return default_info_dict_reader(list(spec.keys()), spec=spec)
+
+
+class _MetaWorldGym(MetaWorldMultiEnv):
+    """Adds the demanded order to ``info`` so that TorchRL carries it in the tensordict."""
+
+    def _info(self):
+        info = super()._info()
+        info["task_order"] = self.task_ids.copy()
+        return info
+
+
+def make_env(
+    suite: str = "metaworld",
+    tasks: str = "DOBW",
+    *,
+    pixels: bool = False,
+    image_size: int = 64,
+    camera: str | None = None,
+    seed: int | None = None,
+    max_episode_steps: int | None = None,
+    demos: Sequence[tuple[torch.Tensor, torch.Tensor]] | None = None,
+    demo_frames: int = 64,
+    demo_seed: int | None = None,
+    layout: SceneLayout | None = None,
+    device: str | torch.device = "cpu",
+) -> TransformedEnv:
+    """A TorchRL env of one task combination of ``suite``.
+
+    Keys: ``"observation"`` (float32), ``"task_completed"`` / ``"task_completion_step"``
+    (latched per-task success), ``"task_order"`` (the demanded combination, for
+    experts and metrics; never a policy input), ``"success_count"`` / ``"set_count"``
+    (from :class:`TaskProgress`), ``"is_init"``, and optionally ``"pixels"``
+    (``[3, image_size, image_size]`` uint8) and ``("demo", ...)``.
+
+    Args:
+        suite: ``"metaworld"`` (``"kitchen"`` comes with its own issue).
+        tasks: the combination, e.g. ``"DOBW"``.
+        pixels: render a frame into ``"pixels"`` at every step.
+        image_size: side of the rendered frame.
+        camera: render camera (default ``"wldm_front"``).
+        seed: seed of the object jitter (``env.set_seed``).
+        max_episode_steps: step budget (default 800, measured to fit the expert).
+        demos: if given, a :class:`DemoVideo` attaches one of them at every reset.
+        demo_frames: frames per demonstration video.
+        demo_seed: seed of the choice of demonstration.
+        layout: object placement of the Meta-World scene.
+        device: device of the tensordicts.
+    """
+    spec = get_suite(suite)
+    spec.parse(tasks)
+    if suite != "metaworld":
+        raise NotImplementedError(f"suite {suite!r} is not available yet")
+    scene = _MetaWorldGym(
+        tasks=tasks,
+        max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
+        layout=layout or SceneLayout(),
+        camera=camera or DEFAULT_CAMERA,
+        width=image_size,
+        height=image_size,
+    )
+    base = GymWrapper(scene, device=device)
+    base.set_info_dict_reader(_info_reader(spec.n_tasks, spec.combo_length))
+    transforms = [InitTracker(), DoubleToFloat(in_keys=["observation"])]
+    if pixels:
+        transforms.append(RenderPixels(camera=camera or DEFAULT_CAMERA, height=image_size, width=image_size))
+    if demos is not None:
+        transforms.append(DemoVideo(demos, num_frames=demo_frames, seed=demo_seed))
+    transforms.append(TaskProgress())
+    env = TransformedEnv(base, Compose(*transforms))
+    if seed is not None:
+        env.set_seed(seed)
+    return env
