@@ -65,7 +65,7 @@ def make_env(
         image_size: side of the rendered frame.
         camera: render camera (default ``"wldm_front"``).
         seed: seed of the object jitter (``env.set_seed``).
-        max_episode_steps: step budget (default 800, measured to fit the expert).
+        max_episode_steps: step budget (default 1000: the expert needs 485 on average, at most ~800).
         demos: if given, a :class:`DemoVideo` attaches one of them at every reset.
         demo_frames: frames per demonstration video.
         demo_seed: seed of the choice of demonstration.

@@ -37,7 +37,7 @@ from wldm.envs.tasks import METAWORLD, ordered_success_count
 
 OBS_DIM = 20
 N_TASKS = METAWORLD.n_tasks
-DEFAULT_MAX_EPISODE_STEPS = 800
+DEFAULT_MAX_EPISODE_STEPS = 1000
 DEFAULT_CAMERA = "wldm_front"
 
 
@@ -169,7 +169,9 @@ class MetaWorldMultiEnv(gym.Env):
         self._window_handle = self.model.site("handleOpenStart").id
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_option = mujoco.MjvOption()
+        # Fast offscreen defaults: no shadows (also off in the model), no reflections.
         self._scene_option.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        self._scene_option.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)

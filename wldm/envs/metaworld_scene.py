@@ -87,7 +87,7 @@ def compose_xml(layout: SceneLayout = SceneLayout()) -> str:
 {deps}
   <worldbody>
     <include file="{os.path.join(obj, 'xyz_base.xml')}"/>
-    <camera name="wldm_front" mode="fixed" pos="0 -0.05 1.25" xyaxes="1 0 0 0 0.85 0.53" fovy="50"/>
+    <camera name="wldm_front" mode="fixed" pos="0 0.1 1.5" xyaxes="1 0 0 0 1.4 0.55" fovy="50"/>
     <body name="drawer" pos="{pos['drawer']}">
       <include file="{os.path.join(obj, 'drawer.xml')}"/>
     </body>

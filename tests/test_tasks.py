@@ -1,0 +1,66 @@
+import numpy as np
+import pytest
+
+from wldm.envs.tasks import KITCHEN, METAWORLD, get_suite, ordered_success_count, set_success_count
+
+
+def test_metaworld_split_is_17_train_7_test_without_overlap():
+    all_combos = METAWORLD.all_combos()
+    assert len(all_combos) == 24 and len(set(all_combos)) == 24
+    train, test = METAWORLD.train_combos(), METAWORLD.test_combos
+    assert len(train) == 17 and len(test) == 7
+    assert not set(train) & set(test)
+    assert set(train) | set(test) == set(all_combos)
+
+
+def test_kitchen_split_uses_canonical_order():
+    train, test = KITCHEN.train_combos(), KITCHEN.test_combos
+    assert len(test) == 7 and not set(train) & set(test)
+    for combo in test:
+        assert KITCHEN.parse(combo)  # canonical order, valid letters
+
+
+@pytest.mark.parametrize(
+    "combo, message",
+    [("DOBX", "unknown task letter"), ("DOBD", "repeats"), ("DOB", "has 3 tasks"), ("MKBT", "unknown")],
+)
+def test_bad_metaworld_combos_raise(combo, message):
+    with pytest.raises(ValueError, match=message):
+        METAWORLD.parse(combo)
+
+
+def test_kitchen_rejects_non_canonical_order():
+    with pytest.raises(ValueError, match="canonical order"):
+        KITCHEN.parse("KMBT")
+
+
+def test_unknown_suite():
+    with pytest.raises(ValueError, match="unknown suite"):
+        get_suite("atari")
+
+
+def test_parse_and_format_round_trip():
+    assert METAWORLD.parse("ODWB") == (1, 0, 3, 2)
+    assert METAWORLD.format((1, 0, 3, 2)) == "ODWB"
+
+
+def test_ordered_success_count_walks_events_in_time():
+    demo = np.array([0, 1, 2, 3])  # D O B W
+    # completed D@10, O@20, B@30, W@40 -> 4
+    assert ordered_success_count(np.array([10, 20, 30, 40]), demo) == 4
+    # O done before D: D counts, O was missed, so the pointer stops at 1
+    assert ordered_success_count(np.array([20, 10, 30, 40]), demo) == 1
+    # D, O done, B never: 2 even though W was done later
+    assert ordered_success_count(np.array([10, 20, -1, 40]), demo) == 2
+    # nothing done
+    assert ordered_success_count(np.array([-1, -1, -1, -1]), demo) == 0
+    # same-step completions count in demo order
+    assert ordered_success_count(np.array([5, 5, 6, 6]), demo) == 4
+    # batched
+    steps = np.array([[10, 20, 30, 40], [20, 10, 30, 40]])
+    assert ordered_success_count(steps, np.stack([demo, demo])).tolist() == [4, 1]
+
+
+def test_set_count_ignores_order():
+    demo = np.array([1, 0, 3, 2])
+    assert set_success_count(np.array([True, True, False, True]), demo) == 3

@@ -1,0 +1,111 @@
+"""Acceptance check of a suite's scene and expert: ``python -m wldm.envs.check metaworld --episodes 10``.
+
+Runs the scripted expert on every combination of the suite for ``--episodes``
+seeds each and prints, per order, how many episodes completed all tasks in the
+demonstrated order, the mean steps per task, and the env's steps/s without and
+with rendering.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import wldm  # noqa: F401  (headless OpenGL before mujoco)
+from wldm.envs.metaworld_expert import MetaWorldExpert
+from wldm.envs.metaworld_multi import MetaWorldMultiEnv
+from wldm.envs.tasks import get_suite
+
+
+@dataclass
+class EpisodeResult:
+    combo: str
+    seed: int
+    ordered: int
+    steps: int
+    completion_step: np.ndarray
+
+
+def run_expert_episode(env: MetaWorldMultiEnv, combo: str, seed: int, render: bool = False) -> EpisodeResult:
+    """One expert episode of ``combo`` with env seed ``seed`` (expert seed derived from it)."""
+    obs, info = env.reset(seed=seed, options={"tasks": combo})
+    expert = MetaWorldExpert(combo, seed=10_000 + seed)
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(expert.act(obs, info["task_completed"]))
+        steps += 1
+        if render:
+            env.render_frame()
+        if terminated or truncated:
+            break
+    return EpisodeResult(combo, seed, env.ordered_success_count(), steps, info["task_completion_step"])
+
+
+def check_metaworld(episodes: int, combos: list[str], render_episodes: int, image_size: int) -> bool:
+    suite = get_suite("metaworld")
+    env = MetaWorldMultiEnv(width=image_size, height=image_size)
+    results: list[EpisodeResult] = []
+    t0 = time.perf_counter()
+    for combo in combos:
+        results.extend(run_expert_episode(env, combo, seed) for seed in range(episodes))
+    sim_time = time.perf_counter() - t0
+    sim_steps = sum(r.steps for r in results)
+
+    t0 = time.perf_counter()
+    rendered = [run_expert_episode(env, combos[i % len(combos)], 1000 + i, render=True) for i in range(render_episodes)]
+    render_time = time.perf_counter() - t0
+    render_steps = sum(r.steps for r in rendered)
+    env.close()
+
+    print(f"{'order':6} {'success':>9} {'steps':>7} " + " ".join(f"{n[:12]:>13}" for n in suite.task_names))
+    for combo in combos:
+        rs = [r for r in results if r.combo == combo]
+        ok = sum(r.ordered == len(combo) for r in rs)
+        per_task = []
+        for task in range(suite.n_tasks):
+            durations = []
+            for r in rs:  # steps spent on this task: from the previous completion to this one
+                order = [suite.letters.index(c) for c in combo]
+                k = order.index(task)
+                start = 0 if k == 0 else r.completion_step[order[k - 1]]
+                if r.completion_step[task] >= 0 and start >= 0:
+                    durations.append(r.completion_step[task] - start)
+            per_task.append(f"{np.mean(durations):13.1f}" if durations else f"{'-':>13}")
+        print(f"{combo:6} {ok:>4}/{len(rs):<4} {np.mean([r.steps for r in rs]):7.1f} " + " ".join(per_task))
+    n_ok = sum(r.ordered == 4 for r in results)
+    rate = n_ok / len(results)
+    all_steps = [r.steps for r in results if r.ordered == 4]
+    print(
+        f"\nall orders: {n_ok}/{len(results)} episodes ({100 * rate:.1f}%) completed all four tasks in order; "
+        f"steps per episode mean {np.mean(all_steps):.0f}, p95 {np.percentile(all_steps, 95):.0f}, "
+        f"max {np.max(all_steps)} (budget {env.max_episode_steps})"
+    )
+    print(f"env steps/s without rendering (expert included): {sim_steps / sim_time:.0f}")
+    if render_episodes:
+        print(f"env steps/s rendering {image_size}x{image_size} every step: {render_steps / render_time:.0f}")
+    return rate >= 0.98
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m wldm.envs.check", description=__doc__.splitlines()[0])
+    parser.add_argument("suite", choices=["metaworld"])
+    parser.add_argument("--episodes", type=int, default=10, help="seeds per combination")
+    parser.add_argument("--combos", nargs="*", default=None, help="combinations (default: all)")
+    parser.add_argument("--render-episodes", type=int, default=3, help="episodes timed with rendering")
+    parser.add_argument("--image-size", type=int, default=64)
+    args = parser.parse_args(argv)
+    suite = get_suite(args.suite)
+    combos = args.combos or list(suite.all_combos())
+    for c in combos:
+        suite.parse(c)
+    passed = check_metaworld(args.episodes, combos, args.render_episodes, args.image_size)
+    print("PASS" if passed else "FAIL: fewer than 98% of episodes completed every task in order")
+    return 0 if passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
