@@ -1,0 +1,1 @@
+"""Part of wldm: see DESIGN.md (filled in by its own issue)."""
