@@ -208,3 +208,23 @@ def test_rendered_frame_is_upright_and_not_blank():
             f"{camera}: door box at ({rows.mean():.0f}, {cols.mean():.0f}), expected ({row:.0f}, {col:.0f})"
         )
     env.close()
+
+
+def test_object_contacts_detects_objects_touching():
+    env = MetaWorldMultiEnv("DOBW")
+    env.reset(seed=0)
+    assert env.object_contacts() == []
+    env.close()
+    # A layout that puts the drawer into the door's box: closing the drawer hits it.
+    crowded = SceneLayout(drawer=(0.18, 0.88, 0.0), jitter=0.0)
+    env = MetaWorldMultiEnv("DOBW", layout=crowded)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    dof = m.joint("goal_slidey").dofadr[0]
+    seen = set()
+    for _ in range(300):
+        d.qfrc_applied[dof] = 20.0
+        mujoco.mj_step(m, d)
+        seen.update(env.object_contacts())
+    assert (0, 1) in seen
+    env.close()

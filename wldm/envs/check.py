@@ -28,21 +28,25 @@ class EpisodeResult:
     ordered: int
     steps: int
     completion_step: np.ndarray
+    object_contact_steps: int
 
 
 def run_expert_episode(env: MetaWorldMultiEnv, combo: str, seed: int, render: bool = False) -> EpisodeResult:
     """One expert episode of ``combo`` with env seed ``seed`` (expert seed derived from it)."""
     obs, info = env.reset(seed=seed, options={"tasks": combo})
     expert = MetaWorldExpert(combo, seed=10_000 + seed)
-    steps = 0
+    steps = contact_steps = 0
     while True:
         obs, _, terminated, truncated, info = env.step(expert.act(obs, info["task_completed"]))
         steps += 1
+        contact_steps += bool(env.object_contacts())
         if render:
             env.render_frame()
         if terminated or truncated:
             break
-    return EpisodeResult(combo, seed, env.ordered_success_count(), steps, info["task_completion_step"])
+    return EpisodeResult(
+        combo, seed, env.ordered_success_count(), steps, info["task_completion_step"], contact_steps
+    )
 
 
 def check_metaworld(episodes: int, combos: list[str], render_episodes: int, image_size: int) -> bool:
@@ -84,7 +88,12 @@ def check_metaworld(episodes: int, combos: list[str], render_episodes: int, imag
         f"steps per episode mean {np.mean(all_steps):.0f}, p95 {np.percentile(all_steps, 95):.0f}, "
         f"max {np.max(all_steps)} (budget {env.max_episode_steps})"
     )
-    print(f"env steps/s without rendering (expert included): {sim_steps / sim_time:.0f}")
+    touching = [r for r in results if r.object_contact_steps]
+    print(
+        f"episodes in which one task object touched another: {len(touching)}/{len(results)}"
+        + (f" (e.g. {touching[0].combo} seed {touching[0].seed})" if touching else "")
+    )
+    print(f"env steps/s without rendering (expert and contact check included): {sim_steps / sim_time:.0f}")
     if render_episodes:
         print(f"env steps/s rendering {image_size}x{image_size} every step: {render_steps / render_time:.0f}")
     return rate >= 0.98

@@ -167,6 +167,7 @@ class MetaWorldMultiEnv(gym.Env):
         self._door_handle = self.model.geom("handle").id
         self._button = self.model.body("button").id
         self._window_handle = self.model.site("handleOpenStart").id
+        self._object_of_body = self._object_roots()
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_option = mujoco.MjvOption()
         # Fast offscreen defaults: no shadows (also off in the model), no reflections.
@@ -279,6 +280,33 @@ class MetaWorldMultiEnv(gym.Env):
     def ordered_success_count(self) -> int:
         """Tasks of ``tasks`` completed so far in the demanded order."""
         return int(ordered_success_count(self._completion_step, self.task_ids))
+
+    def _object_roots(self) -> np.ndarray:
+        """``[nbody]`` index of the task object (0..3) each body belongs to, or -1."""
+        roots = np.full(self.model.nbody, -1, dtype=np.int64)
+        for task, name in enumerate(("drawer", "door", "box", "window")):
+            root = self.model.body(name).id
+            for b in range(self.model.nbody):
+                p = b
+                while p not in (0, root):
+                    p = self.model.body_parentid[p]
+                if p == root:
+                    roots[b] = task
+        return roots
+
+    def object_contacts(self) -> list[tuple[int, int]]:
+        """Pairs of distinct task objects (task ids) in contact right now.
+
+        Empty throughout a sound episode: no task's motion touches another object.
+        """
+        d, m = self.data, self.model
+        pairs = set()
+        for c in d.contact[: d.ncon]:
+            a = self._object_of_body[m.geom_bodyid[c.geom1]]
+            b = self._object_of_body[m.geom_bodyid[c.geom2]]
+            if a >= 0 and b >= 0 and a != b:
+                pairs.add((int(min(a, b)), int(max(a, b))))
+        return sorted(pairs)
 
     # ------------------------------------------------------------ rendering
     def render_frame(
