@@ -98,3 +98,15 @@ def test_collector_runs_the_expert_over_batched_envs():
     # both experts started with the first task of their own order
     assert batch["current_task"][:, 0].tolist() == [0, 3]
     collector.shutdown()
+
+
+def test_episode_plan_and_seed_reproduce_a_demonstration():
+    plan = [("BWDO", 123), ("ODWB", 456)]
+    env = make_env(tasks="DOBW", episode_plan=plan)
+    ro1 = env.rollout(1000, MetaWorldExpertPolicy(seed=5), break_when_any_done=True)
+    ro2 = env.rollout(1000, MetaWorldExpertPolicy(seed=5), break_when_any_done=True)
+    assert ro1["episode_seed"][0].item() == 123 and ro1["task_order"][0].tolist() == [2, 3, 0, 1]
+    assert ro2["episode_seed"][0].item() == 456 and ro2["task_order"][0].tolist() == [1, 0, 3, 2]
+    again = make_env(tasks="DOBW", episode_plan=[("BWDO", 123)])
+    ro3 = again.rollout(1000, MetaWorldExpertPolicy(seed=5), break_when_any_done=True)
+    assert torch.equal(ro1["action"], ro3["action"]) and torch.equal(ro1["observation"], ro3["observation"])

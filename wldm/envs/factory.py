@@ -21,6 +21,7 @@ def _info_reader(n_tasks: int, combo_length: int) -> default_info_dict_reader:
         task_completed=Binary(n=n_tasks, shape=(n_tasks,), dtype=torch.bool),
         task_completion_step=Unbounded(shape=(n_tasks,), dtype=torch.int64),
         task_order=Unbounded(shape=(combo_length,), dtype=torch.int64),
+        episode_seed=Unbounded(shape=(), dtype=torch.int64),
         shape=(),
     )
     return default_info_dict_reader(list(spec.keys()), spec=spec)
@@ -48,11 +49,12 @@ def make_env(
     demo_frames: int = 64,
     demo_seed: int | None = None,
     layout: SceneLayout | None = None,
+    episode_plan: Sequence[tuple[str, int]] | None = None,
     device: str | torch.device = "cpu",
 ) -> TransformedEnv:
     """A TorchRL env of one task combination of ``suite``.
 
-    Keys: ``"observation"`` (float32), ``"task_completed"`` / ``"task_completion_step"``
+    Keys: ``"observation"`` (float32), ``"episode_seed"`` (reproduces the episode), ``"task_completed"`` / ``"task_completion_step"``
     (latched per-task success), ``"task_order"`` (the demanded combination, for
     experts and metrics; never a policy input), ``"success_count"`` / ``"set_count"``
     (from :class:`TaskProgress`), ``"is_init"``, and optionally ``"pixels"``
@@ -70,6 +72,8 @@ def make_env(
         demo_frames: frames per demonstration video.
         demo_seed: seed of the choice of demonstration.
         layout: object placement of the Meta-World scene.
+        episode_plan: ``[(combo, episode_seed), ...]`` run one per reset, cycling
+            (``tasks`` is then only the first episode's combination).
         device: device of the tensordicts.
     """
     spec = get_suite(suite)
@@ -83,6 +87,7 @@ def make_env(
         camera=camera or DEFAULT_CAMERA,
         width=image_size,
         height=image_size,
+        episode_plan=episode_plan,
     )
     base = GymWrapper(scene, device=device)
     base.set_info_dict_reader(_info_reader(spec.n_tasks, spec.combo_length))

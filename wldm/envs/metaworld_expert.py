@@ -78,7 +78,7 @@ class MetaWorldExpert:
         config: randomness settings.
     """
 
-    def __init__(self, tasks: str | np.ndarray, seed: int | None = None, config: ExpertConfig = ExpertConfig()):
+    def __init__(self, tasks: str | np.ndarray, seed: int | np.random.SeedSequence | None = None, config: ExpertConfig = ExpertConfig()):
         if isinstance(tasks, str):
             tasks = METAWORLD.parse(tasks)
         self.tasks = np.asarray(METAWORLD.parse(list(tasks)), dtype=np.int64)
@@ -134,18 +134,21 @@ class MetaWorldExpertPolicy(TensorDictModuleBase):
     :func:`wldm.envs.make_env` (which adds the ``InitTracker``).
 
     Reads ``"observation"``, ``"task_completed"``, ``"task_order"`` (the demanded
-    order, from the env) and ``"is_init"``.
+    order, from the env), ``"is_init"`` and, when present, ``"episode_seed"``: the
+    expert of an episode is then seeded by ``(seed, episode_seed)``, so a
+    demonstration is reproduced by its combination and episode seed alone.
 
     Args:
         seed: seed of the per-episode seeds.
         config: the expert's randomness.
     """
 
-    in_keys = ["observation", "task_completed", "task_order", "is_init"]
+    in_keys = ["observation", "task_completed", "task_order", "is_init", "episode_seed"]
     out_keys = ["action", "current_task"]
 
     def __init__(self, seed: int | None = None, config: ExpertConfig = ExpertConfig()) -> None:
         super().__init__()
+        self._base_seed = 0 if seed is None else int(seed)
         self._seeds = np.random.default_rng(seed)
         self.config = config
         self._experts: list[MetaWorldExpert | None] = []
@@ -157,13 +160,19 @@ class MetaWorldExpertPolicy(TensorDictModuleBase):
         completed = tensordict.get("task_completed").reshape(obs.shape[0], -1).cpu().numpy()
         order = tensordict.get("task_order").reshape(obs.shape[0], -1).cpu().numpy()
         is_init = tensordict.get("is_init").reshape(obs.shape[0]).cpu().numpy()
+        episode_seed = tensordict.get("episode_seed", None)
+        if episode_seed is not None:
+            episode_seed = episode_seed.reshape(obs.shape[0]).cpu().numpy()
         if len(self._experts) != obs.shape[0]:
             self._experts = [None] * obs.shape[0]
         actions = np.empty((obs.shape[0], 4), dtype=np.float32)
         current = np.empty(obs.shape[0], dtype=np.int64)
         for i in range(obs.shape[0]):
             if is_init[i] or self._experts[i] is None:
-                seed = int(self._seeds.integers(2**31))
+                if episode_seed is not None and episode_seed[i] >= 0:
+                    seed = np.random.SeedSequence([self._base_seed, int(episode_seed[i])])
+                else:
+                    seed = int(self._seeds.integers(2**31))
                 self._experts[i] = MetaWorldExpert(order[i], seed=seed, config=self.config)
             actions[i] = self._experts[i].act(obs[i], completed[i])
             current[i] = self._experts[i].current_task

@@ -23,7 +23,7 @@ order (the increase of the ordered success count).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -139,7 +139,11 @@ class MetaWorldMultiEnv(gym.Env):
         camera: str = DEFAULT_CAMERA,
         width: int = 64,
         height: int = 64,
+        episode_plan: Sequence[tuple[str, int]] | None = None,
     ) -> None:
+        self._plan = [(METAWORLD.format(METAWORLD.parse(c)), int(s)) for c, s in (episode_plan or [])]
+        self._plan_pos = 0
+        self.episode_seed = -1
         self.task_ids = np.asarray(METAWORLD.parse(tasks), dtype=np.int64)
         if max_episode_steps <= 0:
             raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
@@ -219,26 +223,37 @@ class MetaWorldMultiEnv(gym.Env):
         return {
             "task_completed": self._completion_step >= 0,
             "task_completion_step": self._completion_step.copy(),
+            "episode_seed": np.int64(self.episode_seed),
         }
 
     # -------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset with fresh object offsets (seeded by ``seed``).
+        """Reset with fresh object offsets.
 
-        ``options={"tasks": "ODWB"}`` changes the demanded order for this and later
-        episodes.
+        Every episode draws an ``episode_seed`` (from the env's generator, seeded by
+        ``seed``; or from the episode plan) that alone fixes its object offsets, and
+        reports it in ``info["episode_seed"]``: ``episode_plan=[(combo, seed)]``
+        reproduces the episode.  ``options={"tasks": "ODWB"}`` changes the demanded
+        order for this and later episodes.
         """
         super().reset(seed=seed)
+        if self._plan:
+            combo, self.episode_seed = self._plan[self._plan_pos % len(self._plan)]
+            self._plan_pos += 1
+            self.task_ids = np.asarray(METAWORLD.parse(combo), dtype=np.int64)
+        else:
+            self.episode_seed = int(self.np_random.integers(2**31 - 1))
         if options and "tasks" in options:
             self.task_ids = np.asarray(METAWORLD.parse(options["tasks"]), dtype=np.int64)
+        rng = np.random.default_rng(self.episode_seed)
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         j = self.layout.jitter
         for name, pos in self._nominal.items():
             offset = np.zeros(3)
-            offset[:2] = self.np_random.uniform(-j, j, size=2)
+            offset[:2] = rng.uniform(-j, j, size=2)
             m.body_pos[self._body_ids[name]] = pos + offset
         d.qpos[self._task_qpos] = [t.initial for t in TASK_JOINTS]
         d.qvel[self._task_qvel] = 0.0
