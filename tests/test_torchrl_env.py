@@ -6,7 +6,7 @@ from torchrl.envs.utils import check_env_specs
 
 from wldm.envs import make_env
 from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
-from wldm.envs.transforms import subsample_indices, video_from_frames
+from wldm.video import subsample_indices, video_from_frames
 
 
 def test_check_env_specs_plain_and_with_pixels_and_demo():

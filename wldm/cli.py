@@ -12,6 +12,24 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
     q.add_argument("overrides", nargs="*", help="config overrides, e.g. combos=[ODWB] seed=1")
+    col = sub.add_parser("collect", help="collect expert demonstrations into a dataset")
+    col.add_argument("--suite", default=None)
+    col.add_argument("--out", required=True, help="dataset directory to write")
+    col.add_argument("--combos", nargs="*", default=None, help="combinations (default: all)")
+    col.add_argument("--demos-per-combo", type=int, default=None)
+    col.add_argument("--pixels", action="store_true", default=None, help="also store rendered frames")
+    col.add_argument("--image-size", type=int, default=None)
+    col.add_argument("--camera", default=None)
+    col.add_argument("--workers", type=int, default=None)
+    col.add_argument("--seed", type=int, default=None)
+    col.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
+    col.add_argument("--no-progress", action="store_true")
+    col.add_argument("overrides", nargs="*", help="config overrides of configs/collect.yaml (key=value)")
+    data = sub.add_parser("data", help="inspect datasets")
+    data_sub = data.add_subparsers(dest="data_command", required=True)
+    info = data_sub.add_parser("info", help="combinations, demos, steps, split and hash of a dataset")
+    info.add_argument("path")
+    info.add_argument("--no-verify", action="store_true", help="skip the file hash check")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
     args = parser.parse_args(argv)
@@ -22,9 +40,50 @@ def main(argv: list[str] | None = None) -> int:
 
         run(load_config("quickstart", args.overrides))
         return 0
+    if args.command == "collect":
+        return _collect(args)
+    if args.command == "data":
+        from wldm.data.dataset import load_dataset
+
+        print(load_dataset(args.path, verify=not args.no_verify).summary())
+        return 0
     if args.command == "check":
         from wldm.envs.check import main as check_main
 
         return check_main(args.rest)
     parser.error(f"unknown command {args.command!r}")
     return 2
+
+
+def _collect(args: argparse.Namespace) -> int:
+    import time
+
+    from omegaconf import OmegaConf
+
+    from wldm.config import load_config
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.data.storage import read_meta
+
+    cfg = OmegaConf.to_container(load_config("collect", args.overrides), resolve=True)
+    flags = {
+        "suite": args.suite,
+        "combos": args.combos,
+        "demos_per_combo": args.demos_per_combo,
+        "pixels": args.pixels,
+        "image_size": args.image_size,
+        "camera": args.camera,
+        "workers": args.workers,
+        "seed": args.seed,
+    }
+    cfg.update({k: v for k, v in flags.items() if v is not None})
+    config = CollectConfig(**cfg)
+    t0 = time.perf_counter()
+    out = collect(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
+    meta = read_meta(out)
+    size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    print(
+        f"wrote {out}: {meta['n_episodes']} demos, {meta['n_steps']} steps, "
+        f"kept {meta['collection']['kept']}, rejected {meta['collection']['rejected']}, "
+        f"{size / 2**20:.1f} MiB, {time.perf_counter() - t0:.0f} s"
+    )
+    return 0
