@@ -1,0 +1,95 @@
+"""The video-state encoder ``g(h_v | s, v)``: tokenizers, a registered trunk, a Gaussian head."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from wldm.modules.heads import GaussianHead
+from wldm.modules.tokenizers import StateTokenizer, make_frame_tokenizer
+from wldm.modules.trunks import make_trunk
+
+
+class VideoStateEncoder(nn.Module):
+    """Encode a window of observations conditioned on a video into ``h_v`` per step.
+
+    Args:
+        backbone: a registered trunk (``"gpt"``, ``"dt"``, ``"vima"``, ``"vip"``).
+        obs_dim, act_dim: observation and action sizes.
+        frames: video frames are ``"state"`` vectors (``frame_dim``) or ``"pixels"``.
+        sees_video: ``False`` for the ``state_only`` prior (no video tokens at all).
+        hidden, layers, heads: trunk size; ``repr_dim`` the size of ``h_v``.
+        deterministic: zero-scale representation (baselines).
+    """
+
+    def __init__(
+        self,
+        backbone: str,
+        obs_dim: int,
+        act_dim: int,
+        frames: str = "state",
+        frame_dim: int | None = None,
+        image_size: int = 64,
+        sees_video: bool = True,
+        hidden: int = 120,
+        layers: int = 6,
+        heads: int = 6,
+        repr_dim: int | None = None,
+        deterministic: bool = False,
+        max_video: int = 128,
+        max_window: int = 64,
+        dropout: float = 0.0,
+    ) -> None:
+        super().__init__()
+        self.backbone, self.sees_video = backbone, sees_video
+        self.trunk = make_trunk(
+            backbone, hidden=hidden, layers=layers, heads=heads, max_video=max_video, max_window=max_window,
+            dropout=dropout,
+        )
+        self.obs_tokenizer = StateTokenizer(obs_dim, hidden)
+        self.frame_tokenizer = make_frame_tokenizer(frames, frame_dim or obs_dim, hidden, image_size) if sees_video else None
+        self.action_tokenizer = StateTokenizer(act_dim, hidden) if self.trunk.uses_actions else None
+        self.head = GaussianHead(hidden, repr_dim or hidden, deterministic=deterministic)
+
+    @property
+    def uses_actions(self) -> bool:
+        return self.trunk.uses_actions
+
+    def features(
+        self,
+        observation: torch.Tensor,
+        mask: torch.Tensor,
+        video: torch.Tensor | None = None,
+        video_mask: torch.Tensor | None = None,
+        action: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Trunk features ``[B, W, hidden]``."""
+        obs_tokens = self.obs_tokenizer(observation)  # [B, W, H]
+        video_tokens = None
+        if self.sees_video:
+            if video is None:
+                raise ValueError("this encoder conditions on a video but got none")
+            video_tokens = self.frame_tokenizer(video)  # [B, L, H]
+        act_tokens = None
+        if self.action_tokenizer is not None:
+            if action is None:
+                raise ValueError(f"the {self.backbone} trunk needs the window's actions")
+            act_tokens = self.action_tokenizer(action)
+        return self.trunk(video_tokens, video_mask, obs_tokens, mask, act_tokens)
+
+    def forward(
+        self,
+        observation: torch.Tensor,
+        mask: torch.Tensor,
+        video: torch.Tensor | None = None,
+        video_mask: torch.Tensor | None = None,
+        action: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loc, scale)`` ``[B, W, repr_dim]`` of ``h_v`` at each window step."""
+        return self.head(self.features(observation, mask, video, video_mask, action))
+
+    def video_embedding(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
+        """``[B, hidden]`` embedding of a whole video (the ``vip`` trunk only)."""
+        if not hasattr(self.trunk, "embed"):
+            raise TypeError(f"the {self.backbone} trunk has no video embedding")
+        return self.trunk.embed(self.frame_tokenizer(video), video_mask)

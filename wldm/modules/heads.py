@@ -1,0 +1,101 @@
+"""Heads: the Gaussian representation head, the BeT action head, the skill head."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from wldm.data.kmeans import ActionKMeans
+
+
+class GaussianHead(nn.Module):
+    """Features ``[*B, H]`` -> diagonal Gaussian over ``h_v``: ``loc, scale`` ``[*B, D]``.
+
+    With ``deterministic=True`` (baselines) the scale is zero and ``h_v`` is ``loc``.
+    """
+
+    def __init__(self, hidden: int, repr_dim: int, deterministic: bool = False, min_scale: float = 1e-4) -> None:
+        super().__init__()
+        self.deterministic, self.min_scale = deterministic, min_scale
+        self.loc = nn.Linear(hidden, repr_dim)
+        self.scale = None if deterministic else nn.Linear(hidden, repr_dim)
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.loc(features)
+        if self.scale is None:
+            return loc, torch.zeros_like(loc)
+        return loc, F.softplus(self.scale(features)) + self.min_scale
+
+
+def focal_loss(logits: torch.Tensor, target: torch.Tensor, gamma: float = 2.0) -> torch.Tensor:
+    """Per-element focal loss ``-(1 - p_t)^gamma log p_t`` (``gamma=0``: cross-entropy).
+
+    ``logits`` ``[*B, K]``, ``target`` ``[*B]`` long; returns ``[*B]``.
+    """
+    logp = F.log_softmax(logits, dim=-1).gather(-1, target.unsqueeze(-1)).squeeze(-1)
+    if gamma == 0:
+        return -logp
+    return -((1 - logp.exp()) ** gamma) * logp
+
+
+class BeTHead(nn.Module):
+    """Behaviour-Transformer action decoder over the dataset's k-means bins.
+
+    ``h`` ``[*B, D]`` -> bin logits ``[*B, K]`` and per-bin offsets ``[*B, K, A]``;
+    an action is ``centers[bin] + offset[bin]``.  The centres are a frozen buffer.
+    """
+
+    def __init__(self, repr_dim: int, kmeans: ActionKMeans, hidden: int | None = None) -> None:
+        super().__init__()
+        self.kmeans = ActionKMeans(kmeans.centers)  # own copy: a frozen buffer, moved with the head
+        K, A = kmeans.centers.shape
+        hidden = hidden or max(repr_dim, 64)
+        self.n_bins, self.act_dim = K, A
+        self.mlp = nn.Sequential(nn.Linear(repr_dim, hidden), nn.GELU(), nn.Linear(hidden, K * (1 + A)))
+
+    def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.mlp(h)
+        logits, offsets = out.split([self.n_bins, self.n_bins * self.act_dim], dim=-1)
+        return logits, offsets.reshape(*h.shape[:-1], self.n_bins, self.act_dim)
+
+    def loss(
+        self,
+        logits: torch.Tensor,
+        offsets: torch.Tensor,
+        action: torch.Tensor,
+        gamma: float = 2.0,
+        offset_weight: float = 1.0,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-step ``(loss [*B], true bin [*B])``: focal loss on bins + MSE on the true bin's offset."""
+        bins, target_offset = self.kmeans(action)
+        pred_offset = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, self.act_dim)).squeeze(-2)
+        offset_loss = F.mse_loss(pred_offset, target_offset, reduction="none").sum(-1)
+        return focal_loss(logits, bins, gamma) + offset_weight * offset_loss, bins
+
+    def reconstruct(self, bins: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
+        """``centers[bins] + offsets[bins]``: ``bins`` ``[*B]``, ``offsets`` ``[*B, K, A]`` -> ``[*B, A]``."""
+        chosen = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, self.act_dim)).squeeze(-2)
+        return self.kmeans.centers[bins] + chosen
+
+    def act(self, h: torch.Tensor, sample: bool = False, temperature: float = 1.0) -> torch.Tensor:
+        """An action ``[*B, A]``: argmax bin (or a sampled one) plus its offset."""
+        logits, offsets = self(h)
+        if sample:
+            probs = F.softmax(logits / temperature, dim=-1)
+            bins = torch.multinomial(probs.reshape(-1, self.n_bins), 1).reshape(logits.shape[:-1])
+        else:
+            bins = logits.argmax(-1)
+        return self.reconstruct(bins, offsets)
+
+
+class SkillHead(nn.Module):
+    """``h_v`` ``[*B, D]`` -> logits ``[*B, M, K]`` of the cluster ids of the next ``M`` actions."""
+
+    def __init__(self, repr_dim: int, n_clusters: int, horizon: int) -> None:
+        super().__init__()
+        self.horizon, self.n_clusters = horizon, n_clusters
+        self.net = nn.Sequential(nn.Linear(repr_dim, repr_dim), nn.GELU(), nn.Linear(repr_dim, horizon * n_clusters))
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        return self.net(h).reshape(*h.shape[:-1], self.horizon, self.n_clusters)

@@ -1,0 +1,200 @@
+"""Policy assembly: ``make_policy`` builds the parts, :class:`VideoConditionedPolicy` executes.
+
+At execution only the encoder ``g_phi`` (with its representation head) and the
+action decoder ``f_theta`` run; the prior, its action decoder and the skill decoder
+exist for training only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
+
+from wldm.data.kmeans import ActionKMeans
+from wldm.modules.encoder import VideoStateEncoder
+from wldm.modules.heads import BeTHead, SkillHead
+from wldm.modules.trunks import TRUNKS
+
+PRIORS = ("video", "state_only")
+
+
+@dataclass
+class PolicyConfig:
+    """Everything that shapes the networks (saved with checkpoints).
+
+    Defaults are the paper's Meta-World sizes (6 layers, 6 heads, hidden 120, window 20).
+    """
+
+    backbone: str = "gpt"
+    obs_dim: int = 20
+    act_dim: int = 4
+    frames: str = "state"
+    frame_dim: int | None = None
+    image_size: int = 64
+    hidden: int = 120
+    layers: int = 6
+    heads: int = 6
+    repr_dim: int | None = None
+    window: int = 20
+    video_frames: int = 64
+    future_max: int = 40
+    skill_horizon: int = 10
+    prior: str | None = "video"  # "video", "state_only", or None (no prior: V-BET and friends)
+    skill_head: bool = True
+    deterministic: bool = False
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.backbone not in TRUNKS:
+            raise ValueError(f"unknown backbone {self.backbone!r}; registered: {sorted(TRUNKS)}")
+        if self.prior is not None and self.prior not in PRIORS:
+            raise ValueError(f"prior must be one of {PRIORS} or None, got {self.prior!r}")
+
+
+def _encoder_module(encoder: VideoStateEncoder, video_key, mask_key, out_prefix: str) -> TensorDictModule:
+    in_keys = {"observation": "observation", "mask": "mask"}  # forward kwarg -> tensordict key
+    if encoder.sees_video:
+        in_keys |= {"video": video_key, "video_mask": mask_key}
+    if encoder.uses_actions:
+        in_keys["action"] = "action"
+    return TensorDictModule(encoder, in_keys=in_keys, out_keys=[(out_prefix, "loc"), (out_prefix, "scale")])
+
+
+@dataclass
+class PolicyParts:
+    """The networks of a video-conditioned policy and its training-only companions.
+
+    ``encoder`` and ``prior`` are ``TensorDictModule``s writing ``("repr", "loc"|"scale")``
+    and ``("prior", "loc"|"scale")``; the heads are plain modules applied to ``h_v``.
+    """
+
+    config: PolicyConfig
+    kmeans: ActionKMeans
+    encoder: TensorDictModule
+    action_head: BeTHead
+    prior: TensorDictModule | None = None
+    prior_action_head: BeTHead | None = None
+    skill_head: SkillHead | None = None
+
+    def modules(self) -> nn.ModuleDict:
+        """All trainable parts in one ``ModuleDict`` (for optimizers and state dicts)."""
+        parts = {"encoder": self.encoder, "action_head": self.action_head}
+        for name in ("prior", "prior_action_head", "skill_head"):
+            if getattr(self, name) is not None:
+                parts[name] = getattr(self, name)
+        return nn.ModuleDict(parts)
+
+    def policy(self, sample: bool = False) -> "VideoConditionedPolicy":
+        """The executable policy: encoder + action head only."""
+        return VideoConditionedPolicy(self.encoder.module, self.action_head, self.config.window, sample=sample)
+
+
+def make_policy(
+    backbone: str = "gpt",
+    dataset=None,
+    *,
+    kmeans: ActionKMeans | None = None,
+    **config,
+) -> PolicyParts:
+    """Build the encoder, prior, action and skill heads of ``backbone``.
+
+    Args:
+        backbone: ``"gpt"`` (WL-DM / V-BET), ``"dt"``, ``"vima"`` or ``"vip"``.
+        dataset: a :class:`~wldm.data.DemoDataset`; gives ``obs_dim``, ``act_dim`` and
+            the k-means (otherwise pass ``kmeans`` and the sizes).
+        **config: fields of :class:`PolicyConfig`.
+    """
+    if dataset is not None:
+        kmeans = kmeans or dataset.kmeans
+        config.setdefault("obs_dim", dataset.obs_dim)
+        config.setdefault("act_dim", dataset.act_dim)
+    if kmeans is None:
+        raise ValueError("make_policy needs a dataset or a kmeans")
+    cfg = PolicyConfig(backbone=backbone, **config)
+    common = dict(
+        obs_dim=cfg.obs_dim, act_dim=cfg.act_dim, frames=cfg.frames, frame_dim=cfg.frame_dim,
+        image_size=cfg.image_size, hidden=cfg.hidden, layers=cfg.layers, heads=cfg.heads,
+        repr_dim=cfg.repr_dim, max_window=max(cfg.window, 1), dropout=cfg.dropout,
+    )
+    encoder = VideoStateEncoder(
+        backbone, deterministic=cfg.deterministic, max_video=max(cfg.video_frames, 1), **common
+    )
+    repr_dim = cfg.repr_dim or cfg.hidden
+    parts = PolicyParts(
+        config=cfg,
+        kmeans=kmeans,
+        encoder=_encoder_module(encoder, ("demo", "video"), ("demo", "mask"), "repr"),
+        action_head=BeTHead(repr_dim, kmeans),
+    )
+    if cfg.prior is not None:
+        prior = VideoStateEncoder(
+            backbone, sees_video=cfg.prior == "video", max_video=cfg.future_max + 1, **common
+        )
+        parts.prior = _encoder_module(prior, ("future", "video"), ("future", "mask"), "prior")
+        parts.prior_action_head = BeTHead(repr_dim, kmeans)
+    if cfg.skill_head:
+        parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon)
+    return parts
+
+
+class VideoConditionedPolicy(TensorDictModuleBase):
+    """The executable policy: ``td -> td`` writing ``"action"``, for TorchRL collectors.
+
+    Keeps a rolling window of the last ``window`` observations (and actions, for the
+    ``dt`` trunk) per batch element, cleared where ``"is_init"`` is set; conditions
+    on ``("demo", "video")``/``("demo", "mask")``; uses the mean of ``h_v`` and the
+    argmax bin (or a sampled one with ``sample=True``).
+    """
+
+    in_keys = ["observation", ("demo", "video"), ("demo", "mask"), "is_init"]
+    out_keys = ["action"]
+
+    def __init__(self, encoder: VideoStateEncoder, action_head: BeTHead, window: int, sample: bool = False) -> None:
+        super().__init__()
+        self.encoder, self.action_head = encoder, action_head
+        self.window, self.sample = window, sample
+        self._obs: torch.Tensor | None = None  # [N, W, obs_dim]
+        self._act: torch.Tensor | None = None  # [N, W, act_dim]
+        self._mask: torch.Tensor | None = None  # [N, W]
+
+    def reset(self) -> None:
+        """Forget every rolling window."""
+        self._obs = self._act = self._mask = None
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        obs = tensordict.get("observation").reshape(-1, tensordict.get("observation").shape[-1])
+        N, device = obs.shape[0], obs.device
+        is_init = tensordict.get("is_init", None)
+        is_init = torch.ones(N, dtype=torch.bool, device=device) if is_init is None else is_init.reshape(N)
+        act_dim = self.action_head.act_dim
+        if self._obs is None or self._obs.shape[0] != N:
+            self._obs = obs.new_zeros(N, self.window, obs.shape[-1])
+            self._act = obs.new_zeros(N, self.window, act_dim)
+            self._mask = torch.zeros(N, self.window, dtype=torch.bool, device=device)
+            is_init = torch.ones_like(is_init)
+        self._obs[is_init] = 0
+        self._act[is_init] = 0
+        self._mask[is_init] = False
+        # shift left, the newest step at the end (as the training windows)
+        self._obs = torch.roll(self._obs, -1, dims=1)
+        self._act = torch.roll(self._act, -1, dims=1)
+        self._mask = torch.roll(self._mask, -1, dims=1)
+        self._obs[:, -1] = obs
+        self._act[:, -1] = 0
+        self._mask[:, -1] = True
+        video = tensordict.get(("demo", "video"), None)
+        video_mask = tensordict.get(("demo", "mask"), None)
+        if video is not None:
+            video = video.reshape(N, *video.shape[len(batch) :])
+            video_mask = video_mask.reshape(N, -1)
+        loc, _ = self.encoder(self._obs, self._mask, video, video_mask, self._act)
+        action = self.action_head.act(loc[:, -1], sample=self.sample)  # [N, A]
+        self._act[:, -1] = action
+        tensordict.set("action", action.reshape(*batch, act_dim).clamp(-1.0, 1.0))
+        return tensordict

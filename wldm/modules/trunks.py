@@ -1,0 +1,206 @@
+"""Trunks over video tokens and a window of observation (and action) tokens, registered by name.
+
+Every trunk maps::
+
+    video tokens [B, Lv, H] (+ mask [B, Lv], or None for no video)
+    observation tokens [B, W, H] (+ mask [B, W])
+    action tokens [B, W, H] (only trunks with ``uses_actions``)
+    -> features at each observation position [B, W, H]
+
+and is causal along the window: the feature at step ``t`` sees the video and steps
+``<= t`` (and, for ``dt``, actions ``< t``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch import nn
+
+from wldm.modules.attention import Block, causal_mask, key_mask
+
+TRUNKS: dict[str, type["Trunk"]] = {}
+
+
+def register_trunk(name: str) -> Callable[[type["Trunk"]], type["Trunk"]]:
+    """Class decorator: make a trunk available to configs as ``backbone=name``."""
+
+    def deco(cls: type[Trunk]) -> type[Trunk]:
+        if name in TRUNKS:
+            raise ValueError(f"trunk {name!r} is already registered")
+        TRUNKS[name] = cls
+        cls.name = name
+        return cls
+
+    return deco
+
+
+def make_trunk(name: str, **kwargs) -> "Trunk":
+    """Instantiate the trunk registered as ``name``."""
+    try:
+        cls = TRUNKS[name]
+    except KeyError:
+        raise ValueError(f"unknown backbone {name!r}; registered: {sorted(TRUNKS)}") from None
+    return cls(**kwargs)
+
+
+class Trunk(nn.Module):
+    """Base class: positional/type embeddings and the shared hyper-parameters."""
+
+    name = "base"
+    uses_actions = False
+
+    def __init__(
+        self,
+        hidden: int = 120,
+        layers: int = 6,
+        heads: int = 6,
+        max_video: int = 128,
+        max_window: int = 64,
+        dropout: float = 0.0,
+    ) -> None:
+        super().__init__()
+        self.hidden, self.layers, self.heads = hidden, layers, heads
+        self.video_pos = nn.Parameter(torch.zeros(max_video, hidden))
+        self.window_pos = nn.Parameter(torch.zeros(max_window, hidden))
+        self.types = nn.Parameter(torch.zeros(3, hidden))  # video, observation, action
+        nn.init.normal_(self.video_pos, std=0.02)
+        nn.init.normal_(self.window_pos, std=0.02)
+        nn.init.normal_(self.types, std=0.02)
+        self.norm = nn.LayerNorm(hidden)
+        self.drop = nn.Dropout(dropout)
+
+    def _embed_video(self, video: torch.Tensor) -> torch.Tensor:
+        if video.shape[1] > self.video_pos.shape[0]:
+            raise ValueError(f"video of {video.shape[1]} frames exceeds max_video={self.video_pos.shape[0]}")
+        return video + self.video_pos[: video.shape[1]] + self.types[0]
+
+    def _embed_window(self, tokens: torch.Tensor, kind: int) -> torch.Tensor:
+        if tokens.shape[1] > self.window_pos.shape[0]:
+            raise ValueError(f"window of {tokens.shape[1]} steps exceeds max_window={self.window_pos.shape[0]}")
+        return tokens + self.window_pos[: tokens.shape[1]] + self.types[kind]
+
+    def forward(
+        self,
+        video: torch.Tensor | None,
+        video_mask: torch.Tensor | None,
+        obs: torch.Tensor,
+        obs_mask: torch.Tensor,
+        actions: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        raise NotImplementedError
+
+
+def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
+    B = obs.shape[0]
+    if video is None:
+        return obs.new_zeros(B, 0, obs.shape[-1]), torch.zeros(B, 0, dtype=torch.bool, device=obs.device)
+    if video_mask is None:
+        video_mask = torch.ones(video.shape[:2], dtype=torch.bool, device=video.device)
+    return video, video_mask
+
+
+@register_trunk("gpt")
+class GPTTrunk(Trunk):
+    """C-BeT style: causal self-attention over ``[video tokens, observation tokens]``."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+
+    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+        video, video_mask = _prefix(video, video_mask, obs)
+        Lv = video.shape[1]
+        x = torch.cat([self._embed_video(video), self._embed_window(obs, 1)], 1)  # [B, Lv+W, H]
+        mask = causal_mask(torch.cat([video_mask, obs_mask], 1))
+        x = self.drop(x)
+        for block in self.blocks:
+            x = block(x, mask)
+        return self.norm(x[:, Lv:])
+
+
+@register_trunk("dt")
+class DTTrunk(Trunk):
+    """V-DT: causal self-attention over ``[video, o_1, a_1, o_2, a_2, ...]``; features at the ``o_t``."""
+
+    uses_actions = True
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+
+    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+        if actions is None:
+            raise ValueError("the dt trunk needs action tokens")
+        video, video_mask = _prefix(video, video_mask, obs)
+        B, W, H = obs.shape
+        Lv = video.shape[1]
+        traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
+        traj_mask = obs_mask.repeat_interleave(2, dim=1)
+        x = self.drop(torch.cat([self._embed_video(video), traj], 1))
+        mask = causal_mask(torch.cat([video_mask, traj_mask], 1))
+        for block in self.blocks:
+            x = block(x, mask)
+        return self.norm(x[:, Lv::2])
+
+
+@register_trunk("vima")
+class VIMATrunk(Trunk):
+    """VIMA: alternating cross-attention (queries: trajectory; keys/values: video) and causal self-attention."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.cross = nn.ModuleList(Block(self.hidden, self.heads, cross=True) for _ in range(self.layers))
+        self.selfs = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+
+    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+        x = self.drop(self._embed_window(obs, 1))
+        self_mask = causal_mask(obs_mask)
+        if video is not None:
+            video, video_mask = _prefix(video, video_mask, obs)
+            ctx = self._embed_video(video)
+            cross_mask = key_mask(video_mask, x.shape[1])
+        for i in range(self.layers):
+            if video is not None:
+                x = self.cross[i](x, cross_mask, context=ctx)
+            x = self.selfs[i](x, self_mask)
+        return self.norm(x)
+
+
+@register_trunk("vip")
+class ViPTrunk(Trunk):
+    """ViP: a video embedding (bidirectional encoder, mean-pooled) conditions a causal GPT over observations.
+
+    :meth:`embed` gives the video embedding that :class:`~wldm.objectives.ViPLoss`
+    trains contrastively.
+    """
+
+    def __init__(self, embed_layers: int = 2, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.video_blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(embed_layers))
+        self.video_norm = nn.LayerNorm(self.hidden)
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+
+    def embed(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
+        """``[B, Lv, H]`` frame tokens -> ``[B, H]`` video embedding."""
+        video, video_mask = _prefix(video, video_mask, video)
+        x = self._embed_video(video)
+        mask = key_mask(video_mask, x.shape[1])
+        for block in self.video_blocks:
+            x = block(x, mask)
+        x = self.video_norm(x)
+        w = video_mask.to(x.dtype)[..., None]
+        return (x * w).sum(1) / w.sum(1).clamp_min(1.0)
+
+    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+        if video is None:
+            prefix = obs.new_zeros(obs.shape[0], 0, obs.shape[-1])
+        else:
+            prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]
+        x = self.drop(torch.cat([prefix, self._embed_window(obs, 1)], 1))
+        valid = torch.cat([torch.ones(prefix.shape[:2], dtype=torch.bool, device=obs.device), obs_mask], 1)
+        mask = causal_mask(valid)
+        for block in self.blocks:
+            x = block(x, mask)
+        return self.norm(x[:, prefix.shape[1] :])

@@ -1,0 +1,351 @@
+"""The WL-DM objective and the baselines' losses, as ``torchrl.objectives.LossModule``s.
+
+Every loss reads its inputs through configurable keys (``loss.set_keys(...)``) and
+returns a TensorDict whose ``loss_*`` entries sum to the training loss; the other
+entries are detached diagnostics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+
+from wldm.data.windows import IGNORE_INDEX
+from wldm.modules.heads import BeTHead, SkillHead
+from wldm.objectives.schedules import ScheduleLike, as_schedule
+
+Reduction = Literal["mean", "sum", "none"]
+
+
+def _reduce(x: torch.Tensor, mask: torch.Tensor, reduction: Reduction) -> torch.Tensor:
+    x = x * mask.to(x.dtype)
+    if reduction == "none":
+        return x
+    if reduction == "sum":
+        return x.sum()
+    return x.sum() / mask.sum().clamp_min(1)
+
+
+def gaussian_kl(loc_q, scale_q, loc_p, scale_p) -> torch.Tensor:
+    """``KL(N(loc_q, scale_q) || N(loc_p, scale_p))`` per dimension (diagonal Gaussians)."""
+    var_q, var_p = scale_q.pow(2), scale_p.pow(2)
+    return torch.log(scale_p / scale_q) + (var_q + (loc_q - loc_p).pow(2)) / (2 * var_p) - 0.5
+
+
+def _rsample(loc: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    return loc + scale * torch.randn_like(loc)
+
+
+class VideoBCLoss(LossModule):
+    """Behaviour cloning of a video-conditioned policy with the BeT action head (V-BET, V-DT, VIMA).
+
+    Args:
+        encoder: ``TensorDictModule`` around a :class:`~wldm.modules.VideoStateEncoder`.
+        action_head: the :class:`~wldm.modules.BeTHead`.
+        focal_gamma: focal-loss exponent of the bin classification (0: cross-entropy).
+        offset_weight: weight of the offset regression.
+        positions: ``"all"`` window steps carry the BC loss, or only the ``"last"``.
+        reduction: ``"mean"`` | ``"sum"`` | ``"none"``.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys read by the loss.
+
+        Attributes:
+            observation: window of observations ``[B, W, obs_dim]``.
+            action: window of expert actions ``[B, W, act_dim]``.
+            mask: valid window steps ``[B, W]``.
+            video: the conditioning demonstration video ``[B, L, *frame]``.
+            video_mask: its valid frames ``[B, L]``.
+        """
+
+        observation: NestedKey = "observation"
+        action: NestedKey = "action"
+        mask: NestedKey = "mask"
+        video: NestedKey = ("demo", "video")
+        video_mask: NestedKey = ("demo", "mask")
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    _out_keys = ["loss_bc", "bin_accuracy"]
+
+    def __init__(
+        self,
+        encoder: TensorDictModule,
+        action_head: BeTHead,
+        *,
+        focal_gamma: float = 2.0,
+        offset_weight: float = 1.0,
+        positions: Literal["all", "last"] = "all",
+        reduction: Reduction = "mean",
+    ) -> None:
+        super().__init__()
+        if reduction not in ("mean", "sum", "none"):
+            raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
+        if positions not in ("all", "last"):
+            raise ValueError(f"positions must be 'all' or 'last', got {positions!r}")
+        self.encoder = encoder
+        self.action_head = action_head
+        self.focal_gamma, self.offset_weight = focal_gamma, offset_weight
+        self.positions, self.reduction = positions, reduction
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        k = self.tensor_keys
+        return [k.observation, k.action, k.mask, k.video, k.video_mask]
+
+    @property
+    def out_keys(self) -> list[str]:
+        return list(self._out_keys)
+
+    # -- pieces shared by the subclasses -------------------------------------------
+    def _encode(self, module: TensorDictModule, td: TensorDictBase, video_key, mask_key):
+        k = self.tensor_keys
+        enc = module.module
+        video = td.get(video_key) if enc.sees_video else None
+        video_mask = td.get(mask_key) if enc.sees_video else None
+        action = td.get(k.action) if enc.uses_actions else None
+        return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action)
+
+    def _position_mask(self, mask: torch.Tensor, positions: str) -> torch.Tensor:
+        if positions == "all":
+            return mask
+        last = torch.zeros_like(mask)
+        last[:, -1] = mask[:, -1]
+        return last
+
+    def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor):
+        logits, offsets = head(h)
+        per_step, bins = head.loss(logits, offsets, action, self.focal_gamma, self.offset_weight)
+        accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
+        return _reduce(per_step, mask, self.reduction), accuracy.detach()
+
+    def _representation(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        k = self.tensor_keys
+        loc, scale = self._encode(self.encoder, td, k.video, k.video_mask)
+        return loc, scale, _rsample(loc, scale)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        k = self.tensor_keys
+        mask = self._position_mask(tensordict.get(k.mask), self.positions)
+        _, _, h = self._representation(tensordict)
+        loss_bc, acc = self._bc(self.action_head, h, tensordict.get(k.action), mask)
+        return TensorDict({"loss_bc": loss_bc, "bin_accuracy": acc}, batch_size=[])
+
+
+class WLDMLoss(VideoBCLoss):
+    """Watch-Less-Do-More: BC plus an information bottleneck on the video representation.
+
+    - ``loss_bc``: BeT loss of ``f_theta`` on ``h_v ~ g_phi(h | s, v)`` (Eq. 1).
+    - ``loss_prior_bc``: BeT loss of the prior's own head on ``h ~ g_prior(h | s, f_t..f_{t+L})``.
+    - ``loss_mi_minus``: ``alpha1 * KL(g_phi || g_prior)`` (Eq. 5), into both encoders.
+    - ``loss_mi_plus``: ``alpha2 * CE(f_psi(h_v), x_t..x_{t+M-1})`` (Eq. 6), into the
+      encoder and the skill head only.
+
+    Ablations are options: ``mi_plus=False`` (w/o MI+), ``mi_minus=False`` (w/o MI-;
+    the prior is then unused), and a prior built with ``prior="state_only"`` (w ∅).
+
+    Args:
+        encoder, action_head: ``g_phi`` and ``f_theta``.
+        prior, prior_action_head: ``g_prior`` (a ``TensorDictModule``) and its BeT head.
+        skill_head: ``f_psi``.
+        alpha1, alpha2: numbers or schedules over epochs (see :mod:`wldm.objectives.schedules`);
+            :meth:`set_epoch` moves them.
+        ib_positions: window steps carrying the prior BC and the KL: ``"all"`` or the ``"last"``
+            (the anchor step ``t`` of the future segment).
+        Other args as :class:`VideoBCLoss`.
+    """
+
+    @dataclass
+    class _AcceptedKeys(VideoBCLoss._AcceptedKeys):
+        """Tensordict keys read by the loss (those of :class:`VideoBCLoss`, plus).
+
+        Attributes:
+            future_video: the current segment ``f_t..f_{t+L}`` ``[B, F, *frame]``.
+            future_mask: its valid frames ``[B, F]``.
+            skill_target: cluster ids of the next ``M`` actions ``[B, M_max]`` (-100 padding).
+            skill_target_mask: valid targets ``[B, M_max]``.
+        """
+
+        future_video: NestedKey = ("future", "video")
+        future_mask: NestedKey = ("future", "mask")
+        skill_target: NestedKey = ("skill", "target")
+        skill_target_mask: NestedKey = ("skill", "target_mask")
+
+    default_keys = _AcceptedKeys
+    _out_keys = [
+        "loss_bc", "loss_prior_bc", "loss_mi_minus", "loss_mi_plus",
+        "alpha1", "alpha2", "kl", "kl_per_dim", "skill_ce", "skill_accuracy", "bin_accuracy", "prior_bin_accuracy",
+    ]
+
+    def __init__(
+        self,
+        encoder: TensorDictModule,
+        action_head: BeTHead,
+        prior: TensorDictModule | None = None,
+        prior_action_head: BeTHead | None = None,
+        skill_head: SkillHead | None = None,
+        *,
+        alpha1: ScheduleLike = 1e-3,
+        alpha2: ScheduleLike = 10.0,
+        mi_minus: bool = True,
+        mi_plus: bool = True,
+        ib_positions: Literal["all", "last"] = "all",
+        **kwargs,
+    ) -> None:
+        super().__init__(encoder, action_head, **kwargs)
+        if mi_minus and (prior is None or prior_action_head is None):
+            raise ValueError("mi_minus=True needs a prior encoder and its action head")
+        if mi_plus and skill_head is None:
+            raise ValueError("mi_plus=True needs a skill head")
+        if encoder.module.head.deterministic:
+            raise ValueError("WL-DM needs a stochastic representation head (deterministic=False)")
+        if ib_positions not in ("all", "last"):
+            raise ValueError(f"ib_positions must be 'all' or 'last', got {ib_positions!r}")
+        self.prior = prior if mi_minus else None
+        self.prior_action_head = prior_action_head if mi_minus else None
+        self.skill_head = skill_head if mi_plus else None
+        self.mi_minus, self.mi_plus, self.ib_positions = mi_minus, mi_plus, ib_positions
+        self.alpha1_schedule, self.alpha2_schedule = as_schedule(alpha1), as_schedule(alpha2)
+        self.register_buffer("epoch", torch.zeros(()))
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        k = self.tensor_keys
+        keys = super().in_keys
+        if self.mi_minus and self.prior.module.sees_video:
+            keys += [k.future_video, k.future_mask]
+        if self.mi_plus:
+            keys += [k.skill_target, k.skill_target_mask]
+        return keys
+
+    def set_epoch(self, epoch: float) -> None:
+        """Move the alpha schedules to ``epoch`` (fractional epochs allowed)."""
+        self.epoch.fill_(float(epoch))
+
+    @property
+    def alpha1(self) -> float:
+        return self.alpha1_schedule(float(self.epoch))
+
+    @property
+    def alpha2(self) -> float:
+        return self.alpha2_schedule(float(self.epoch))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        k = self.tensor_keys
+        window_mask = tensordict.get(k.mask)
+        action = tensordict.get(k.action)
+        bc_mask = self._position_mask(window_mask, self.positions)
+        loc, scale, h = self._representation(tensordict)  # [B, W, D]
+        loss_bc, bin_acc = self._bc(self.action_head, h, action, bc_mask)
+        out = {"loss_bc": loss_bc, "bin_accuracy": bin_acc}
+        alpha1, alpha2 = self.alpha1, self.alpha2
+        zero = loss_bc.new_zeros(())
+
+        if self.mi_minus:
+            ib_mask = self._position_mask(window_mask, self.ib_positions)
+            p_loc, p_scale = self._encode(self.prior, tensordict, k.future_video, k.future_mask)
+            loss_prior_bc, prior_acc = self._bc(self.prior_action_head, _rsample(p_loc, p_scale), action, ib_mask)
+            kl_dims = gaussian_kl(loc, scale, p_loc, p_scale)  # [B, W, D]
+            kl = kl_dims.sum(-1)  # [B, W]
+            valid = ib_mask[..., None].to(kl_dims.dtype)
+            out |= {
+                "loss_prior_bc": loss_prior_bc,
+                "loss_mi_minus": alpha1 * _reduce(kl, ib_mask, self.reduction),
+                "kl": (_reduce(kl, ib_mask, "mean")).detach(),
+                "kl_per_dim": ((kl_dims * valid).sum((0, 1)) / valid.sum().clamp_min(1)).detach(),
+                "prior_bin_accuracy": prior_acc,
+            }
+        else:
+            out |= {"loss_prior_bc": zero, "loss_mi_minus": zero}
+
+        if self.mi_plus:
+            targets = tensordict.get(k.skill_target)  # [B, M]
+            t_mask = tensordict.get(k.skill_target_mask) & (targets != IGNORE_INDEX)
+            logits = self.skill_head(h[:, -1])  # [B, M, K] from h_v at the anchor t
+            M = min(logits.shape[1], targets.shape[1])
+            logits, targets, t_mask = logits[:, :M], targets[:, :M], t_mask[:, :M]
+            ce = F.cross_entropy(logits.transpose(1, 2), targets.clamp_min(0), reduction="none")  # [B, M]
+            acc = ((logits.argmax(-1) == targets) & t_mask).sum() / t_mask.sum().clamp_min(1)
+            out |= {
+                "loss_mi_plus": alpha2 * _reduce(ce, t_mask, self.reduction),
+                "skill_ce": _reduce(ce, t_mask, "mean").detach(),
+                "skill_accuracy": acc.detach(),
+            }
+        else:
+            out["loss_mi_plus"] = zero
+        out["alpha1"] = torch.tensor(alpha1)
+        out["alpha2"] = torch.tensor(alpha2)
+        return TensorDict(out, batch_size=[])
+
+
+class ViPLoss(VideoBCLoss):
+    """ViP baseline: BC plus an unsupervised contrastive (InfoNCE) loss on the video embedding.
+
+    Two views of each conditioning video keep random subsets of its frames; the views
+    of one video are positives, those of other demonstrations negatives (windows of
+    the same demonstration, by ``("meta", "episode")``, are not used as negatives).
+
+    Args:
+        contrastive_weight: weight of ``loss_contrastive``.
+        temperature: InfoNCE temperature.
+        keep: fraction of frames each view keeps.
+        Other args as :class:`VideoBCLoss`; the encoder's trunk must be ``"vip"``.
+    """
+
+    @dataclass
+    class _AcceptedKeys(VideoBCLoss._AcceptedKeys):
+        """Keys of :class:`VideoBCLoss`, plus ``episode``: demonstration id ``[B]`` (optional)."""
+
+        episode: NestedKey = ("meta", "episode")
+
+    default_keys = _AcceptedKeys
+    _out_keys = ["loss_bc", "loss_contrastive", "bin_accuracy", "contrastive_accuracy"]
+
+    def __init__(
+        self,
+        encoder: TensorDictModule,
+        action_head: BeTHead,
+        *,
+        contrastive_weight: float = 0.1,
+        temperature: float = 0.1,
+        keep: float = 0.6,
+        **kwargs,
+    ) -> None:
+        super().__init__(encoder, action_head, **kwargs)
+        if not hasattr(encoder.module.trunk, "embed"):
+            raise ValueError("ViPLoss needs the 'vip' trunk")
+        self.contrastive_weight, self.temperature, self.keep = contrastive_weight, temperature, keep
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        out = super().forward(tensordict)
+        k = self.tensor_keys
+        video, video_mask = tensordict.get(k.video), tensordict.get(k.video_mask)
+        enc = self.encoder.module
+        views = []
+        for _ in range(2):
+            keep = (torch.rand(video_mask.shape, device=video_mask.device) < self.keep) & video_mask
+            keep[~keep.any(-1)] = video_mask[~keep.any(-1)]  # never an empty view
+            views.append(F.normalize(enc.video_embedding(video, keep), dim=-1))
+        logits = views[0] @ views[1].T / self.temperature  # [B, B]
+        episode = tensordict.get(k.episode, None)
+        if episode is not None:
+            same = episode[:, None] == episode[None, :]
+            logits = logits.masked_fill(same & ~torch.eye(len(episode), dtype=torch.bool, device=logits.device), -1e9)
+        target = torch.arange(logits.shape[0], device=logits.device)
+        nce = 0.5 * (F.cross_entropy(logits, target, reduction="none") + F.cross_entropy(logits.T, target, reduction="none"))
+        ones = torch.ones_like(nce, dtype=torch.bool)
+        out["loss_contrastive"] = self.contrastive_weight * _reduce(nce, ones, self.reduction)
+        out["contrastive_accuracy"] = (logits.argmax(-1) == target).float().mean().detach()
+        return out
