@@ -1,0 +1,280 @@
+"""Modules and losses of the method (issue: the method)."""
+
+import copy
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torchrl.collectors import Collector
+
+from wldm.data import ActionKMeans, WindowSampler, WindowSpec
+from wldm.envs import make_env
+from wldm.modules import TRUNKS, focal_loss, make_policy
+from wldm.objectives import Delayed, Linear, VideoBCLoss, ViPLoss, WLDMLoss, as_schedule, gaussian_kl
+
+SMALL = dict(hidden=32, layers=2, heads=2, video_frames=16, window=8, future_max=12, skill_horizon=5)
+
+
+def synthetic_batch(B=6, W=8, L=16, F_=13, M=5, obs_dim=20, act_dim=4, K=8, seed=0):
+    from tensordict import TensorDict
+
+    g = torch.Generator().manual_seed(seed)
+    mask = torch.ones(B, W, dtype=torch.bool)
+    mask[0, :3] = False
+    target_mask = torch.ones(B, M, dtype=torch.bool)
+    target_mask[1, 2:] = False
+    targets = torch.randint(K, (B, M), generator=g).masked_fill(~target_mask, -100)
+    return TensorDict(
+        {
+            "observation": torch.randn(B, W, obs_dim, generator=g),
+            "action": torch.rand(B, W, act_dim, generator=g) * 2 - 1,
+            "mask": mask,
+            "demo": {"video": torch.randn(B, L, obs_dim, generator=g), "mask": torch.ones(B, L, dtype=torch.bool)},
+            "future": {"video": torch.randn(B, F_, obs_dim, generator=g), "mask": torch.ones(B, F_, dtype=torch.bool)},
+            "skill": {"target": targets, "target_mask": target_mask},
+            "meta": {"episode": torch.arange(B)},
+        },
+        batch_size=[B],
+    )
+
+
+@pytest.fixture
+def kmeans():
+    torch.manual_seed(0)
+    return ActionKMeans(torch.rand(8, 4) * 2 - 1)
+
+
+def wldm_loss(parts, **kw):
+    kw = {"alpha1": 1.0, "alpha2": 1.0} | kw
+    return WLDMLoss(parts.encoder, parts.action_head, parts.prior, parts.prior_action_head, parts.skill_head, **kw)
+
+
+def test_default_keys_and_set_keys_renames(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts)
+    assert loss.tensor_keys.video == ("demo", "video") and loss.tensor_keys.future_video == ("future", "video")
+    batch = synthetic_batch()
+    torch.manual_seed(0)
+    ref = loss(batch)
+    renamed = batch.clone()
+    renamed.rename_key_("observation", "obs_window")
+    renamed.rename_key_(("demo", "video"), "conditioning")
+    renamed.rename_key_(("skill", "target"), "upcoming_clusters")
+    loss.set_keys(observation="obs_window", video="conditioning", skill_target="upcoming_clusters")
+    assert "obs_window" in loss.in_keys and "conditioning" in loss.in_keys
+    torch.manual_seed(0)
+    out = loss(renamed)
+    for key in ("loss_bc", "loss_mi_minus", "loss_mi_plus", "loss_prior_bc"):
+        assert torch.allclose(out[key], ref[key])
+    with pytest.raises(ValueError, match="not an accepted tensordict key"):
+        loss.set_keys(not_a_key="x")
+
+
+def test_reduction_none_shapes(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    out = wldm_loss(parts, reduction="none")(synthetic_batch())
+    assert out["loss_bc"].shape == (6, 8) and out["loss_mi_minus"].shape == (6, 8)
+    assert out["loss_mi_plus"].shape == (6, 5) and out["loss_prior_bc"].shape == (6, 8)
+    assert (out["loss_bc"][0, :3] == 0).all(), "padded steps must not carry loss"
+    assert out["kl_per_dim"].shape == (32,)
+
+
+def test_state_dict_round_trip(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts)
+    loss.set_epoch(3)
+    other = wldm_loss(make_policy("gpt", kmeans=kmeans, **SMALL))
+    other.load_state_dict(loss.state_dict())
+    assert float(other.epoch) == 3
+    batch = synthetic_batch()
+    torch.manual_seed(1)
+    a = loss(batch)
+    torch.manual_seed(1)
+    b = other(batch)
+    assert torch.equal(a["loss_bc"], b["loss_bc"]) and torch.equal(a["loss_mi_minus"], b["loss_mi_minus"])
+
+
+def _grads(loss_module, batch, term):
+    loss_module.zero_grad(set_to_none=True)
+    torch.manual_seed(0)
+    loss_module(batch)[term].backward()
+    got = {}
+    for name, p in loss_module.named_parameters():
+        got[name] = p.grad is not None and p.grad.abs().sum().item() > 0
+    return got
+
+
+def _reaches(got, prefix):
+    return any(v for k, v in got.items() if k.startswith(prefix))
+
+
+def test_gradient_routing_per_term(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts)
+    batch = synthetic_batch()
+    plus = _grads(loss, batch, "loss_mi_plus")
+    assert _reaches(plus, "encoder.") and _reaches(plus, "skill_head.")
+    assert not _reaches(plus, "prior.") and not _reaches(plus, "prior_action_head.") and not _reaches(plus, "action_head.")
+    prior_bc = _grads(loss, batch, "loss_prior_bc")
+    assert _reaches(prior_bc, "prior.") and _reaches(prior_bc, "prior_action_head.")
+    assert not _reaches(prior_bc, "encoder.") and not _reaches(prior_bc, "skill_head.") and not _reaches(prior_bc, "action_head.")
+    minus = _grads(loss, batch, "loss_mi_minus")
+    assert _reaches(minus, "encoder.") and _reaches(minus, "prior.")
+    assert not _reaches(minus, "action_head.") and not _reaches(minus, "skill_head.") and not _reaches(minus, "prior_action_head.")
+    bc = _grads(loss, batch, "loss_bc")
+    assert _reaches(bc, "encoder.") and _reaches(bc, "action_head.") and not _reaches(bc, "prior.")
+    # the k-means centres are frozen buffers, never parameters
+    names = [n for n, _ in loss.named_parameters()]
+    assert not any("centers" in n for n in names)
+    assert all(not b.requires_grad for n, b in loss.named_buffers() if n.endswith("centers"))
+
+
+def test_kl_is_zero_for_identical_posterior_and_prior(kmeans):
+    loc, scale = torch.randn(3, 5), torch.rand(3, 5) + 0.1
+    assert torch.allclose(gaussian_kl(loc, scale, loc, scale), torch.zeros(3, 5), atol=1e-6)
+    assert (gaussian_kl(loc, scale, loc + 1, scale).sum(-1) > 0).all()
+    # In the loss: a prior with the encoder's weights, fed the same video, gives KL 0.
+    cfg = SMALL | {"future_max": SMALL["video_frames"] - 1}
+    parts = make_policy("gpt", kmeans=kmeans, **cfg)
+    parts.prior.module.load_state_dict(parts.encoder.module.state_dict())
+    loss = wldm_loss(parts)
+    loss.set_keys(future_video=("demo", "video"), future_mask=("demo", "mask"))
+    out = loss(synthetic_batch())
+    assert out["kl"].abs() < 1e-5 and out["loss_mi_minus"].abs() < 1e-5
+    loss.set_keys(future_video=("future", "video"), future_mask=("future", "mask"))
+    assert loss(synthetic_batch())["kl"] > 1e-3
+
+
+def test_focal_loss_with_gamma_zero_is_cross_entropy():
+    logits, target = torch.randn(7, 5), torch.randint(5, (7,))
+    assert torch.allclose(focal_loss(logits, target, 0.0), F.cross_entropy(logits, target, reduction="none"))
+    assert (focal_loss(logits, target, 2.0) <= focal_loss(logits, target, 0.0) + 1e-7).all()
+
+
+def test_bet_head_reconstructs_actions_from_bin_and_offset(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    head = parts.action_head
+    actions = torch.rand(10, 4) * 2 - 1
+    bins, offsets = head.kmeans(actions)
+    per_bin = torch.zeros(10, head.n_bins, 4)
+    per_bin[torch.arange(10), bins] = offsets
+    assert torch.allclose(head.reconstruct(bins, per_bin), actions, atol=1e-6)
+
+
+def test_schedules():
+    d = Delayed(1e-3, start=10)
+    assert d(0) == 0 and d(9.9) == 0 and d(10) == 1e-3
+    lin = Linear(0.0, 1e-4, epochs=10)
+    assert lin(0) == 0 and abs(lin(5) - 5e-5) < 1e-12 and lin(20) == 1e-4
+    assert as_schedule(0.5)(100) == 0.5
+    assert as_schedule({"kind": "delayed", "value": 2.0, "start": 1})(1) == 2.0
+    with pytest.raises(ValueError, match="unknown schedule"):
+        as_schedule({"kind": "cosine"})
+
+
+def test_alpha_schedule_follows_the_epoch(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts, alpha1=Delayed(1e-3, 10), alpha2=10.0)
+    out = loss(synthetic_batch())
+    assert out["alpha1"] == 0 and out["loss_mi_minus"] == 0 and out["alpha2"] == 10
+    loss.set_epoch(10)
+    out = loss(synthetic_batch())
+    assert abs(out["alpha1"].item() - 1e-3) < 1e-9 and out["loss_mi_minus"] > 0
+
+
+def test_ablations_are_options(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    no_plus = wldm_loss(parts, mi_plus=False)(synthetic_batch())
+    assert no_plus["loss_mi_plus"] == 0 and "skill_ce" not in no_plus.keys()
+    no_minus = wldm_loss(parts, mi_minus=False)
+    out = no_minus(synthetic_batch())
+    assert out["loss_mi_minus"] == 0 and out["loss_prior_bc"] == 0 and no_minus.prior is None
+    state_prior = make_policy("gpt", kmeans=kmeans, prior="state_only", **SMALL)
+    loss = wldm_loss(state_prior)
+    assert ("future", "video") not in loss.in_keys and not state_prior.prior.module.sees_video
+    batch = synthetic_batch().exclude("future")
+    assert loss(batch)["kl"] > 0
+    vbet = make_policy("gpt", kmeans=kmeans, prior=None, skill_head=False, deterministic=True, **SMALL)
+    assert set(VideoBCLoss(vbet.encoder, vbet.action_head)(synthetic_batch()).keys()) == {"loss_bc", "bin_accuracy"}
+    with pytest.raises(ValueError, match="stochastic"):
+        wldm_loss(vbet, mi_minus=False, mi_plus=False)
+
+
+def test_ib_terms_compose_with_dt_and_vima(kmeans):
+    for backbone in ("dt", "vima"):
+        parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+        out = wldm_loss(parts)(synthetic_batch())
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        total.backward()
+        assert torch.isfinite(total)
+
+
+def test_vip_loss_adds_a_contrastive_term(kmeans):
+    parts = make_policy("vip", kmeans=kmeans, prior=None, skill_head=False, deterministic=True, **SMALL)
+    loss = ViPLoss(parts.encoder, parts.action_head)
+    out = loss(synthetic_batch())
+    assert out["loss_contrastive"] > 0
+    out["loss_contrastive"].backward()
+    assert parts.encoder.module.trunk.video_blocks[0].attn.q.weight.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("backbone", sorted(TRUNKS))
+def test_every_backbone_trains_and_acts_in_a_collector(backbone, kmeans):
+    """Forward, backward, and a policy step in a Collector on the Meta-World env; only the name changes."""
+    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    out = wldm_loss(parts)(synthetic_batch()) if backbone != "vip" else ViPLoss(parts.encoder, parts.action_head)(synthetic_batch())
+    total = sum(v for k, v in out.items() if k.startswith("loss_"))
+    total.backward()
+    grads = [p.grad for p in parts.encoder.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    demo = (torch.randn(40, 20), torch.tensor([1, 0, 3, 2]))
+    env = make_env(tasks="ODWB", seed=0, demos=[demo], demo_frames=SMALL["video_frames"], max_episode_steps=35)
+    policy = parts.policy()
+    collector = Collector(env, policy, frames_per_batch=40, total_frames=40)
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch["action"].shape == (40, 4) and batch["action"].abs().max() <= 1
+    assert batch["next", "done"].any(), "the 35-step budget must have reset the env once"
+    # after the reset at step 35 the policy window restarted: 5 steps since
+    assert policy._mask.sum().item() == 5
+
+
+def test_policy_window_resets_on_is_init(kmeans):
+    from tensordict import TensorDict
+
+    parts = make_policy("dt", kmeans=kmeans, **SMALL)
+    policy = parts.policy()
+    td = TensorDict(
+        {
+            "observation": torch.randn(3, 20),
+            "demo": {"video": torch.randn(3, 16, 20), "mask": torch.ones(3, 16, dtype=torch.bool)},
+            "is_init": torch.tensor([True, True, True]),
+        },
+        [3],
+    )
+    for _ in range(4):
+        policy(td)
+        td["is_init"] = torch.tensor([False, False, False])
+    assert policy._mask.sum(-1).tolist() == [4, 4, 4]
+    td["is_init"] = torch.tensor([False, True, False])
+    policy(td)
+    assert policy._mask.sum(-1).tolist() == [5, 1, 5]
+    assert policy._act[:, -1].abs().sum() > 0, "dt keeps the actions it took"
+
+
+def test_overfits_a_handful_of_windows(kmeans):
+    """On 16 fixed windows, loss_bc falls by a large factor within a few hundred CPU steps."""
+    torch.manual_seed(0)
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts, alpha1=1e-3, alpha2=0.1)
+    batch = synthetic_batch(B=16, seed=3)
+    opt = torch.optim.AdamW(loss.parameters(), lr=3e-3)
+    first = None
+    for step in range(300):
+        out = loss(batch)
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        opt.zero_grad()
+        total.backward()
+        opt.step()
+        first = first if first is not None else out["loss_bc"].item()
+    assert out["loss_bc"].item() < first / 10, (first, out["loss_bc"].item())
