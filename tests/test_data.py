@@ -195,3 +195,16 @@ def test_bad_collect_config_raises():
         CollectConfig(combos=["DOBX"]).validate()
     with pytest.raises(ValueError, match="demos_per_combo"):
         CollectConfig(demos_per_combo=0).validate()
+
+
+def test_wldm_loss_runs_on_real_windows(ds):
+    from wldm.modules import make_policy
+    from wldm.objectives import WLDMLoss
+
+    parts = make_policy("gpt", ds, hidden=32, layers=2, heads=2, video_frames=16, skill_horizon=6)
+    loss = WLDMLoss(parts.encoder, parts.action_head, parts.prior, parts.prior_action_head, parts.skill_head)
+    batch = next(iter(ds.train.sampler(8, seed=0, video_frames=16, skill_max=6)))
+    out = loss(batch)
+    total = sum(v for k, v in out.items() if k.startswith("loss_"))
+    total.backward()
+    assert torch.isfinite(total) and out["loss_mi_plus"] > 0 and out["loss_prior_bc"] > 0

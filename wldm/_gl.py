@@ -31,6 +31,9 @@ def configure_gl() -> None:
         return
     os.environ["MUJOCO_GL"] = backend
     os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+    # Mesa's software rasteriser starts a thread per core in every process; env
+    # workers render in parallel, so one thread each avoids oversubscribing the CPU.
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def check_render_backend() -> None:
