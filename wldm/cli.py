@@ -12,6 +12,10 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
     q.add_argument("overrides", nargs="*", help="config overrides, e.g. combos=[ODWB] seed=1")
+    tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw/wldm epochs=2)")
+    tr.add_argument("overrides", nargs="*")
+    ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
+    ev.add_argument("overrides", nargs="*")
     col = sub.add_parser("collect", help="collect expert demonstrations into a dataset")
     col.add_argument("--suite", default=None)
     col.add_argument("--out", required=True, help="dataset directory to write")
@@ -39,6 +43,21 @@ def main(argv: list[str] | None = None) -> int:
         from wldm.quickstart import run
 
         run(load_config("quickstart", args.overrides))
+        return 0
+    if args.command == "train":
+        from wldm.config import load_config
+        from wldm.train import train
+
+        run_dir = train(load_config("train", args.overrides))
+        print(f"checkpoint: {run_dir / 'last.pt'}")
+        return 0
+    if args.command == "eval":
+        from wldm.config import load_config
+        from wldm.eval.run import evaluate_checkpoint
+
+        report = evaluate_checkpoint(load_config("eval", args.overrides))
+        print(report.markdown())
+        print(f"{len(report.episodes)} episodes in {report.seconds:.0f} s")
         return 0
     if args.command == "collect":
         return _collect(args)

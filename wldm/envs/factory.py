@@ -48,6 +48,7 @@ def make_env(
     demos: Sequence[tuple[torch.Tensor, torch.Tensor]] | None = None,
     demo_frames: int = 64,
     demo_seed: int | None = None,
+    demo_sequential: bool = False,
     layout: SceneLayout | None = None,
     episode_plan: Sequence[tuple[str, int]] | None = None,
     device: str | torch.device = "cpu",
@@ -71,6 +72,8 @@ def make_env(
         demos: if given, a :class:`DemoVideo` attaches one of them at every reset.
         demo_frames: frames per demonstration video.
         demo_seed: seed of the choice of demonstration.
+        demo_sequential: take the demonstrations in order, one per reset (aligned
+            with ``episode_plan``), instead of at random.
         layout: object placement of the Meta-World scene.
         episode_plan: ``[(combo, episode_seed), ...]`` run one per reset, cycling
             (``tasks`` is then only the first episode's combination).
@@ -95,7 +98,7 @@ def make_env(
     if pixels:
         transforms.append(RenderPixels(camera=camera or DEFAULT_CAMERA, height=image_size, width=image_size))
     if demos is not None:
-        transforms.append(DemoVideo(demos, num_frames=demo_frames, seed=demo_seed))
+        transforms.append(DemoVideo(demos, num_frames=demo_frames, seed=demo_seed, sequential=demo_sequential))
     transforms.append(TaskProgress())
     env = TransformedEnv(base, Compose(*transforms))
     if seed is not None:

@@ -1,0 +1,114 @@
+"""Training-step speed of each backbone at the paper's Meta-World size (benchmark, not a test).
+
+    .venv/bin/python bench/method_speed.py [--batch 64] [--steps 5] [--compile]
+
+For each method it times forward + backward + AdamW on a batch of windows (window 20,
+64 state video frames, future segment of 41 frames), counts the step's FLOPs with
+torch's FlopCounterMode, and reports samples/s and achieved FLOP/s as a fraction of
+this machine's fp32 matmul peak, which it measures first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import torch
+
+import wldm  # noqa: F401
+from wldm.data import ActionKMeans
+from wldm.data.windows import IGNORE_INDEX
+from wldm.modules import make_policy
+from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
+
+
+def matmul_peak(n: int = 2048, reps: int = 10) -> float:
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    t = time.perf_counter()
+    for _ in range(reps):
+        a @ b
+    return 2 * n**3 * reps / (time.perf_counter() - t)
+
+
+def batch(B: int, W: int = 20, L: int = 64, F: int = 41, M: int = 10, obs: int = 20, act: int = 4, K: int = 32):
+    from tensordict import TensorDict
+
+    return TensorDict(
+        {
+            "observation": torch.randn(B, W, obs),
+            "action": torch.rand(B, W, act) * 2 - 1,
+            "mask": torch.ones(B, W, dtype=torch.bool),
+            "demo": {"video": torch.randn(B, L, obs), "mask": torch.ones(B, L, dtype=torch.bool)},
+            "future": {"video": torch.randn(B, F, obs), "mask": torch.ones(B, F, dtype=torch.bool)},
+            "skill": {"target": torch.randint(K, (B, M)), "target_mask": torch.ones(B, M, dtype=torch.bool)},
+            "meta": {"episode": torch.arange(B)},
+        },
+        [B],
+    )
+
+
+METHODS = {
+    "wldm (gpt)": ("gpt", "wldm"),
+    "vbet (gpt)": ("gpt", "bc"),
+    "vdt (dt)": ("dt", "bc"),
+    "vima (vima)": ("vima", "bc"),
+    "vip (vip)": ("vip", "vip"),
+}
+
+
+def build(backbone: str, kind: str, kmeans: ActionKMeans):
+    size = dict(hidden=120, layers=6, heads=6)
+    if kind == "wldm":
+        p = make_policy(backbone, kmeans=kmeans, **size)
+        return WLDMLoss(p.encoder, p.action_head, p.prior, p.prior_action_head, p.skill_head)
+    p = make_policy(backbone, kmeans=kmeans, prior=None, skill_head=False, deterministic=True, **size)
+    return ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--steps", type=int, default=5)
+    parser.add_argument("--compile", action="store_true", help="also time torch.compile'd losses")
+    args = parser.parse_args()
+    torch.manual_seed(0)
+    peak = matmul_peak()
+    print(f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} threads, "
+          f"torch {torch.__version__}; fp32 matmul peak {peak / 1e9:.0f} GFLOP/s")
+    kmeans = ActionKMeans(torch.rand(32, 4) * 2 - 1)
+    data = batch(args.batch)
+    print("| method | mode | ms/step | samples/s | GFLOP/step | GFLOP/s | % of peak |")
+    print("|---|---|---|---|---|---|---|")
+    from torch.utils.flop_counter import FlopCounterMode
+
+    for name, (backbone, kind) in METHODS.items():
+        modes = ["eager"] + (["compile"] if args.compile else [])
+        for mode in modes:
+            loss = build(backbone, kind, kmeans)
+            opt = torch.optim.AdamW(loss.parameters(), lr=3e-4)
+            fn = torch.compile(loss) if mode == "compile" else loss
+
+            def step():
+                out = fn(data)
+                total = sum(v for k, v in out.items() if k.startswith("loss_"))
+                opt.zero_grad(set_to_none=True)
+                total.backward()
+                opt.step()
+
+            step()
+            step()
+            with FlopCounterMode(display=False) as counter:
+                step()
+            flops = counter.get_total_flops()
+            t = time.perf_counter()
+            for _ in range(args.steps):
+                step()
+            dt = (time.perf_counter() - t) / args.steps
+            print(f"| {name} | {mode} | {dt * 1e3:.0f} | {args.batch / dt:.0f} | {flops / 1e9:.1f} | "
+                  f"{flops / dt / 1e9:.0f} | {100 * flops / dt / peak:.0f}% |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,13 @@
+# `wldm eval checkpoint=runs/wldm-seed0/last.pt [key=value ...]`
+checkpoint: ???
+dataset: null            # default: the checkpoint's training dataset
+combos: test             # test (held-out) | train | [ODWB, ...]
+videos_per_combo: 3      # paper protocol: 3 demo videos x 10 runs per combination
+runs_per_video: 10
+max_episode_steps: 1000
+seed: 0
+parallel: false          # true: one process per combination (ParallelEnv)
+sample: false            # sample action bins instead of argmax
+threads: null
+out_dir: null            # default: <checkpoint dir>/eval
+progress: true

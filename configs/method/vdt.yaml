@@ -1,0 +1,8 @@
+# V-DT: observation and action tokens after the video prefix, BC only.
+name: vdt
+backbone: dt
+loss: bc
+prior: null
+mi_minus: false
+mi_plus: false
+deterministic: true

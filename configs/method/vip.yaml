@@ -1,0 +1,10 @@
+# ViP (Appendix D.3): contrastively trained video embedding conditions the policy.
+name: vip
+backbone: vip
+loss: vip
+prior: null
+mi_minus: false
+mi_plus: false
+deterministic: true
+contrastive_weight: 0.1
+temperature: 0.1

@@ -1,0 +1,6 @@
+# WL-DM + V-DT (Appendix D.5): the IB terms on the dt backbone.
+defaults:
+  - wldm
+  - _self_
+name: wldm_vdt
+backbone: dt

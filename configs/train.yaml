@@ -1,0 +1,38 @@
+# `wldm train experiment=mw/wldm [key=value ...]`
+defaults:
+  - env: metaworld
+  - method: wldm
+  - _self_
+  - experiment: null     # e.g. experiment=mw/wldm (paper settings of a method)
+
+dataset: data/mw
+frames: state            # video frames: state | pixels (the dataset must have them)
+seed: 0
+device: cpu
+epochs: 30
+max_steps: null          # stop after this many optimizer steps (quick runs)
+batch_size: 64
+lr: 3.0e-4
+weight_decay: 1.0e-4
+grad_clip: 1.0
+threads: null            # torch intra-op threads (null: torch's default)
+model:                   # paper, Meta-World: 6 layers, 6 heads, hidden 120
+  hidden: 120
+  layers: 6
+  heads: 6
+windows:                 # paper: window 20, future L in [20, 40]
+  window: 20
+  video_frames: 64
+  future_min: 20
+  future_max: 40
+  skill_min: 1
+  skill_max: 10
+out_dir: runs/${method.name}-seed${seed}
+resume: false
+checkpoint_every: null   # optimizer steps between checkpoints (besides every epoch end)
+log:
+  every: 20              # optimizer steps between scalar logs
+  csv: true
+  wandb: true            # offline: no account, no network (sync later with `wandb sync`)
+  tensorboard: false
+  progress: true

@@ -1,0 +1,198 @@
+"""Held-out success-count evaluation with TorchRL collectors (paper protocol: 3 videos x 10 runs per combination).
+
+Each test combination gets its own env slot in one batched env (``SerialEnv`` or
+``ParallelEnv``), so the policy runs on a batch; every slot runs a fixed plan of
+episodes (demo video ``v``, run ``r``, episode seed from ``(seed, combo, v, r)``),
+so two evaluations of one checkpoint agree exactly.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from wldm.data.storage import write_json_atomic
+from wldm.envs.tasks import get_suite
+
+
+def episode_seed(seed: int, combo_index: int, video: int, run: int) -> int:
+    return int(np.random.SeedSequence([seed, 7919, combo_index, video, run]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+@dataclass
+class EvalReport:
+    """Per-episode results and their per-combination summary."""
+
+    suite: str
+    combos: list[str]
+    episodes: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    label: str = "policy"
+
+    def per_combo(self) -> dict[str, dict[str, float]]:
+        out = {}
+        for c in self.combos:
+            eps = [e for e in self.episodes if e["combo"] == c]
+            out[c] = {
+                "ordered": float(np.mean([e["ordered"] for e in eps])),
+                "set": float(np.mean([e["set"] for e in eps])),
+                "episodes": len(eps),
+            }
+        return out
+
+    def summary(self) -> dict[str, float]:
+        """Mean +- std over combinations of the per-combination means (the paper's Avg)."""
+        pc = self.per_combo()
+        ordered = np.array([v["ordered"] for v in pc.values()])
+        sets = np.array([v["set"] for v in pc.values()])
+        return {
+            "ordered_mean": float(ordered.mean()),
+            "ordered_std": float(ordered.std()),
+            "set_mean": float(sets.mean()),
+            "set_std": float(sets.std()),
+        }
+
+    def markdown(self) -> str:
+        """Table 1 layout: one row, the test combinations as columns, then Avg."""
+        pc, s = self.per_combo(), self.summary()
+        head = "| method | " + " | ".join(self.combos) + " | Avg |"
+        sep = "|---" * (len(self.combos) + 2) + "|"
+        ordered = " | ".join(f"{pc[c]['ordered']:.2f}" for c in self.combos)
+        sets = " | ".join(f"{pc[c]['set']:.2f}" for c in self.combos)
+        return "\n".join(
+            [
+                head,
+                sep,
+                f"| {self.label} (ordered) | {ordered} | {s['ordered_mean']:.2f} ± {s['ordered_std']:.2f} |",
+                f"| {self.label} (set) | {sets} | {s['set_mean']:.2f} ± {s['set_std']:.2f} |",
+            ]
+        )
+
+    def save(self, out_dir: str | Path) -> Path:
+        """``results.json`` (summary + per combination), ``episodes.csv`` and ``table.md``; atomic writes."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(
+            out / "results.json",
+            {"label": self.label, "suite": self.suite, "combos": self.combos, "per_combo": self.per_combo(),
+             "summary": self.summary(), "seconds": self.seconds, "episodes": self.episodes},
+        )
+        tmp = out / ".episodes.csv.tmp"
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(self.episodes[0].keys()))
+            writer.writeheader()
+            writer.writerows(self.episodes)
+        tmp.replace(out / "episodes.csv")
+        (out / ".table.md.tmp").write_text(self.markdown() + "\n")
+        (out / ".table.md.tmp").replace(out / "table.md")
+        return out
+
+
+def evaluate(
+    policy,
+    dataset,
+    *,
+    suite: str = "metaworld",
+    combos: str | list[str] = "test",
+    videos_per_combo: int = 3,
+    runs_per_video: int = 10,
+    frames: str = "state",
+    video_frames: int = 64,
+    max_episode_steps: int = 1000,
+    seed: int = 0,
+    parallel: bool = False,
+    frames_per_batch: int = 100,
+    progress: bool = True,
+    label: str = "policy",
+) -> EvalReport:
+    """Run ``policy`` on each combination, conditioned on the dataset's demonstrations of it.
+
+    Args:
+        policy: a TorchRL policy reading ``("demo", "video")`` (e.g. ``parts.policy()``).
+        dataset: a :class:`~wldm.data.DemoDataset`; videos come from its test split
+            (held-out combinations), or its train split for training combinations.
+        combos: ``"test"`` (the suite's held-out set), ``"train"``, or a list.
+        videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
+        parallel: one process per combination (``ParallelEnv``) instead of ``SerialEnv``.
+    """
+    from torchrl.collectors import Collector
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    from wldm.envs import make_env
+
+    spec = get_suite(suite)
+    if combos == "test":
+        combos = list(spec.test_combos)
+    elif combos == "train":
+        combos = list(spec.train_combos())
+    combos = [spec.format(spec.parse(c)) for c in combos]
+    if videos_per_combo <= 0 or runs_per_video <= 0:
+        raise ValueError("videos_per_combo and runs_per_video must be positive")
+    makers, plans = [], []
+    for ci, c in enumerate(combos):
+        split = dataset.test if c in spec.test_combos else dataset.train
+        videos = split.demo_videos(frames=frames, combo=c)
+        if len(videos) < videos_per_combo:
+            raise ValueError(f"{c}: the dataset has {len(videos)} demonstrations, {videos_per_combo} requested")
+        plan = [(v, r) for v in range(videos_per_combo) for r in range(runs_per_video)]
+        plans.append(plan)
+        makers.append(
+            partial(
+                make_env,
+                suite=suite,
+                tasks=c,
+                max_episode_steps=max_episode_steps,
+                episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in plan],
+                demos=[videos[v] for v, _ in plan],
+                demo_frames=video_frames,
+                demo_sequential=True,
+            )
+        )
+    env = (ParallelEnv if parallel else SerialEnv)(len(makers), makers)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    collector = Collector(env, policy, frames_per_batch=frames_per_batch * len(makers), total_frames=-1)
+    report = EvalReport(suite, combos, label=label)
+    finished = [0] * len(makers)
+    steps_in_episode = [0] * len(makers)
+    total = sum(len(p) for p in plans)
+    bar = tqdm(total=total, desc=f"eval {label}", disable=not progress, unit="episode")
+    t0 = time.perf_counter()
+    try:
+        for batch in collector:
+            done = batch["next", "done"].reshape(len(makers), -1)
+            ordered = batch["next", "success_count"].reshape(len(makers), -1)
+            sets = batch["next", "set_count"].reshape(len(makers), -1)
+            for w in range(len(makers)):
+                last = -1
+                for t in done[w].nonzero().flatten().tolist():
+                    steps_in_episode[w] += t - last
+                    last = t
+                    if finished[w] < len(plans[w]):
+                        v, r = plans[w][finished[w]]
+                        report.episodes.append(
+                            {"combo": combos[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
+                             "set": int(sets[w, t]), "steps": steps_in_episode[w]}
+                        )
+                        bar.update(1)
+                    finished[w] += 1
+                    steps_in_episode[w] = 0
+                steps_in_episode[w] += done.shape[1] - 1 - last
+            if all(f >= len(p) for f, p in zip(finished, plans)):
+                break
+    finally:
+        collector.shutdown()
+        bar.close()
+        if not env.is_closed:
+            env.close()
+    report.episodes.sort(key=lambda e: (combos.index(e["combo"]), e["video"], e["run"]))
+    report.seconds = time.perf_counter() - t0
+    return report

@@ -1,0 +1,232 @@
+"""Training: a thin loop over ``loss_module(batch)``, with TorchRL loggers and atomic checkpoints.
+
+``wldm train experiment=mw/wldm [key=value ...]`` (Hydra composition of
+``configs/train.yaml``, ``configs/method/*``, ``configs/experiment/*``).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+import wldm
+from wldm.data import WindowSpec, load_dataset
+from wldm.data.kmeans import ActionKMeans
+from wldm.modules import PolicyConfig, PolicyParts, make_policy
+from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
+
+CHECKPOINT_FORMAT = 1
+
+
+def build_parts(method: DictConfig, dataset, model: DictConfig, windows: DictConfig, frames: str) -> PolicyParts:
+    """The networks of ``method`` for ``dataset``."""
+    frame_dim = dataset.obs_dim if frames == "state" else None
+    image_size = 64
+    if frames == "pixels":
+        image_size = int(dataset.meta["config"]["image_size"])
+    return make_policy(
+        method.backbone,
+        dataset,
+        frames=frames,
+        frame_dim=frame_dim,
+        image_size=image_size,
+        hidden=int(model.hidden),
+        layers=int(model.layers),
+        heads=int(model.heads),
+        window=int(windows.window),
+        video_frames=int(windows.video_frames),
+        future_max=int(windows.future_max),
+        skill_horizon=int(windows.skill_max),
+        prior=method.get("prior") if method.get("mi_minus", False) else None,
+        skill_head=bool(method.get("mi_plus", False)),
+        deterministic=bool(method.get("deterministic", False)),
+    )
+
+
+def build_loss(method: DictConfig, parts: PolicyParts):
+    """The loss module named by ``method.loss`` (``wldm`` | ``bc`` | ``vip``)."""
+    kind = method.loss
+    if kind == "wldm":
+        to_py = lambda v: OmegaConf.to_container(v) if OmegaConf.is_config(v) else v  # noqa: E731
+        return WLDMLoss(
+            parts.encoder,
+            parts.action_head,
+            parts.prior,
+            parts.prior_action_head,
+            parts.skill_head,
+            alpha1=to_py(method.alpha1),
+            alpha2=to_py(method.alpha2),
+            mi_minus=bool(method.mi_minus),
+            mi_plus=bool(method.mi_plus),
+            ib_positions=method.get("ib_positions", "all"),
+        )
+    if kind == "bc":
+        return VideoBCLoss(parts.encoder, parts.action_head)
+    if kind == "vip":
+        return ViPLoss(
+            parts.encoder,
+            parts.action_head,
+            contrastive_weight=float(method.get("contrastive_weight", 0.1)),
+            temperature=float(method.get("temperature", 0.1)),
+        )
+    raise ValueError(f"unknown loss {kind!r}; expected wldm, bc or vip")
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
+    from torchrl.record.loggers import CSVLogger
+
+    loggers = []
+    if cfg.log.csv:
+        loggers.append(CSVLogger(exp_name, log_dir=str(run_dir / "logs")))
+    if cfg.log.wandb:
+        os.environ.setdefault("WANDB_MODE", "offline")
+        os.environ.setdefault("WANDB_SILENT", "true")
+        from torchrl.record.loggers import WandbLogger
+
+        loggers.append(
+            WandbLogger(exp_name, offline=os.environ["WANDB_MODE"] == "offline", save_dir=str(run_dir), project="wldm",
+                        log_env_packages=False, config=OmegaConf.to_container(cfg, resolve=True))
+        )
+    if cfg.log.tensorboard:
+        from torchrl.record.loggers import TensorboardLogger
+
+        loggers.append(TensorboardLogger(exp_name, log_dir=str(run_dir / "tb")))
+    return loggers
+
+
+def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, optim, epoch: int, step: int,
+                    batch_in_epoch: int, dataset_hash: str) -> None:
+    """State dicts only (no pickled modules), with config, seed, dataset hash and version; atomic."""
+    state = {
+        "format": CHECKPOINT_FORMAT,
+        "wldm_version": wldm.__version__,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "policy_config": asdict(parts.config),
+        "method": cfg.method.name,
+        "seed": int(cfg.seed),
+        "dataset_hash": dataset_hash,
+        "epoch": epoch,
+        "step": step,
+        "batch_in_epoch": batch_in_epoch,
+        "kmeans_centers": parts.kmeans.centers.clone(),
+        "model": parts.modules().state_dict(),
+        "loss_buffers": {k: v for k, v in loss.state_dict().items() if k == "epoch"},
+        "optimizer": optim.state_dict(),
+        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist(), "python": random.getstate()[1]},
+    }
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a wldm checkpoint (format {CHECKPOINT_FORMAT})")
+    return state
+
+
+def parts_from_checkpoint(state: dict) -> PolicyParts:
+    """Rebuild the networks of a checkpoint and load their weights."""
+    cfg = dict(state["policy_config"])
+    parts = make_policy(cfg.pop("backbone"), kmeans=ActionKMeans(state["kmeans_centers"]), **cfg)
+    parts.modules().load_state_dict(state["model"])
+    return parts
+
+
+def train(cfg: DictConfig) -> Path:
+    """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside)."""
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    device = torch.device(cfg.device)
+    run_dir = Path(cfg.out_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = run_dir / "last.pt"
+    OmegaConf.save(cfg, run_dir / "config.yaml")
+    seed_everything(int(cfg.seed))
+
+    data = load_dataset(cfg.dataset)
+    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
+    loss = build_loss(cfg.method, parts).to(device)
+    optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay))
+    spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
+    sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
+
+    epoch, step, batch_in_epoch = 0, 0, 0
+    if cfg.resume and ckpt_path.exists():
+        state = load_checkpoint(ckpt_path)
+        if state["dataset_hash"] != data.hash:
+            raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
+        parts.modules().load_state_dict(state["model"])
+        loss.load_state_dict(loss.state_dict() | state["loss_buffers"])
+        optim.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["rng"]["torch"])
+        np.random.set_state(("MT19937", np.array(state["rng"]["numpy"], dtype=np.uint32), 624, 0, 0.0))
+        random.setstate((3, tuple(state["rng"]["python"]), None))
+        epoch, step, batch_in_epoch = state["epoch"], state["step"], state["batch_in_epoch"]
+
+    def checkpoint() -> None:
+        save_checkpoint(ckpt_path, cfg=cfg, parts=parts, loss=loss, optim=optim, epoch=epoch, step=step,
+                        batch_in_epoch=batch_in_epoch, dataset_hash=data.hash)
+
+    loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}")
+    max_steps = cfg.max_steps
+    every_ckpt = cfg.get("checkpoint_every")
+    bar = tqdm(total=(max_steps or cfg.epochs * len(sampler)), initial=step, disable=not cfg.log.progress,
+               desc=cfg.method.name, unit="step")
+    t0, seen = time.perf_counter(), 0
+    while epoch < cfg.epochs and (max_steps is None or step < max_steps):
+        if hasattr(loss, "set_epoch"):
+            loss.set_epoch(epoch)
+        for batch in sampler.iter_epoch(epoch, skip=batch_in_epoch):
+            losses = loss(batch.to(device))
+            total = sum(v for k, v in losses.items() if k.startswith("loss_"))
+            optim.zero_grad(set_to_none=True)
+            total.backward()
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), float(cfg.grad_clip))
+            optim.step()
+            step += 1
+            batch_in_epoch += 1
+            seen += batch.shape[0]
+            if step % int(cfg.log.every) == 0 or step == 1:
+                rate = seen / (time.perf_counter() - t0)
+                bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
+                for lg in loggers:
+                    lg.log_scalar("train/loss", total.item(), step=step)
+                    lg.log_scalar("train/samples_per_s", rate, step=step)
+                    lg.log_scalar("train/epoch", epoch, step=step)
+                    for k, v in losses.items():
+                        if v.numel() == 1:
+                            lg.log_scalar(f"train/{k}", v.item(), step=step)
+            bar.update(1)
+            if every_ckpt and step % int(every_ckpt) == 0:
+                checkpoint()
+            if max_steps is not None and step >= max_steps:
+                break
+        else:
+            epoch, batch_in_epoch = epoch + 1, 0
+        checkpoint()
+    bar.close()
+    for lg in loggers:
+        if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
+            lg.experiment.finish()
+    return run_dir
