@@ -1,9 +1,24 @@
-# `make run` / `wldm quickstart`: the small embedded default job.
-# For now: run the scripted expert on held-out orders through a TorchRL Collector
-# and print the ordered success counts.
-defaults:
-  - env: metaworld
-  - _self_
-combos: [ODWB, DOBW, DBWO, WBOD]
+# `make run` / `wldm quickstart`: the small embedded default job, minutes on 2 CPU cores.
+# Collect a small Meta-World dataset (all 24 orders), train WL-DM and V-BET briefly,
+# evaluate them (and the scripted expert, as the upper bound) on the 7 held-out
+# orders, and print the Table-1 style success counts.
+out_dir: outputs/quickstart
 seed: 0
-parallel: true     # one ParallelEnv worker per combination
+collect:
+  demos_per_combo: 2
+  workers: 2
+methods: [wldm, vbet]
+train:                     # overrides of configs/train.yaml
+  - epochs=1
+  - max_steps=300
+  - batch_size=64
+  - model.hidden=64
+  - model.layers=2
+  - model.heads=4
+  - windows.video_frames=32
+  - lr=1.0e-3
+  - log.wandb=false
+eval:
+  videos_per_combo: 1
+  runs_per_video: 1
+  max_episode_steps: 1000

@@ -11,7 +11,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="wldm", description="WL-DM on TorchRL")
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
-    q.add_argument("overrides", nargs="*", help="config overrides, e.g. combos=[ODWB] seed=1")
+    q.add_argument("overrides", nargs="*", help="config overrides, e.g. seed=1 out_dir=outputs/qs")
     tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw/wldm epochs=2)")
     tr.add_argument("overrides", nargs="*")
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")

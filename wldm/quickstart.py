@@ -1,71 +1,55 @@
-"""The small embedded default job (``make run``): the expert on held-out orders via a TorchRL Collector."""
+"""The small embedded default job (``make run``): collect, train WL-DM and V-BET briefly, evaluate."""
 
 from __future__ import annotations
 
 import time
-from functools import partial
+from pathlib import Path
 
-import torch
 from omegaconf import DictConfig
-from torchrl.collectors import Collector
-from torchrl.envs import ParallelEnv, SerialEnv
 
-from wldm.envs import get_suite, make_env
-from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+from wldm.config import load_config
 
 
-def first_episode_results(combos: list[str], cfg: DictConfig) -> list[dict]:
-    """Run one expert episode per combination (batched envs, one Collector) and score it."""
-    suite = get_suite(cfg.env.suite)
-    for c in combos:
-        suite.parse(c)
-    makers = [
-        partial(make_env, suite=cfg.env.suite, tasks=c, max_episode_steps=cfg.env.max_episode_steps)
-        for c in combos
-    ]
-    env = (ParallelEnv if cfg.parallel else SerialEnv)(len(combos), makers)
-    env.set_seed(int(cfg.seed))
-    chunk = 100
-    collector = Collector(
-        env,
-        MetaWorldExpertPolicy(seed=int(cfg.seed)),
-        frames_per_batch=chunk * len(combos),
-        total_frames=-1,
-    )
-    results: list[dict | None] = [None] * len(combos)
-    steps_done = 0
-    for batch in collector:  # [n_envs, chunk]
-        done = batch["next", "done"].squeeze(-1)
-        for i in range(len(combos)):
-            if results[i] is None and done[i].any():
-                t = int(done[i].nonzero()[0])
-                results[i] = {
-                    "combo": combos[i],
-                    "ordered": int(batch["next", "success_count"][i, t]),
-                    "set": int(batch["next", "set_count"][i, t]),
-                    "steps": steps_done + t + 1,
-                }
-        steps_done += chunk
-        if all(r is not None for r in results):
-            break
-    collector.shutdown()
-    return results  # type: ignore[return-value]
+def run(cfg: DictConfig) -> dict:
+    """Run the quickstart; returns ``{label: EvalReport}`` and prints the table."""
+    from wldm.data import load_dataset
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+    from wldm.eval import evaluate
+    from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
-
-def run(cfg: DictConfig) -> list[dict]:
-    """Print the held-out success-count table of the scripted expert."""
     t0 = time.perf_counter()
-    combos = list(cfg.combos)
-    results = first_episode_results(combos, cfg)
-    suite = get_suite(cfg.env.suite)
-    print(f"scripted expert on {len(combos)} orders ({cfg.env.suite}), one episode each")
-    print("| order | split | ordered success | set count | steps |")
-    print("|---|---|---|---|---|")
-    for r in results:
-        split = "test" if r["combo"] in suite.test_combos else "train"
-        n = suite.combo_length
-        print(f"| {r['combo']} | {split} | {r['ordered']}/{n} | {r['set']}/{n} | {r['steps']} |")
-    ordered = torch.tensor([float(r["ordered"]) for r in results])
-    print(f"mean ordered success count: {ordered.mean():.2f} +- {ordered.std(unbiased=False):.2f}")
-    print(f"wall time: {time.perf_counter() - t0:.1f} s")
-    return results
+    out = Path(cfg.out_dir)
+    data_dir = out / "data"
+    if not (data_dir / "meta.json").exists():
+        print(f"[1/3] collecting {cfg.collect.demos_per_combo} expert demos of each of the 24 orders -> {data_dir}")
+        collect(
+            CollectConfig(demos_per_combo=int(cfg.collect.demos_per_combo), workers=int(cfg.collect.workers),
+                          seed=int(cfg.seed)),
+            data_dir,
+        )
+    data = load_dataset(data_dir)
+    print(f"      {data.meta['n_episodes']} demos, {data.meta['n_steps']} steps; train {len(data.train)}, test {len(data.test)}")
+    reports = {}
+    ev = dict(videos_per_combo=int(cfg.eval.videos_per_combo), runs_per_video=int(cfg.eval.runs_per_video),
+              max_episode_steps=int(cfg.eval.max_episode_steps), seed=int(cfg.seed), progress=False)
+    for method in cfg.methods:
+        print(f"[2/3] training {method}")
+        run_dir = train(load_config("train", [
+            f"experiment=mw/{method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
+            f"seed={cfg.seed}", *cfg.train,
+        ]))
+        state = load_checkpoint(run_dir / "last.pt")
+        parts = parts_from_checkpoint(state)
+        print(f"[3/3] evaluating {method} on the held-out orders")
+        reports[method] = evaluate(parts.policy(), data, video_frames=parts.config.video_frames, label=method, **ev)
+        reports[method].save(run_dir / "eval")
+    reports["expert"] = evaluate(MetaWorldExpertPolicy(seed=int(cfg.seed)), data, label="expert", **ev)
+    print("\nordered success count on the 7 held-out orders "
+          f"({ev['videos_per_combo']} video x {ev['runs_per_video']} run each; the paper uses 3 x 10):\n")
+    lines = list(reports.values())[0].markdown().splitlines()[:2]
+    for r in reports.values():
+        lines.append(r.markdown().splitlines()[2])
+    print("\n".join(lines))
+    print(f"\nwall time {time.perf_counter() - t0:.0f} s; runs, logs and tables under {out}")
+    return reports

@@ -1,0 +1,124 @@
+"""Training loop, checkpoints, resume, method configs, evaluation."""
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from wldm.config import load_config
+from wldm.data import load_dataset
+from wldm.data.collect import CollectConfig, collect
+from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+from wldm.eval import evaluate
+from wldm.train import build_loss, build_parts, load_checkpoint, parts_from_checkpoint, train
+
+METHODS = ["wldm", "vbet", "vdt", "vima", "vip", "wldm_no_mi_plus", "wldm_no_mi_minus", "wldm_state_prior",
+           "wldm_vdt", "wldm_vima"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "mw"
+    cfg = CollectConfig(combos=["DOWB", "BODW", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8)
+    return collect(cfg, out, progress=False)
+
+
+def small_cfg(tiny, out_dir, *extra):
+    return load_config(
+        "train",
+        [
+            "experiment=mw/wldm",
+            f"dataset={tiny}",
+            f"out_dir={out_dir}",
+            "model.hidden=32", "model.layers=1", "model.heads=2",
+            "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
+            "batch_size=128", "log.progress=false", "log.wandb=false", "log.every=5",
+            "method.alpha1={kind: delayed, value: 1.0e-3, start: 1}",
+            *extra,
+        ],
+    )
+
+
+def model_state(run_dir):
+    return load_checkpoint(Path(run_dir) / "last.pt")["model"]
+
+
+def test_resume_reaches_the_same_result_as_an_uninterrupted_run(tiny, tmp_path):
+    straight = train(small_cfg(tiny, tmp_path / "a", "epochs=2"))
+    # killed after the first epoch, then resumed
+    train(small_cfg(tiny, tmp_path / "b", "epochs=1"))
+    resumed = train(small_cfg(tiny, tmp_path / "b", "epochs=2", "resume=true"))
+    # killed in the middle of an epoch (checkpoint at step 3), then resumed
+    train(small_cfg(tiny, tmp_path / "c", "epochs=2", "max_steps=3"))
+    mid = train(small_cfg(tiny, tmp_path / "c", "epochs=2", "resume=true"))
+    a, b, c = model_state(straight), model_state(resumed), model_state(mid)
+    assert load_checkpoint(Path(straight) / "last.pt")["step"] == load_checkpoint(Path(mid) / "last.pt")["step"]
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+        assert torch.equal(a[key], c[key]), key
+
+
+def test_seeded_training_is_deterministic_and_seeds_matter(tiny, tmp_path):
+    a = model_state(train(small_cfg(tiny, tmp_path / "a", "max_steps=4")))
+    b = model_state(train(small_cfg(tiny, tmp_path / "b", "max_steps=4")))
+    c = model_state(train(small_cfg(tiny, tmp_path / "c", "max_steps=4", "seed=1")))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_checkpoint_holds_state_dicts_config_seed_hash_and_version(tiny, tmp_path):
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
+    path = Path(run) / "last.pt"
+    torch.load(path, weights_only=True)  # tensors and plain Python only, no pickled modules
+    state = load_checkpoint(path)
+    assert state["dataset_hash"] == load_dataset(tiny).hash
+    assert state["seed"] == 0 and state["method"] == "wldm" and state["wldm_version"]
+    assert state["config"]["method"]["backbone"] == "gpt"
+    assert (Path(run) / "logs").is_dir() and any((Path(run) / "logs").rglob("loss_bc.csv"))
+    assert not list(Path(run).glob(".*.tmp"))
+    parts = parts_from_checkpoint(state)
+    assert parts.config.hidden == 32
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_config_composes_and_trains_a_step(tiny, method):
+    cfg = load_config("train", [f"experiment=mw/{method}", "model.hidden=32", "model.layers=1", "model.heads=2",
+                                "windows.video_frames=16", "windows.skill_max=4"])
+    assert cfg.method.name == method and cfg.epochs == 30
+    data = load_dataset(tiny)
+    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, "state")
+    loss = build_loss(cfg.method, parts)
+    batch = next(iter(data.train.sampler(8, seed=0, video_frames=16, skill_max=4)))
+    out = loss(batch)
+    total = sum(v for k, v in out.items() if k.startswith("loss_"))
+    total.backward()
+    assert torch.isfinite(total)
+    expected = {"wldm_no_mi_plus": ("loss_mi_plus", 0.0), "wldm_no_mi_minus": ("loss_mi_minus", 0.0)}
+    if method in expected:
+        key, value = expected[method]
+        assert out[key].item() == value
+
+
+def test_evaluation_of_the_expert_scores_full_success_and_is_repeatable(tiny):
+    data = load_dataset(tiny)
+    kwargs = dict(combos=["ODWB", "DOWB"], videos_per_combo=1, runs_per_video=2, progress=False, label="expert")
+    report = evaluate(MetaWorldExpertPolicy(seed=0), data, **kwargs)
+    assert len(report.episodes) == 4
+    assert report.per_combo()["ODWB"]["ordered"] == 4.0 and report.summary()["ordered_mean"] == 4.0
+    again = evaluate(MetaWorldExpertPolicy(seed=0), data, **kwargs)
+    assert again.episodes == report.episodes
+    assert "| expert (ordered) | 4.00 | 4.00 | 4.00 ± 0.00 |" in report.markdown()
+
+
+def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
+    from wldm.eval.run import evaluate_checkpoint
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
+    cfg = load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1",
+                               "runs_per_video=2", "max_episode_steps=40", "progress=false"])
+    report = evaluate_checkpoint(cfg)
+    again = evaluate_checkpoint(cfg)
+    assert report.episodes == again.episodes and len(report.episodes) == 2
+    assert all(e["steps"] == 40 for e in report.episodes)
+    out = Path(run) / "eval"
+    assert {p.name for p in out.iterdir()} >= {"results.json", "episodes.csv", "table.md"}
