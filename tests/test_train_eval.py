@@ -122,3 +122,20 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert all(e["steps"] == 40 for e in report.episodes)
     out = Path(run) / "eval"
     assert {p.name for p in out.iterdir()} >= {"results.json", "episodes.csv", "table.md"}
+
+
+def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
+    from wldm.reproduce import reproduce
+
+    from omegaconf import OmegaConf
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.tiny = ["wldm", {"label": "no MI+", "method": "wldm_no_mi_plus", "overrides": ["method.alpha2=0.0"]}]
+    table = reproduce("tiny", cfg, quick=True)
+    text = table.read_text()
+    assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
+    assert (tmp_path / "tiny-quick" / "runs" / "no_MI+" / "eval" / "results.json").exists()

@@ -16,6 +16,12 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("overrides", nargs="*")
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
     ev.add_argument("overrides", nargs="*")
+    rp = sub.add_parser("reproduce", help="collect, train and evaluate the methods of a paper table")
+    rp.add_argument("table", help="table1 | table2 | table5 | table7 | table8")
+    rp.add_argument("--suite", default="metaworld")
+    rp.add_argument("--quick", action="store_true", help="fewer epochs and runs, same protocol shape")
+    rp.add_argument("--threads", type=int, default=None)
+    rp.add_argument("overrides", nargs="*", help="overrides of configs/reproduce.yaml")
     col = sub.add_parser("collect", help="collect expert demonstrations into a dataset")
     col.add_argument("--suite", default=None)
     col.add_argument("--out", required=True, help="dataset directory to write")
@@ -58,6 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         report = evaluate_checkpoint(load_config("eval", args.overrides))
         print(report.markdown())
         print(f"{len(report.episodes)} episodes in {report.seconds:.0f} s")
+        return 0
+    if args.command == "reproduce":
+        from wldm.reproduce import main as reproduce_main
+
+        reproduce_main(args.table, args.suite, args.quick, args.overrides, args.threads)
         return 0
     if args.command == "collect":
         return _collect(args)

@@ -1,0 +1,22 @@
+# `wldm reproduce table1 --suite metaworld [--quick]`: collect (if needed), train, evaluate, tabulate.
+suite: metaworld
+dataset: data/mw            # collected with the paper's defaults if missing
+out_dir: outputs/reproduce
+seed: 0
+tables:
+  table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
+  table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus]                # ablations (Table 2)
+  table5: [wldm, vip]                                              # ViP baseline (Table 5)
+  table7: [vdt, wldm_vdt, vima, wldm_vima]                         # IB on other backbones (Table 7)
+  table8:                                                          # alpha grid (Table 8)
+    - {label: "wldm a1=1e-4 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-4, start: 10}", "method.alpha2=1.0"]}
+    - {label: "wldm a1=1e-3 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=1.0"]}
+    - {label: "wldm a1=1e-4 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-4, start: 10}", "method.alpha2=10.0"]}
+    - {label: "wldm a1=1e-3 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"]}
+eval:                       # the paper's protocol
+  videos_per_combo: 3
+  runs_per_video: 10
+  max_episode_steps: 1000
+quick:                      # --quick: same protocol shape, fewer epochs and runs
+  train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]
+  eval: {videos_per_combo: 3, runs_per_video: 2}

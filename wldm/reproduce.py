@@ -1,0 +1,72 @@
+"""``wldm reproduce tableN``: collect if needed, train each method, evaluate, write the table."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from wldm.config import load_config
+
+
+def _entries(spec) -> list[tuple[str, str, list[str]]]:
+    """``(label, method, overrides)`` for each row of a table spec."""
+    rows = []
+    for item in spec:
+        if isinstance(item, str):
+            rows.append((item, item, []))
+        else:
+            rows.append((str(item["label"]), str(item["method"]), [str(o) for o in item.get("overrides", [])]))
+    return rows
+
+
+def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None) -> Path:
+    from wldm.data import load_dataset
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.eval import evaluate
+    from wldm.train import load_checkpoint, parts_from_checkpoint, train
+
+    if table not in cfg.tables:
+        raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+    t0 = time.perf_counter()
+    data_dir = Path(cfg.dataset)
+    if not (data_dir / "meta.json").exists():
+        print(f"collecting the {cfg.suite} dataset with the paper's defaults -> {data_dir}")
+        collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed)), data_dir)
+    data = load_dataset(data_dir)
+    out = Path(cfg.out_dir) / (table + ("-quick" if quick else ""))
+    ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
+    extra = list(cfg.quick.train) if quick else []
+    if threads:
+        extra.append(f"threads={threads}")
+    rows, timings = [], {}
+    for label, method, overrides in _entries(cfg.tables[table]):
+        run_name = label.replace(" ", "_")
+        t = time.perf_counter()
+        run_dir = train(load_config("train", [f"experiment=mw/{method}", f"dataset={data_dir}",
+                                              f"out_dir={out / 'runs' / run_name}", f"seed={cfg.seed}",
+                                              "resume=true", *extra, *overrides]))
+        parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
+        report = evaluate(parts.policy(), data, suite=cfg.suite, video_frames=parts.config.video_frames,
+                          seed=int(cfg.seed), label=label, **ev)
+        report.save(run_dir / "eval")
+        timings[label] = time.perf_counter() - t
+        rows.append(report)
+    header = rows[0].markdown().splitlines()[:2]
+    lines = header + [r.markdown().splitlines()[2] for r in rows]
+    lines.append("")
+    lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
+                 f"wall time {time.perf_counter() - t0:.0f} s ("
+                 + ", ".join(f"{k}: {v:.0f} s" for k, v in timings.items()) + ")")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return out / "table.md"
+
+
+def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None) -> Path:
+    cfg = load_config("reproduce", [f"suite={suite}", *overrides])
+    if suite != "metaworld":
+        raise ValueError(f"reproduction for suite {suite!r} needs its dataset and configs (not available yet)")
+    return reproduce(table, cfg, quick=quick, threads=threads)
