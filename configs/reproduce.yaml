@@ -14,6 +14,7 @@ tables:
     - {label: "wldm a1=1e-4 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-4, start: 10}", "method.alpha2=10.0"]}
     - {label: "wldm a1=1e-3 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"]}
 eval:                       # the paper's protocol
+  combos: test
   videos_per_combo: 3
   runs_per_video: 10
   max_episode_steps: 1000

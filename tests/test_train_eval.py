@@ -129,7 +129,8 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
 
     from omegaconf import OmegaConf
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20"])
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+                                       "eval.combos=[ODWB]"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
                        "windows.skill_max=4", "log.wandb=false", "log.progress=false"]

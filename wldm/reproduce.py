@@ -37,6 +37,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     data = load_dataset(data_dir)
     out = Path(cfg.out_dir) / (table + ("-quick" if quick else ""))
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
+    if not isinstance(ev.get("combos", "test"), str):
+        ev["combos"] = list(ev["combos"])
     extra = list(cfg.quick.train) if quick else []
     if threads:
         extra.append(f"threads={threads}")
