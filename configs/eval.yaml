@@ -11,3 +11,6 @@ sample: false            # sample action bins instead of argmax
 threads: null
 out_dir: null            # default: <checkpoint dir>/eval
 progress: true
+record_videos: 0         # rollout videos (demo beside rollout) for this many combinations
+video_size: 128
+video_format: gif        # gif | mp4 (mp4 needs imageio-ffmpeg)

@@ -140,3 +140,18 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
     text = table.read_text()
     assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
     assert (tmp_path / "tiny-quick" / "runs" / "no_MI+" / "eval" / "results.json").exists()
+
+
+def test_rollout_video_shows_demo_beside_policy(tiny, tmp_path):
+    import imageio.v2 as imageio
+
+    from wldm.eval.video import demo_frames, record_rollout, side_by_side
+
+    data = load_dataset(tiny)
+    frames = demo_frames(data.test, 0, size=48)
+    assert frames.shape[1:] == (48, 48, 3) and len(frames) == int(data.test.episodes["length"][0])
+    ro = record_rollout(MetaWorldExpertPolicy(seed=0), data.test, 0, size=48, video_frames=16)
+    assert ro["success_count"][-1] == 4 and ro["frames"].shape[1:] == (48, 48, 3)
+    path = side_by_side(frames, ro["frames"], ro["success_count"], ro["combo"], tmp_path / "v.gif", stride=20)
+    gif = imageio.mimread(path)
+    assert len(gif) == -(-len(ro["frames"]) // 20) and gif[0].shape[:2] == (48, 96)

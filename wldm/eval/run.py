@@ -39,4 +39,23 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     )
     out = Path(cfg.out_dir) if cfg.out_dir else Path(cfg.checkpoint).parent / "eval"
     report.save(out)
+    if cfg.get("record_videos"):
+        from wldm.eval.video import demo_frames, record_rollout, side_by_side
+
+        split = dataset.test
+        suite_combos = [split_combo for split_combo in report.combos][: int(cfg.record_videos)]
+        for combo in suite_combos:
+            index = next(i for i in range(len(split)) if dataset_combo(split, i) == combo)
+            policy = parts.policy(sample=bool(cfg.sample))
+            ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=int(cfg.max_episode_steps),
+                                size=int(cfg.video_size), video_frames=parts.config.video_frames,
+                                frames=parts.config.frames)
+            demo = demo_frames(split, index, size=int(cfg.video_size))
+            side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
     return report
+
+
+def dataset_combo(split, index: int) -> str:
+    from wldm.envs.tasks import get_suite
+
+    return get_suite(split.suite_name).format(split.episodes["tasks"][index].tolist())
