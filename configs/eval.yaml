@@ -14,3 +14,4 @@ progress: true
 record_videos: 0         # rollout videos (demo beside rollout) for this many combinations
 video_size: 128
 video_format: gif        # gif | mp4 (mp4 needs imageio-ffmpeg)
+diagnostics: false       # h_v probes (current / next / previous task) and PCA plot

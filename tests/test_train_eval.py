@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -155,3 +156,20 @@ def test_rollout_video_shows_demo_beside_policy(tiny, tmp_path):
     path = side_by_side(frames, ro["frames"], ro["success_count"], ro["combo"], tmp_path / "v.gif", stride=20)
     gif = imageio.mimread(path)
     assert len(gif) == -(-len(ro["frames"]) // 20) and gif[0].shape[:2] == (48, 96)
+
+
+def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
+    from wldm.eval.diagnostics import hv_diagnostics, probe
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
+    parts = parts_from_checkpoint(load_checkpoint(Path(run) / "last.pt"))
+    data = load_dataset(tiny)
+    result = hv_diagnostics(parts, data, tmp_path / "diag")
+    assert set(result) == {"current", "next", "previous"}
+    assert (tmp_path / "diag" / "hv_pca.png").stat().st_size > 1000
+    # a probe reads a label that h_v encodes perfectly
+    rng = np.random.default_rng(0)
+    labels = rng.integers(0, 4, 400)
+    reps = {"h": np.eye(4)[labels] + 0.01 * rng.normal(size=(400, 4)), "current": labels,
+            "episode": np.repeat(np.arange(8), 50)}
+    assert probe(reps, "current")["accuracy"] == 1.0

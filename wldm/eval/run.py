@@ -52,6 +52,12 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
                                 frames=parts.config.frames)
             demo = demo_frames(split, index, size=int(cfg.video_size))
             side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
+    if cfg.get("diagnostics"):
+        from wldm.eval.diagnostics import hv_diagnostics
+
+        probes = hv_diagnostics(parts, dataset, out)
+        print("h_v linear probes (held-out demos): " + ", ".join(
+            f"{k} task {v['accuracy']:.2f} (majority {v['majority']:.2f})" for k, v in probes.items()))
     return report
 
 

@@ -1,0 +1,114 @@
+"""What ``h_v`` knows: linear probes for the current and the next task, and its trajectory over time.
+
+The paper (Appendix C, Figure 3) plots ``h_v`` over time. Our demonstrations carry the
+ground-truth current task, so we also measure how well a linear probe reads the
+current task, the next task and the previous task of the video from ``h_v`` (on
+held-out demonstrations), against the majority-class rate.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from wldm.data.windows import WindowSpec
+
+
+@torch.no_grad()
+def representations(encoder, split, *, window: int, video_frames: int, frames: str = "state",
+                    max_demos: int | None = None, chunk: int = 256) -> dict[str, np.ndarray]:
+    """``h_v`` (the mean) at every step of the split's demonstrations, conditioned on their own video."""
+    spec = WindowSpec(window=window, video_frames=video_frames, frames=frames)
+    sampler = split.sampler(1, spec=spec)
+    g = torch.Generator().manual_seed(0)
+    H, cur, ep, ts, order = [], [], [], [], []
+    n = len(split) if max_demos is None else min(max_demos, len(split))
+    for e in range(n):
+        T = int(split.episodes["length"][e])
+        for s in range(0, T, chunk):
+            t = torch.arange(s, min(s + chunk, T))
+            b = sampler.gather(torch.full_like(t, e), t, g)
+            video = b["demo", "video"] if encoder.sees_video else None
+            vmask = b["demo", "mask"] if encoder.sees_video else None
+            loc, _ = encoder(b["observation"], b["mask"], video, vmask, b["action"])
+            H.append(loc[:, -1].numpy())
+            cur.append(b["current_task"][:, -1].numpy())
+            ep.append(np.full(len(t), e))
+            ts.append(t.numpy())
+            order.append(np.repeat(split.episodes["tasks"][e][None].numpy(), len(t), 0))
+    cur_a, order_a = np.concatenate(cur), np.concatenate(order)
+    pos = np.array([list(o).index(c) for o, c in zip(order_a, cur_a)])
+    n_t = order_a.shape[1]
+    nxt = np.where(pos + 1 < n_t, order_a[np.arange(len(pos)), np.minimum(pos + 1, n_t - 1)], -1)
+    prv = np.where(pos > 0, order_a[np.arange(len(pos)), np.maximum(pos - 1, 0)], -1)
+    return {"h": np.concatenate(H), "current": cur_a, "next": nxt, "previous": prv, "episode": np.concatenate(ep),
+            "t": np.concatenate(ts)}
+
+
+def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0) -> dict[str, float]:
+    """Accuracy of a logistic-regression probe ``h_v -> target`` on held-out demonstrations."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.preprocessing import StandardScaler
+
+    y, valid = reps[target], reps[target] >= 0
+    episodes = np.unique(reps["episode"])
+    rng = np.random.default_rng(seed)
+    test_eps = rng.choice(episodes, size=max(1, len(episodes) // 2), replace=False)
+    is_test = np.isin(reps["episode"], test_eps)
+    tr, te = valid & ~is_test, valid & is_test
+    if tr.sum() == 0 or te.sum() == 0 or len(np.unique(y[tr])) < 2:
+        return {"accuracy": float("nan"), "majority": float("nan"), "n_test": int(te.sum())}
+    scaler = StandardScaler().fit(reps["h"][tr])
+    clf = LogisticRegression(max_iter=2000).fit(scaler.transform(reps["h"][tr]), y[tr])
+    acc = float((clf.predict(scaler.transform(reps["h"][te])) == y[te]).mean())
+    majority = float(np.max(np.bincount(y[tr])) / tr.sum())
+    return {"accuracy": acc, "majority": majority, "n_test": int(te.sum())}
+
+
+def plot_trajectories(reps: dict[str, np.ndarray], task_names: list[str], path: str | Path, demos: int = 3) -> Path:
+    """PCA of ``h_v`` over time, coloured by the true current task (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from sklearn.decomposition import PCA
+
+    z = PCA(n_components=2, random_state=0).fit_transform(reps["h"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    colors = plt.cm.tab10(np.arange(len(task_names)))
+    for e in np.unique(reps["episode"])[:demos]:
+        sel = reps["episode"] == e
+        axes[0].plot(z[sel, 0], z[sel, 1], color="0.8", lw=0.6, zorder=0)
+        axes[0].scatter(z[sel, 0], z[sel, 1], c=colors[reps["current"][sel]], s=6, zorder=1)
+        axes[1].scatter(reps["t"][sel], z[sel, 0], c=colors[reps["current"][sel]], s=4)
+    for k, name in enumerate(task_names):
+        axes[0].scatter([], [], color=colors[k], label=name)
+    axes[0].legend(fontsize=8)
+    axes[0].set(title="h_v (PCA), coloured by the current task", xlabel="PC1", ylabel="PC2")
+    axes[1].set(title="PC1 of h_v over time", xlabel="step", ylabel="PC1")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def hv_diagnostics(parts, dataset, out_dir: str | Path, max_demos: int | None = 30) -> dict:
+    """Probes and the PCA plot for the test split; writes ``hv_diagnostics.json`` and ``hv_pca.png``."""
+    import json
+
+    from wldm.envs.tasks import get_suite
+
+    enc = parts.encoder.module.eval()
+    cfg = parts.config
+    reps = representations(enc, dataset.test, window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames,
+                           max_demos=max_demos)
+    result = {target: probe(reps, target) for target in ("current", "next", "previous")}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plot_trajectories(reps, list(get_suite(dataset.suite).task_names), out / "hv_pca.png")
+    (out / "hv_diagnostics.json").write_text(json.dumps(result, indent=2))
+    return result
