@@ -2,6 +2,7 @@
 defaults:
   - env: metaworld
   - method: wldm
+  - model: metaworld      # paper sizes: model=metaworld (6x6x120) | model=kitchen (3x3x60)
   - _self_
   - experiment: null     # e.g. experiment=mw/wldm (paper settings of a method)
 
@@ -16,10 +17,7 @@ lr: 3.0e-4
 weight_decay: 1.0e-4
 grad_clip: 1.0
 threads: null            # torch intra-op threads (null: torch's default)
-model:                   # paper, Meta-World: 6 layers, 6 heads, hidden 120
-  hidden: 120
-  layers: 6
-  heads: 6
+compile: false           # torch.compile the loss module
 windows:                 # paper: window 20, future L in [20, 40]
   window: 20
   video_frames: 64

@@ -167,6 +167,7 @@ def train(cfg: DictConfig) -> Path:
     parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
     loss = build_loss(cfg.method, parts).to(device)
     optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay))
+    step_fn = torch.compile(loss) if cfg.get("compile") else loss
     spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
     sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
 
@@ -197,7 +198,7 @@ def train(cfg: DictConfig) -> Path:
         if hasattr(loss, "set_epoch"):
             loss.set_epoch(epoch)
         for batch in sampler.iter_epoch(epoch, skip=batch_in_epoch):
-            losses = loss(batch.to(device))
+            losses = step_fn(batch.to(device))
             total = sum(v for k, v in losses.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             total.backward()
