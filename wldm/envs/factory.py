@@ -27,15 +27,6 @@ def _info_reader(n_tasks: int, combo_length: int) -> default_info_dict_reader:
     return default_info_dict_reader(list(spec.keys()), spec=spec)
 
 
-class _MetaWorldGym(MetaWorldMultiEnv):
-    """Adds the demanded order to ``info`` so that TorchRL carries it in the tensordict."""
-
-    def _info(self):
-        info = super()._info()
-        info["task_order"] = self.task_ids.copy()
-        return info
-
-
 def make_env(
     suite: str = "metaworld",
     tasks: str = "DOBW",
@@ -83,7 +74,7 @@ def make_env(
     spec.parse(tasks)
     if suite != "metaworld":
         raise NotImplementedError(f"suite {suite!r} is not available yet")
-    scene = _MetaWorldGym(
+    scene = MetaWorldMultiEnv(
         tasks=tasks,
         max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
         layout=layout or SceneLayout(),

@@ -14,7 +14,9 @@ Object positions are the points Meta-World's own v3 policies and rewards use, so
 ``obs[[0,1,2,3, 4+4k, 5+4k, 6+4k]]`` is what those policies read for task ``k``.
 
 ``info["task_completed"]`` is a bool array over D, O, B, W that latches a task's
-first success; ``info["task_completion_step"]`` holds that step (-1 if never).  The
+first success; ``info["task_completion_step"]`` holds that step (-1 if never);
+``info["task_order"]`` the demanded order and ``info["episode_seed"]`` the seed
+that reproduces the episode.  The
 episode terminates once every task of ``tasks`` is done and is truncated after
 ``max_episode_steps``.  The reward is 1 for each task completed in the demanded
 order (the increase of the ordered success count).
@@ -181,6 +183,7 @@ class MetaWorldMultiEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
         self._steps = 0
+        self._ordered_count = 0
         self._completion_step = np.full(N_TASKS, -1, dtype=np.int64)
 
     # ------------------------------------------------------------------ state
@@ -224,6 +227,7 @@ class MetaWorldMultiEnv(gym.Env):
             "task_completed": self._completion_step >= 0,
             "task_completion_step": self._completion_step.copy(),
             "episode_seed": np.int64(self.episode_seed),
+            "task_order": self.task_ids.copy(),
         }
 
     # -------------------------------------------------------------- gym API
@@ -267,6 +271,7 @@ class MetaWorldMultiEnv(gym.Env):
         self._steps = 0
         self._completion_step[:] = -1
         self._latch_successes()
+        self._ordered_count = self.ordered_success_count()
         return self._observation(), self._info()
 
     def _latch_successes(self) -> np.ndarray:
@@ -277,7 +282,6 @@ class MetaWorldMultiEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         action = np.clip(np.asarray(action, dtype=np.float64).reshape(4), -1.0, 1.0)
         m, d = self.model, self.data
-        count_before = self.ordered_success_count()
         d.mocap_pos[self._mocap_id] = np.clip(
             d.mocap_pos[self._mocap_id] + action[:3] * 0.01, HAND_LOW, HAND_HIGH
         )
@@ -285,9 +289,11 @@ class MetaWorldMultiEnv(gym.Env):
         d.ctrl[:] = (action[3], -action[3])
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
+        count_before = self._ordered_count
         self._steps += 1
-        self._latch_successes()
-        reward = float(self.ordered_success_count() - count_before)
+        if self._latch_successes().any():
+            self._ordered_count = self.ordered_success_count()
+        reward = float(self._ordered_count - count_before)
         terminated = bool(np.all(self._completion_step[self.task_ids] >= 0))
         truncated = self._steps >= self.max_episode_steps and not terminated
         return self._observation(), reward, terminated, truncated, self._info()
