@@ -1,0 +1,317 @@
+"""Collect expert demonstrations of every task combination into an on-disk dataset.
+
+``wldm collect --suite metaworld --out data/mw`` runs the scripted expert through a
+TorchRL ``Collector`` over parallel workers (a ``ParallelEnv``; each worker runs a
+fixed plan of ``(combination, episode seed)`` episodes), keeps the demonstrations
+that completed every task in order, and writes the dataset atomically.
+
+Resuming: demonstrations are first written per combination into a hidden
+``.<name>.partial`` directory next to the output; a rerun with the same settings
+reuses the finished combinations, a rerun with other settings starts over.  The
+dataset itself appears (by a rename) only once it is complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tqdm.auto import tqdm
+
+import wldm
+from wldm.data.kmeans import ActionKMeans
+from wldm.data.storage import (
+    FORMAT_VERSION,
+    META_FILE,
+    atomic_directory,
+    content_hash,
+    file_manifest,
+    write_json_atomic,
+)
+from wldm.envs.tasks import get_suite
+
+STEP_KEYS = ("observation", "action", "current_task", ("next", "task_completed"), ("next", "success_count"))
+
+
+@dataclass
+class CollectConfig:
+    """What to collect.  Defaults follow the paper: 20 demonstrations of each of the 24 orders."""
+
+    suite: str = "metaworld"
+    combos: list[str] | None = None  # default: every combination of the suite
+    demos_per_combo: int = 20
+    pixels: bool = False
+    image_size: int = 64
+    camera: str = "wldm_front"
+    seed: int = 0
+    workers: int = 2
+    max_episode_steps: int = 1000
+    n_clusters: int = 32
+    max_passes: int = 4  # rounds of replacement episodes for rejected demonstrations
+    frames_per_batch: int = 200  # per worker
+
+    def resolved_combos(self) -> list[str]:
+        suite = get_suite(self.suite)
+        combos = list(self.combos) if self.combos else list(suite.all_combos())
+        for c in combos:
+            suite.parse(c)
+        if len(set(combos)) != len(combos):
+            raise ValueError(f"combinations repeat: {combos}")
+        return combos
+
+    def validate(self) -> None:
+        if self.suite != "metaworld":
+            raise ValueError(f"collection for suite {self.suite!r} is not available yet")
+        for name in ("demos_per_combo", "image_size", "workers", "max_episode_steps", "n_clusters", "frames_per_batch"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        self.resolved_combos()
+
+    def fingerprint(self) -> str:
+        """What the demonstrations depend on (not ``workers``: results do not)."""
+        keys = ("suite", "pixels", "image_size", "camera", "seed", "max_episode_steps")
+        return hashlib.sha256(json.dumps({k: getattr(self, k) for k in keys}).encode()).hexdigest()[:16]
+
+
+def episode_seed(seed: int, combo_index: int, attempt: int, k: int) -> int:
+    """The deterministic seed of the ``k``-th planned episode of a combination in a pass."""
+    return int(np.random.SeedSequence([seed, combo_index, attempt, k]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def _split_plan(plan: list, workers: int) -> list[list]:
+    """Contiguous chunks (combination-major), so each worker finishes combinations one by one."""
+    n = min(workers, len(plan))
+    bounds = np.linspace(0, len(plan), n + 1).round().astype(int)
+    return [plan[bounds[i] : bounds[i + 1]] for i in range(n)]
+
+
+def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[tuple[int, TensorDict]]:
+    """Run planned ``(combo, episode_seed, plan_index)`` episodes; yield ``(plan_index, steps [T])``.
+
+    With several workers each runs its own env and expert in a process of a
+    ``MultiSyncCollector`` (the main process only receives batches, and blocks
+    while waiting instead of spinning, which matters on a 2-core machine).
+    """
+    from torchrl.collectors import Collector, MultiSyncCollector
+
+    from wldm.envs import make_env
+    from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+
+    chunks = _split_plan(plan, cfg.workers)
+    makers = [
+        partial(
+            make_env,
+            suite=cfg.suite,
+            tasks=chunk[0][0],
+            pixels=cfg.pixels,
+            image_size=cfg.image_size,
+            camera=cfg.camera,
+            max_episode_steps=cfg.max_episode_steps,
+            episode_plan=[(c, s) for c, s, _ in chunk],
+        )
+        for chunk in chunks
+    ]
+    keys = list(STEP_KEYS) + (["pixels"] if cfg.pixels else []) + ["task_order", "episode_seed"]
+    policy = MetaWorldExpertPolicy(seed=cfg.seed)
+    if len(makers) > 1:
+        env = None
+        collector = MultiSyncCollector(
+            makers, policy, frames_per_batch=cfg.frames_per_batch * len(makers), total_frames=-1, cat_results="stack"
+        )
+    else:
+        env = makers[0]()
+        collector = Collector(env, policy, frames_per_batch=cfg.frames_per_batch, total_frames=-1)
+    pending: list[list[TensorDict]] = [[] for _ in chunks]
+    finished = [0] * len(chunks)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the main process only moves small tensors; spare the cores for the workers
+    try:
+        for batch in collector:
+            batch = batch.reshape(len(chunks), -1)  # [workers, time]
+            done = batch["next", "done"].reshape(len(chunks), -1)
+            for w in range(len(chunks)):
+                start = 0
+                for t in done[w].nonzero().flatten().tolist():
+                    pieces = pending[w] + [batch[w, start : t + 1].select(*keys)]
+                    pending[w] = []
+                    start = t + 1
+                    if finished[w] < len(chunks[w]):
+                        yield chunks[w][finished[w]][2], torch.cat(pieces)
+                    finished[w] += 1
+                if start < batch.shape[1]:
+                    pending[w].append(batch[w, start:].select(*keys))
+            if all(f >= len(c) for f, c in zip(finished, chunks)):
+                break
+    finally:
+        torch.set_num_threads(threads)
+        collector.shutdown()
+        if env is not None and not env.is_closed:
+            env.close()
+
+
+def _partial_dir(out: Path) -> Path:
+    return out.parent / f".{out.name}.partial"
+
+
+def _write_shard(shards: Path, combo: str, episodes: list[TensorDict], metas: list[dict]) -> None:
+    steps = torch.cat(episodes)
+    tmp = shards / f".{combo}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    steps.memmap(prefix=tmp)
+    write_json_atomic(tmp / "episodes.json", {"episodes": metas})
+    os.replace(tmp, shards / combo)
+
+
+def collect(cfg: CollectConfig, out: str | Path, overwrite: bool = False, progress: bool = True) -> Path:
+    """Collect the demonstrations of ``cfg`` and write the dataset to ``out``.  Returns ``out``."""
+    cfg.validate()
+    out = Path(out)
+    if (out / META_FILE).exists() and not overwrite:
+        raise FileExistsError(f"{out} already holds a dataset; pass overwrite=True (--overwrite)")
+    combos = cfg.resolved_combos()
+    suite = get_suite(cfg.suite)
+    partial_dir = _partial_dir(out)
+    shards = partial_dir / "shards"
+    fingerprint_file = partial_dir / "config.json"
+    if partial_dir.exists():
+        previous = json.loads(fingerprint_file.read_text()) if fingerprint_file.exists() else {}
+        if previous.get("fingerprint") != cfg.fingerprint() or previous.get("demos_per_combo") != cfg.demos_per_combo:
+            shutil.rmtree(partial_dir)  # other settings: restart cleanly
+    shards.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(fingerprint_file, {"fingerprint": cfg.fingerprint(), "demos_per_combo": cfg.demos_per_combo})
+    for stale in shards.glob(".*.tmp"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+    done = {c for c in combos if (shards / c / "episodes.json").exists()}
+    kept: dict[str, list[tuple[tuple[int, int], TensorDict, dict]]] = {c: [] for c in combos if c not in done}
+    rejected = 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(combos) * cfg.demos_per_combo, desc="demos", disable=not progress, unit="demo")
+    bar.update(len(done) * cfg.demos_per_combo)
+    for attempt in range(cfg.max_passes):
+        plan, plan_meta = [], {}
+        for c in combos:
+            if c in done:
+                continue
+            need = cfg.demos_per_combo - len(kept[c])
+            for k in range(need if attempt == 0 else need + 1):
+                s = episode_seed(cfg.seed, suite.all_combos().index(c), attempt, k)
+                plan_meta[len(plan)] = (c, s, (attempt, k))
+                plan.append((c, s, len(plan)))
+        if not plan:
+            break
+        for index, steps in run_plan(plan, cfg):
+            combo, seed, order_key = plan_meta[index]
+            if combo in done:
+                continue
+            # all tasks done in the demanded order (the env then terminates the episode)
+            if int(steps[-1]["next", "success_count"]) != suite.combo_length:
+                rejected += 1
+                bar.set_postfix(kept=bar.n, rejected=rejected)
+                continue
+            meta = {"combo": combo, "seed": seed, "length": int(steps.shape[0])}
+            kept[combo].append((order_key, steps.exclude("task_order", "episode_seed"), meta))
+            bar.update(1)
+            bar.set_postfix(kept=bar.n, rejected=rejected)
+            if len(kept[combo]) == cfg.demos_per_combo:
+                kept[combo].sort(key=lambda e: e[0])
+                _write_shard(shards, combo, [e[1] for e in kept[combo]], [e[2] for e in kept[combo]])
+                done.add(combo)
+                del kept[combo]
+    bar.close()
+    missing = [c for c in combos if c not in done]
+    if missing:
+        raise RuntimeError(
+            f"could not collect {cfg.demos_per_combo} successful demonstrations of {missing} "
+            f"in {cfg.max_passes} passes ({rejected} rejected); the partial data stays in {partial_dir}"
+        )
+    stats = {"kept": len(combos) * cfg.demos_per_combo, "rejected": rejected, "seconds": time.perf_counter() - t0}
+    _consolidate(cfg, combos, shards, out, overwrite, stats)
+    shutil.rmtree(partial_dir, ignore_errors=True)
+    return out
+
+
+def _consolidate(cfg: CollectConfig, combos: list[str], shards: Path, out: Path, overwrite: bool, stats: dict) -> None:
+    """Merge the per-combination shards into one memory-mapped dataset, fit k-means, write meta."""
+    suite = get_suite(cfg.suite)
+    parts = [TensorDict.load_memmap(shards / c) for c in combos]
+    metas = [json.loads((shards / c / "episodes.json").read_text())["episodes"] for c in combos]
+    lengths = [m["length"] for ms in metas for m in ms]
+    n_steps, n_eps = sum(lengths), len(lengths)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    test = set(suite.test_combos)
+
+    with atomic_directory(out, overwrite=overwrite) as tmp:
+        template = parts[0][0].clone()
+        template["episode"] = torch.zeros((), dtype=torch.int64)
+        template["step"] = torch.zeros((), dtype=torch.int64)
+        template["skill", "cluster"] = torch.zeros((), dtype=torch.int64)
+        steps = template.expand(n_steps).memmap_like(prefix=tmp / "steps")
+        ep = 0
+        for part, ms in zip(parts, metas):
+            local = 0
+            for m in ms:
+                s, T = int(starts[ep]), m["length"]
+                chunk = part[local : local + T]
+                local += T
+                for key in chunk.keys(True, True):
+                    steps[key][s : s + T] = chunk[key]
+                steps["episode"][s : s + T] = ep
+                steps["step"][s : s + T] = torch.arange(T)
+                ep += 1
+        combo_index = torch.tensor([combos.index(m["combo"]) for ms in metas for m in ms])
+        episodes = TensorDict(
+            {
+                "start": torch.as_tensor(starts, dtype=torch.int64),
+                "length": torch.as_tensor(lengths, dtype=torch.int64),
+                "tasks": torch.tensor([list(suite.parse(m["combo"])) for ms in metas for m in ms]),
+                "seed": torch.tensor([m["seed"] for ms in metas for m in ms], dtype=torch.int64),
+                "combo": combo_index,
+                "is_test": torch.tensor([m["combo"] in test for ms in metas for m in ms]),
+            },
+            batch_size=[n_eps],
+        )
+        episodes.memmap(prefix=tmp / "episodes")
+
+        train_mask = ~episodes["is_test"][steps["episode"]]
+        train_actions = steps["action"][train_mask]
+        if train_actions.shape[0] == 0:
+            train_actions = steps["action"]  # a collection of test orders only
+        kmeans = ActionKMeans.fit(train_actions, n_clusters=cfg.n_clusters, seed=cfg.seed)
+        TensorDict({"centers": kmeans.centers}, batch_size=[]).memmap(prefix=tmp / "kmeans")
+        for s in range(0, n_steps, 65536):
+            steps["skill", "cluster"][s : s + 65536] = kmeans.assign(steps["action"][s : s + 65536])
+
+        manifest = file_manifest(tmp)
+        per_combo = {c: len(ms) for c, ms in zip(combos, metas)}
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "wldm_version": wldm.__version__,
+            "suite": cfg.suite,
+            "combos": combos,
+            "demos_per_combo": per_combo,
+            "split": {
+                "train": [c for c in combos if c not in test],
+                "test": [c for c in combos if c in test],
+            },
+            "n_episodes": n_eps,
+            "n_steps": n_steps,
+            "frames": ["state"] + (["pixels"] if cfg.pixels else []),
+            "config": asdict(cfg) | {"combos": combos},
+            "seed": cfg.seed,
+            "collection": stats,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "manifest": manifest,
+            "hash": content_hash(manifest),
+        }
+        write_json_atomic(tmp / META_FILE, meta)

@@ -1,0 +1,118 @@
+"""On-disk plumbing of datasets: atomic directories, file manifests and integrity checks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+META_FILE = "meta.json"
+FORMAT_VERSION = 1
+
+
+class DatasetIntegrityError(RuntimeError):
+    """A dataset on disk is incomplete, truncated or was modified after it was written."""
+
+
+def _sha256(path: Path, chunk: int = 1 << 22) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_manifest(root: Path, exclude: tuple[str, ...] = (META_FILE,)) -> dict[str, dict]:
+    """``{relative path: {"size", "sha256"}}`` of every file under ``root`` but ``exclude``."""
+    manifest = {}
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        rel = path.relative_to(root).as_posix()
+        if rel in exclude:
+            continue
+        manifest[rel] = {"size": path.stat().st_size, "sha256": _sha256(path)}
+    return manifest
+
+
+def content_hash(manifest: dict[str, dict]) -> str:
+    """One hash of a manifest (paths, sizes and file hashes)."""
+    return hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
+
+
+def verify_manifest(root: Path, manifest: dict[str, dict], check_hashes: bool = True) -> None:
+    """Raise :class:`DatasetIntegrityError` naming the first file that is missing, truncated or changed."""
+    for rel, entry in manifest.items():
+        path = root / rel
+        if not path.is_file():
+            raise DatasetIntegrityError(f"{root}: file {rel} is missing")
+        size = path.stat().st_size
+        if size != entry["size"]:
+            raise DatasetIntegrityError(
+                f"{root}: file {rel} has {size} bytes, expected {entry['size']} (truncated or replaced)"
+            )
+        if check_hashes and _sha256(path) != entry["sha256"]:
+            raise DatasetIntegrityError(f"{root}: file {rel} was modified after the dataset was written")
+    extra = sorted(
+        p.relative_to(root).as_posix()
+        for p in root.rglob("*")
+        if p.is_file() and p.relative_to(root).as_posix() not in manifest and p.name != META_FILE
+    )
+    if extra:
+        raise DatasetIntegrityError(f"{root}: unexpected files {extra[:3]} not in the manifest")
+
+
+def read_meta(root: Path) -> dict:
+    """The dataset's ``meta.json``; a clear error if it is absent or unreadable."""
+    path = Path(root) / META_FILE
+    if not path.is_file():
+        raise DatasetIntegrityError(
+            f"{root} is not a complete wldm dataset (no {META_FILE}; an interrupted collection?)"
+        )
+    try:
+        meta = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetIntegrityError(f"{path} is not valid JSON: {e}") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise DatasetIntegrityError(
+            f"{root}: dataset format {meta.get('format_version')!r}, this wldm reads {FORMAT_VERSION}"
+        )
+    return meta
+
+
+def write_json_atomic(path: Path, obj: dict) -> None:
+    """Write JSON to ``path`` through a temporary file and a rename."""
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
+    os.replace(tmp, path)
+
+
+@contextmanager
+def atomic_directory(final: Path, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary sibling directory that becomes ``final`` only if the block succeeds.
+
+    An exception (or a kill) leaves ``final`` untouched; the temporary directory is
+    removed on exceptions (a kill leaves a hidden ``.<name>.tmp-*`` behind, never a
+    directory that looks complete).
+    """
+    final = Path(final)
+    if final.exists() and not overwrite:
+        raise FileExistsError(f"{final} exists; pass overwrite=True (--overwrite) to replace it")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.parent / f".{final.name}.tmp-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = None
+    if final.exists():
+        old = final.parent / f".{final.name}.old-{uuid.uuid4().hex[:8]}"
+        os.replace(final, old)
+    os.replace(tmp, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

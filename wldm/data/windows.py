@@ -1,0 +1,189 @@
+"""Seeded sampling of training windows from demonstrations on disk.
+
+For an anchor step ``t`` of a demonstration of length ``T`` a sample holds (batch ``[B]``)::
+
+    "observation"          [B, W, obs_dim]   o_{t-W+1} .. o_t  (left-padded with zeros)
+    "action"               [B, W, act_dim]   a_{t-W+1} .. a_t
+    "mask"                 [B, W]  bool      valid window steps
+    ("skill", "cluster")   [B, W]  long      k-means id of each window action (-100 padding)
+    "current_task"         [B, W]  long      ground-truth task (diagnostics only)
+    ("demo", "video")      [B, Lv, *frame]   the whole demonstration, Lv frames spread evenly
+    ("demo", "mask")       [B, Lv] bool
+    ("demo", "tasks")      [B, N]  long      the demonstration's task ids (diagnostics only)
+    ("future", "video")    [B, F, *frame]    f_t .. f_{t+L}, L ~ U[L_min, L_max], F = L_max + 1
+    ("future", "mask")     [B, F]  bool      (also False past the demonstration's end)
+    ("skill", "target")    [B, M_max] long   x_t .. x_{t+M-1}, M ~ U[M_min, M_max] (-100 padding)
+    ("skill", "target_mask") [B, M_max] bool
+    ("meta", "episode"), ("meta", "t")  [B]  where the anchor is
+
+Frames are the state observations (``frames="state"``) or the rendered pixels.
+Anchors run over every step of the split once per epoch, in a seeded random order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from wldm.video import subsample_indices
+
+IGNORE_INDEX = -100  # padding of class targets, as torch's cross-entropy ignores it
+
+
+@dataclass
+class WindowSpec:
+    """Shapes of a training sample (defaults from the paper: window 20, future L in [20, 40])."""
+
+    window: int = 20
+    video_frames: int = 64
+    future_min: int = 20
+    future_max: int = 40
+    skill_min: int = 1
+    skill_max: int = 10
+    frames: str = "state"
+
+    def __post_init__(self) -> None:
+        if self.window <= 0 or self.video_frames <= 0:
+            raise ValueError(f"window and video_frames must be positive, got {self.window}, {self.video_frames}")
+        if not 0 <= self.future_min <= self.future_max:
+            raise ValueError(f"need 0 <= future_min <= future_max, got {self.future_min}, {self.future_max}")
+        if not 1 <= self.skill_min <= self.skill_max:
+            raise ValueError(f"need 1 <= skill_min <= skill_max, got {self.skill_min}, {self.skill_max}")
+        if self.frames not in ("state", "pixels"):
+            raise ValueError(f"frames must be 'state' or 'pixels', got {self.frames!r}")
+
+
+class WindowSampler:
+    """Iterate over seeded batches of training windows of a split.
+
+    Args:
+        steps: the dataset's memory-mapped steps ``[N]``.
+        episodes: the split's episodes ``[E]`` (``start``, ``length``, ``tasks``).
+        batch_size: samples per batch.
+        spec: sample shapes.
+        seed: seed of the anchor order and of the random lengths ``L`` and ``M``.
+        drop_last: drop the last incomplete batch of an epoch.
+
+    ``iter(sampler)`` runs one epoch; ``sampler.epoch`` counts them, and each epoch
+    reshuffles with a generator seeded by ``(seed, epoch)``, so a run is reproducible
+    and can be resumed at an epoch boundary.
+    """
+
+    def __init__(
+        self,
+        steps: TensorDict,
+        episodes: TensorDict,
+        batch_size: int,
+        spec: WindowSpec = WindowSpec(),
+        seed: int = 0,
+        drop_last: bool = False,
+    ) -> None:
+        if batch_size <= 0:
+            raise ValueError(f"batch_size must be positive, got {batch_size}")
+        self.steps, self.episodes, self.spec = steps, episodes, spec
+        self.batch_size, self.seed, self.drop_last = int(batch_size), int(seed), drop_last
+        self.epoch = 0
+        self.frame_key = "observation" if spec.frames == "state" else "pixels"
+        starts = episodes["start"].to(torch.int64)
+        lengths = episodes["length"].to(torch.int64)
+        # one anchor per step of the split
+        self._anchor_episode = torch.repeat_interleave(torch.arange(len(lengths)), lengths)  # [A]
+        offsets = torch.cumsum(lengths, 0) - lengths
+        self._anchor_t = torch.arange(int(lengths.sum())) - offsets[self._anchor_episode]  # [A]
+        self._starts, self._lengths = starts, lengths
+        video_idx = torch.zeros(len(lengths), spec.video_frames, dtype=torch.int64)
+        video_mask = torch.zeros(len(lengths), spec.video_frames, dtype=torch.bool)
+        for e, T in enumerate(lengths.tolist()):
+            idx = torch.as_tensor(subsample_indices(T, spec.video_frames))
+            video_idx[e, : idx.numel()] = idx
+            video_mask[e, : idx.numel()] = True
+        self._video_idx, self._video_mask = video_idx, video_mask  # [E, Lv]
+
+    def __len__(self) -> int:
+        n = self._anchor_t.numel()
+        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+
+    def __iter__(self) -> Iterator[TensorDict]:
+        epoch = self.epoch
+        self.epoch += 1
+        return self.iter_epoch(epoch)
+
+    def iter_epoch(self, epoch: int, skip: int = 0) -> Iterator[TensorDict]:
+        """The batches of epoch ``epoch`` (a pure function of ``seed`` and ``epoch``), after the first ``skip``."""
+        g = torch.Generator().manual_seed(int(np.random.SeedSequence([self.seed, epoch]).generate_state(1)[0]))
+        order = torch.randperm(self._anchor_t.numel(), generator=g)
+        for b in range(len(self)):
+            anchors = order[b * self.batch_size : (b + 1) * self.batch_size]
+            if b < skip:  # draw the same random lengths, so the generator stays in step
+                n = anchors.numel()
+                torch.randint(self.spec.future_min, self.spec.future_max + 1, (n,), generator=g)
+                torch.randint(self.spec.skill_min, self.spec.skill_max + 1, (n,), generator=g)
+                continue
+            yield self.gather(self._anchor_episode[anchors], self._anchor_t[anchors], g)
+
+    def sample(self, generator: torch.Generator | None = None) -> TensorDict:
+        """One batch of uniformly drawn anchors (with replacement)."""
+        g = generator or torch.Generator().manual_seed(self.seed)
+        anchors = torch.randint(self._anchor_t.numel(), (self.batch_size,), generator=g)
+        return self.gather(self._anchor_episode[anchors], self._anchor_t[anchors], g)
+
+    def gather(self, episode: torch.Tensor, t: torch.Tensor, generator: torch.Generator) -> TensorDict:
+        """The sample of anchors ``(episode [B], t [B])``; ``generator`` draws ``L`` and ``M``."""
+        spec, steps = self.spec, self.steps
+        B = episode.numel()
+        start, T = self._starts[episode], self._lengths[episode]  # [B]
+
+        # past window o_{t-W+1} .. o_t
+        rel = t[:, None] - (spec.window - 1) + torch.arange(spec.window)  # [B, W]
+        win_mask = rel >= 0
+        win_idx = start[:, None] + rel.clamp(min=0)
+        obs = steps["observation"][win_idx] * win_mask[..., None]
+        act = steps["action"][win_idx] * win_mask[..., None]
+        clusters = steps["skill", "cluster"][win_idx].masked_fill(~win_mask, IGNORE_INDEX)
+        current = steps["current_task"][win_idx].masked_fill(~win_mask, IGNORE_INDEX)
+
+        # whole demonstration video
+        v_idx = start[:, None] + self._video_idx[episode]  # [B, Lv]
+        v_mask = self._video_mask[episode]
+        frames = steps[self.frame_key]
+        video = _masked(frames[v_idx], v_mask)
+
+        # future segment f_t .. f_{t+L}
+        L = torch.randint(spec.future_min, spec.future_max + 1, (B,), generator=generator)
+        k = torch.arange(spec.future_max + 1)
+        f_rel = t[:, None] + k  # [B, F]
+        f_mask = (k[None] <= L[:, None]) & (f_rel < T[:, None])
+        f_idx = start[:, None] + torch.minimum(f_rel, T[:, None] - 1)
+        future = _masked(frames[f_idx], f_mask)
+
+        # skill targets x_t .. x_{t+M-1}
+        M = torch.randint(spec.skill_min, spec.skill_max + 1, (B,), generator=generator)
+        k = torch.arange(spec.skill_max)
+        s_rel = t[:, None] + k
+        s_mask = (k[None] < M[:, None]) & (s_rel < T[:, None])
+        s_idx = start[:, None] + torch.minimum(s_rel, T[:, None] - 1)
+        targets = steps["skill", "cluster"][s_idx].masked_fill(~s_mask, IGNORE_INDEX)
+
+        return TensorDict(
+            {
+                "observation": obs,
+                "action": act,
+                "mask": win_mask,
+                "current_task": current,
+                "skill": {"cluster": clusters, "target": targets, "target_mask": s_mask},
+                "demo": {"video": video, "mask": v_mask, "tasks": self.episodes["tasks"][episode].clone()},
+                "future": {"video": future, "mask": f_mask, "length": L},
+                "meta": {"episode": episode, "t": t},
+            },
+            batch_size=[B],
+        )
+
+
+def _masked(frames: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Zero the frames ``[B, K, *frame]`` where ``mask`` ``[B, K]`` is False."""
+    shape = mask.shape + (1,) * (frames.ndim - mask.ndim)
+    return frames * mask.reshape(shape).to(frames.dtype)
