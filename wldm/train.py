@@ -191,7 +191,8 @@ def train(cfg: DictConfig) -> Path:
     loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}")
     max_steps = cfg.max_steps
     every_ckpt = cfg.get("checkpoint_every")
-    bar = tqdm(total=(max_steps or cfg.epochs * len(sampler)), initial=step, disable=not cfg.log.progress,
+    planned = cfg.epochs * len(sampler)
+    bar = tqdm(total=min(max_steps or planned, planned), initial=step, disable=not cfg.log.progress,
                desc=cfg.method.name, unit="step")
     t0, seen = time.perf_counter(), 0
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
