@@ -23,7 +23,7 @@ def representations(encoder, split, *, window: int, video_frames: int, frames: s
     spec = WindowSpec(window=window, video_frames=video_frames, frames=frames)
     sampler = split.sampler(1, spec=spec)
     g = torch.Generator().manual_seed(0)
-    H, cur, ep, ts, order = [], [], [], [], []
+    H, obs, cur, ep, ts, order = [], [], [], [], [], []
     n = len(split) if max_demos is None else min(max_demos, len(split))
     for e in range(n):
         T = int(split.episodes["length"][e])
@@ -34,6 +34,7 @@ def representations(encoder, split, *, window: int, video_frames: int, frames: s
             vmask = b["demo", "mask"] if encoder.sees_video else None
             loc, _ = encoder(b["observation"], b["mask"], video, vmask, b["action"])
             H.append(loc[:, -1].numpy())
+            obs.append(b["observation"][:, -1].numpy())
             cur.append(b["current_task"][:, -1].numpy())
             ep.append(np.full(len(t), e))
             ts.append(t.numpy())
@@ -43,12 +44,16 @@ def representations(encoder, split, *, window: int, video_frames: int, frames: s
     n_t = order_a.shape[1]
     nxt = np.where(pos + 1 < n_t, order_a[np.arange(len(pos)), np.minimum(pos + 1, n_t - 1)], -1)
     prv = np.where(pos > 0, order_a[np.arange(len(pos)), np.maximum(pos - 1, 0)], -1)
-    return {"h": np.concatenate(H), "current": cur_a, "next": nxt, "previous": prv, "episode": np.concatenate(ep),
+    return {"h": np.concatenate(H), "observation": np.concatenate(obs), "current": cur_a, "next": nxt, "previous": prv, "episode": np.concatenate(ep),
             "t": np.concatenate(ts)}
 
 
-def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0) -> dict[str, float]:
-    """Accuracy of a logistic-regression probe ``h_v -> target`` on held-out demonstrations."""
+def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str = "h") -> dict[str, float]:
+    """Accuracy of a logistic-regression probe ``features -> target`` on held-out demonstrations.
+
+    ``features="h"`` probes ``h_v``; ``"observation"`` probes the raw state, the
+    reference for what ``h_v`` adds (the state already shows which objects moved).
+    """
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler
 
@@ -60,9 +65,10 @@ def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0) -> dict[str, 
     tr, te = valid & ~is_test, valid & is_test
     if tr.sum() == 0 or te.sum() == 0 or len(np.unique(y[tr])) < 2:
         return {"accuracy": float("nan"), "majority": float("nan"), "n_test": int(te.sum())}
-    scaler = StandardScaler().fit(reps["h"][tr])
-    clf = LogisticRegression(max_iter=2000).fit(scaler.transform(reps["h"][tr]), y[tr])
-    acc = float((clf.predict(scaler.transform(reps["h"][te])) == y[te]).mean())
+    x = reps[features]
+    scaler = StandardScaler().fit(x[tr])
+    clf = LogisticRegression(max_iter=2000).fit(scaler.transform(x[tr]), y[tr])
+    acc = float((clf.predict(scaler.transform(x[te])) == y[te]).mean())
     majority = float(np.max(np.bincount(y[tr])) / tr.sum())
     return {"accuracy": acc, "majority": majority, "n_test": int(te.sum())}
 
@@ -107,6 +113,8 @@ def hv_diagnostics(parts, dataset, out_dir: str | Path, max_demos: int | None = 
     reps = representations(enc, dataset.test, window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames,
                            max_demos=max_demos)
     result = {target: probe(reps, target) for target in ("current", "next", "previous")}
+    for target in ("current", "next", "previous"):
+        result[target]["state_only_accuracy"] = probe(reps, target, features="observation")["accuracy"]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plot_trajectories(reps, list(get_suite(dataset.suite).task_names), out / "hv_pca.png")

@@ -57,7 +57,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
 
         probes = hv_diagnostics(parts, dataset, out)
         print("h_v linear probes (held-out demos): " + ", ".join(
-            f"{k} task {v['accuracy']:.2f} (majority {v['majority']:.2f})" for k, v in probes.items()))
+            f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f})"
+            for k, v in probes.items()))
     return report
 
 
