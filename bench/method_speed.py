@@ -72,6 +72,7 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--steps", type=int, default=5)
     parser.add_argument("--compile", action="store_true", help="also time torch.compile'd losses")
+    parser.add_argument("--methods", nargs="*", default=None, help=f"subset of {list(METHODS)}")
     args = parser.parse_args()
     torch.manual_seed(0)
     peak = matmul_peak()
@@ -84,6 +85,8 @@ def main() -> None:
     from torch.utils.flop_counter import FlopCounterMode
 
     for name, (backbone, kind) in METHODS.items():
+        if args.methods and not any(m in name for m in args.methods):
+            continue
         modes = ["eager"] + (["compile"] if args.compile else [])
         for mode in modes:
             loss = build(backbone, kind, kmeans)
