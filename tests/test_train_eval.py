@@ -106,7 +106,7 @@ def test_evaluation_of_the_expert_scores_full_success_and_is_repeatable(tiny):
     report = evaluate(MetaWorldExpertPolicy(seed=0), data, **kwargs)
     assert len(report.episodes) == 4
     assert report.per_combo()["ODWB"]["ordered"] == 4.0 and report.summary()["ordered_mean"] == 4.0
-    again = evaluate(MetaWorldExpertPolicy(seed=0), data, **kwargs)
+    again = evaluate(MetaWorldExpertPolicy(seed=0), suite="metaworld", dataset=str(tiny), **kwargs)
     assert again.episodes == report.episodes
     assert "| expert (ordered) | 4.00 | 4.00 | 4.00 ± 0.00 |" in report.markdown()
 

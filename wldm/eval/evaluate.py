@@ -96,9 +96,12 @@ class EvalReport:
         return out
 
 
+DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/fk"}
+
+
 def evaluate(
     policy,
-    dataset,
+    dataset=None,
     *,
     suite: str = "metaworld",
     combos: str | list[str] = "test",
@@ -117,8 +120,9 @@ def evaluate(
 
     Args:
         policy: a TorchRL policy reading ``("demo", "video")`` (e.g. ``parts.policy()``).
-        dataset: a :class:`~wldm.data.DemoDataset`; videos come from its test split
-            (held-out combinations), or its train split for training combinations.
+        dataset: a :class:`~wldm.data.DemoDataset` or its path (default ``data/mw`` for
+            Meta-World); videos come from its test split (held-out combinations), or its
+            train split for training combinations.
         combos: ``"test"`` (the suite's held-out set), ``"train"``, or a list.
         videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
         parallel: one process per combination (``ParallelEnv``) instead of ``SerialEnv``.
@@ -129,6 +133,12 @@ def evaluate(
     from wldm.envs import make_env
 
     spec = get_suite(suite)
+    if dataset is None or isinstance(dataset, (str, Path)):
+        from wldm.data import load_dataset
+
+        dataset = load_dataset(dataset or DEFAULT_DATASETS[suite])
+    if dataset.suite != suite:
+        raise ValueError(f"the dataset is of suite {dataset.suite!r}, not {suite!r}")
     if combos == "test":
         combos = list(spec.test_combos)
     elif combos == "train":
