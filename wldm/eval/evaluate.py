@@ -112,7 +112,7 @@ def evaluate(
     max_episode_steps: int = 1000,
     seed: int = 0,
     parallel: bool = False,
-    frames_per_batch: int = 100,
+    frames_per_batch: int | None = None,
     progress: bool = True,
     label: str = "policy",
 ) -> EvalReport:
@@ -126,6 +126,8 @@ def evaluate(
         combos: ``"test"`` (the suite's held-out set), ``"train"``, or a list.
         videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
         parallel: one process per combination (``ParallelEnv``) instead of ``SerialEnv``.
+        frames_per_batch: collector steps per env between result checks (default 100,
+            10 for pixel videos: the collector stores the conditioning video at every step).
     """
     from torchrl.collectors import Collector
     from torchrl.envs import ParallelEnv, SerialEnv
@@ -169,6 +171,8 @@ def evaluate(
     env = (ParallelEnv if parallel else SerialEnv)(len(makers), makers)
     if hasattr(policy, "reset"):
         policy.reset()
+    if frames_per_batch is None:
+        frames_per_batch = 10 if frames == "pixels" else 100
     collector = Collector(env, policy, frames_per_batch=frames_per_batch * len(makers), total_frames=-1)
     report = EvalReport(suite, combos, label=label)
     finished = [0] * len(makers)
