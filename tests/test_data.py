@@ -188,6 +188,17 @@ def test_pixel_dataset_stores_upright_uint8_frames(tmp_path):
     assert px.dtype == torch.uint8 and px.shape[1:] == (3, 32, 32) and px.float().std() > 10
     b = next(iter(ds.test.sampler(4, seed=0, frames="pixels", video_frames=8)))
     assert b["demo", "video"].shape == (4, 8, 3, 32, 32) and b["future", "video"].dtype == torch.uint8
+    # a pixel-video WL-DM trains on it (CNN tokenizer for video and future frames)
+    from wldm.modules import make_policy
+    from wldm.objectives import WLDMLoss
+
+    parts = make_policy("gpt", ds, frames="pixels", image_size=32, hidden=32, layers=1, heads=2, video_frames=8,
+                        skill_horizon=10)
+    loss = WLDMLoss(parts.encoder, parts.action_head, parts.prior, parts.prior_action_head, parts.skill_head)
+    out = loss(b)
+    sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+    assert parts.encoder.module.frame_tokenizer.conv[0].weight.grad.abs().sum() > 0
+    assert parts.prior.module.frame_tokenizer.conv[0].weight.grad.abs().sum() > 0
 
 
 def test_bad_collect_config_raises():
