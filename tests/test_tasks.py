@@ -13,11 +13,13 @@ def test_metaworld_split_is_17_train_7_test_without_overlap():
     assert set(train) | set(test) == set(all_combos)
 
 
-def test_kitchen_split_uses_canonical_order():
+def test_kitchen_split_is_17_fixed_train_and_7_test_in_canonical_order():
     train, test = KITCHEN.train_combos(), KITCHEN.test_combos
-    assert len(test) == 7 and not set(train) & set(test)
-    for combo in test:
+    assert len(train) == 17 and len(test) == 7 and not set(train) & set(test)
+    assert len(KITCHEN.all_combos()) == 35 and len(KITCHEN.dataset_combos()) == 24
+    for combo in train + test:
         assert KITCHEN.parse(combo)  # canonical order, valid letters
+    assert METAWORLD.dataset_combos() == METAWORLD.all_combos()
 
 
 @pytest.mark.parametrize(

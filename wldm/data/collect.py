@@ -62,7 +62,7 @@ class CollectConfig:
 
     def resolved_combos(self) -> list[str]:
         suite = get_suite(self.suite)
-        combos = list(self.combos) if self.combos else list(suite.all_combos())
+        combos = list(self.combos) if self.combos else list(suite.dataset_combos())
         for c in combos:
             suite.parse(c)
         if len(set(combos)) != len(combos):

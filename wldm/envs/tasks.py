@@ -24,6 +24,7 @@ class Suite:
     combo_length: int
     ordered: bool  # True: every permutation is a combination; False: canonical order only
     test_combos: tuple[str, ...]
+    fixed_train_combos: tuple[str, ...] | None = None  # None: every valid combination not in test
 
     @property
     def n_tasks(self) -> int:
@@ -38,8 +39,15 @@ class Suite:
         return tuple("".join(p) for p in perms)
 
     def train_combos(self) -> tuple[str, ...]:
-        """Combinations used for training: all valid ones minus the held-out test set."""
+        """Combinations used for training: the fixed list, or all valid ones minus the test set."""
+        if self.fixed_train_combos is not None:
+            return self.fixed_train_combos
         return tuple(c for c in self.all_combos() if c not in self.test_combos)
+
+    def dataset_combos(self) -> tuple[str, ...]:
+        """The combinations a dataset of this suite holds: train then test, in canonical order."""
+        keep = set(self.train_combos()) | set(self.test_combos)
+        return tuple(c for c in self.all_combos() if c in keep)
 
     def parse(self, combo: str | Sequence[int]) -> tuple[int, ...]:
         """Turn ``"DOBW"`` (or a sequence of task ids) into task ids, validating it.
@@ -105,6 +113,12 @@ KITCHEN = Suite(
     combo_length=4,
     ordered=False,
     test_combos=("MBTH", "MBLS", "MBTL", "KBTH", "MTLH", "KBLS", "KBTS"),
+    # 17 training combinations, chosen once: the first 17 non-test combinations in
+    # canonical (itertools.combinations) order; 24 combinations in all, as in the paper.
+    fixed_train_combos=(
+        "MKBT", "MKBL", "MKBS", "MKBH", "MKTL", "MKTS", "MKTH", "MKLS", "MKLH",
+        "MKSH", "MBTS", "MBLH", "MBSH", "MTLS", "MTSH", "MLSH", "KBTL",
+    ),
 )
 
 SUITES: dict[str, Suite] = {s.name: s for s in (METAWORLD, KITCHEN)}
