@@ -66,3 +66,17 @@ def test_ordered_success_count_walks_events_in_time():
 def test_set_count_ignores_order():
     demo = np.array([1, 0, 3, 2])
     assert set_success_count(np.array([True, True, False, True]), demo) == 3
+
+
+def test_torch_success_counts_match_the_numpy_metric():
+    import torch
+
+    from wldm.envs.transforms import success_counts
+
+    rng = np.random.default_rng(0)
+    steps = rng.integers(-1, 6, size=(500, 4))
+    demo = np.stack([rng.permutation(4) for _ in range(500)])
+    completed = steps >= 0
+    ordered, sets = success_counts(torch.as_tensor(steps), torch.as_tensor(completed), torch.as_tensor(demo))
+    assert ordered.tolist() == ordered_success_count(steps, demo).tolist()
+    assert sets.tolist() == set_success_count(completed, demo).tolist()

@@ -19,7 +19,6 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Transform
 
-from wldm.envs.tasks import ordered_success_count, set_success_count
 from wldm.video import video_from_frames
 
 
@@ -164,6 +163,22 @@ class DemoVideo(Transform):
         return observation_spec
 
 
+def success_counts(
+    completion_step: torch.Tensor, completed: torch.Tensor, demo_tasks: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Torch twin of :func:`wldm.envs.tasks.ordered_success_count` / ``set_success_count``.
+
+    ``completion_step`` ``[*B, n_tasks]`` (negative: never), ``completed`` ``[*B, n_tasks]``,
+    ``demo_tasks`` ``[*B, N]`` -> ``(ordered [*B], set [*B])`` int64, without leaving torch.
+    """
+    demo_tasks = demo_tasks.long()
+    steps = completion_step.gather(-1, demo_tasks)  # [*B, N]
+    prev = torch.cat([torch.zeros_like(steps[..., :1]), steps[..., :-1]], -1)
+    in_order = (steps >= 0) & (steps >= prev)
+    ordered = in_order.long().cumprod(-1).sum(-1)
+    return ordered, completed.gather(-1, demo_tasks).long().sum(-1)
+
+
 class TaskProgress(Transform):
     """Running ordered and set success counts of the demonstrated task sequence.
 
@@ -188,11 +203,9 @@ class TaskProgress(Transform):
             tasks = td.get(self.demo_tasks_key, None)
         if tasks is None:
             tasks = td.get(self.fallback_tasks_key)
-        steps = td.get("task_completion_step").cpu().numpy()
-        completed = td.get("task_completed").cpu().numpy()
-        tasks = tasks.cpu().numpy()
-        td.set("success_count", torch.as_tensor(ordered_success_count(steps, tasks)))
-        td.set("set_count", torch.as_tensor(set_success_count(completed, tasks)))
+        ordered, sets = success_counts(td.get("task_completion_step"), td.get("task_completed"), tasks)
+        td.set("success_count", ordered)
+        td.set("set_count", sets)
         return td
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
