@@ -11,6 +11,13 @@ if "wldm/MetaWorldMulti-v0" not in gym.registry:
     )
 
 
+if "wldm/KitchenMulti-v0" not in gym.registry:
+    gym.register(
+        id="wldm/KitchenMulti-v0",
+        entry_point="wldm.envs.kitchen_multi:KitchenMultiEnv",
+    )
+
+
 def make_env(*args, **kwargs):
     """See :func:`wldm.envs.factory.make_env` (imported lazily: it pulls in torchrl)."""
     from wldm.envs.factory import make_env as _make_env

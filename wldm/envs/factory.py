@@ -53,7 +53,7 @@ def make_env(
     (``[3, image_size, image_size]`` uint8) and ``("demo", ...)``.
 
     Args:
-        suite: ``"metaworld"`` (``"kitchen"`` comes with its own issue).
+        suite: ``"metaworld"`` or ``"kitchen"`` (Franka Kitchen; its expert is still to come).
         tasks: the combination, e.g. ``"DOBW"``.
         pixels: render a frame into ``"pixels"`` at every step.
         image_size: side of the rendered frame.
@@ -72,22 +72,35 @@ def make_env(
     """
     spec = get_suite(suite)
     spec.parse(tasks)
-    if suite != "metaworld":
-        raise NotImplementedError(f"suite {suite!r} is not available yet")
-    scene = MetaWorldMultiEnv(
-        tasks=tasks,
-        max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
-        layout=layout or SceneLayout(),
-        camera=camera or DEFAULT_CAMERA,
-        width=image_size,
-        height=image_size,
-        episode_plan=episode_plan,
-    )
+    if suite == "metaworld":
+        scene = MetaWorldMultiEnv(
+            tasks=tasks,
+            max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
+            layout=layout or SceneLayout(),
+            camera=camera or DEFAULT_CAMERA,
+            width=image_size,
+            height=image_size,
+            episode_plan=episode_plan,
+        )
+    else:
+        from wldm.envs.kitchen_multi import DEFAULT_MAX_EPISODE_STEPS as KITCHEN_STEPS
+        from wldm.envs.kitchen_multi import KitchenMultiEnv
+
+        if layout is not None:
+            raise ValueError("layout applies to the metaworld suite only")
+        scene = KitchenMultiEnv(
+            tasks=tasks,
+            max_episode_steps=max_episode_steps or KITCHEN_STEPS,
+            width=image_size,
+            height=image_size,
+            episode_plan=episode_plan,
+        )
     base = GymWrapper(scene, device=device)
     base.set_info_dict_reader(_info_reader(spec.n_tasks, spec.combo_length))
     transforms = [InitTracker(), DoubleToFloat(in_keys=["observation"])]
     if pixels:
-        transforms.append(RenderPixels(camera=camera or DEFAULT_CAMERA, height=image_size, width=image_size))
+        default_camera = DEFAULT_CAMERA if suite == "metaworld" else None
+        transforms.append(RenderPixels(camera=camera or default_camera, height=image_size, width=image_size))
     if demos is not None:
         transforms.append(DemoVideo(demos, num_frames=demo_frames, seed=demo_seed, sequential=demo_sequential))
     transforms.append(TaskProgress())
