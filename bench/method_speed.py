@@ -18,7 +18,6 @@ import torch
 
 import wldm  # noqa: F401
 from wldm.data import ActionKMeans
-from wldm.data.windows import IGNORE_INDEX
 from wldm.modules import make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 

@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 import wldm
 from wldm.data import WindowSpec, load_dataset
 from wldm.data.kmeans import ActionKMeans
-from wldm.modules import PolicyConfig, PolicyParts, make_policy
+from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
 CHECKPOINT_FORMAT = 1

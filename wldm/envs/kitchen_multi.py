@@ -23,18 +23,19 @@ import numpy as np
 
 import wldm  # noqa: F401  (headless OpenGL before mujoco)
 import mujoco
-from wldm._gl import check_render_backend
-from wldm.envs.tasks import KITCHEN, ordered_success_count
+from wldm.envs.multitask import MultiTaskEnv
+from wldm.envs.tasks import KITCHEN
 
 DEFAULT_MAX_EPISODE_STEPS = 280  # FrankaKitchen-v1's own budget
 OBS_DIM = 59
 CAMERA = {"distance": 2.2, "azimuth": 70.0, "elevation": -35.0, "lookat": (-0.2, 0.5, 2.0)}  # the env's default view
 
 
-class KitchenMultiEnv(gym.Env):
+class KitchenMultiEnv(MultiTaskEnv):
     """Four Franka Kitchen tasks in canonical order; see the module docstring."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 12}
+    suite = KITCHEN
 
     def __init__(
         self,
@@ -54,14 +55,7 @@ class KitchenMultiEnv(gym.Env):
             KitchenEnv,
         )
 
-        self.task_ids = np.asarray(KITCHEN.parse(tasks), dtype=np.int64)
-        if max_episode_steps <= 0:
-            raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
-        self.max_episode_steps = int(max_episode_steps)
-        self.render_mode, self.width, self.height = render_mode, int(width), int(height)
-        self._plan = [(KITCHEN.format(KITCHEN.parse(c)), int(s)) for c, s in (episode_plan or [])]
-        self._plan_pos = 0
-        self.episode_seed = -1
+        self._init_multitask(tasks, max_episode_steps, episode_plan, render_mode, width, height)
         self._env = KitchenEnv(
             tasks_to_complete=list(KITCHEN.task_names),
             terminate_on_tasks_completed=False,
@@ -73,10 +67,6 @@ class KitchenMultiEnv(gym.Env):
         self._threshold = float(BONUS_THRESH)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(9,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
-        self._completion_step = np.full(KITCHEN.n_tasks, -1, dtype=np.int64)
-        self._steps = 0
-        self._ordered_count = 0
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_option = mujoco.MjvOption()
         self._scene_option.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self._scene_option.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
@@ -92,62 +82,24 @@ class KitchenMultiEnv(gym.Env):
         """``[7]`` bool: tasks within the success threshold right now."""
         return self.task_distances() < self._threshold
 
-    def ordered_success_count(self) -> int:
-        return int(ordered_success_count(self._completion_step, self.task_ids))
-
-    def _latch(self) -> np.ndarray:
-        newly = self.task_success() & (self._completion_step < 0)
-        self._completion_step[newly] = self._steps
-        return newly
-
-    def _info(self) -> dict[str, Any]:
-        return {
-            "task_completed": self._completion_step >= 0,
-            "task_completion_step": self._completion_step.copy(),
-            "episode_seed": np.int64(self.episode_seed),
-            "task_order": self.task_ids.copy(),
-        }
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        if self._plan:
-            combo, self.episode_seed = self._plan[self._plan_pos % len(self._plan)]
-            self._plan_pos += 1
-            self.task_ids = np.asarray(KITCHEN.parse(combo), dtype=np.int64)
-        else:
-            self.episode_seed = int(self.np_random.integers(2**31 - 1))
-        if options and "tasks" in options:
-            self.task_ids = np.asarray(KITCHEN.parse(options["tasks"]), dtype=np.int64)
-        obs, _ = self._env.reset(seed=self.episode_seed)
-        self._steps = 0
-        self._completion_step[:] = -1
-        self._latch()
-        self._ordered_count = self.ordered_success_count()
+        obs, _ = self._env.reset(seed=self._start_episode(seed, options))
+        self._start_counting()
         return np.asarray(obs["observation"], dtype=np.float64), self._info()
 
     def step(self, action: np.ndarray):
         obs, _, _, _, _ = self._env.step(np.clip(np.asarray(action, dtype=np.float64).reshape(9), -1.0, 1.0))
-        before = self._ordered_count
-        self._steps += 1
-        if self._latch().any():
-            self._ordered_count = self.ordered_success_count()
-        terminated = bool(np.all(self._completion_step[self.task_ids] >= 0))
-        truncated = self._steps >= self.max_episode_steps and not terminated
-        reward = float(self._ordered_count - before)
+        reward, terminated, truncated = self._count_step()
         return np.asarray(obs["observation"], dtype=np.float64), reward, terminated, truncated, self._info()
 
     def render_frame(self, camera: str | None = None, width: int | None = None, height: int | None = None) -> np.ndarray:
         """``[H, W, 3]`` uint8 from the env's default viewpoint (fast settings: no shadows, no multisampling)."""
         width = self.width if width is None else int(width)
         height = self.height if height is None else int(height)
-        key = (height, width)
-        if key not in self._renderers:
-            check_render_backend()
-            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+        renderer = self._renderer(self.model, height, width)
         cam = mujoco.MjvCamera()
         cam.distance, cam.azimuth, cam.elevation = CAMERA["distance"], CAMERA["azimuth"], CAMERA["elevation"]
         cam.lookat[:] = CAMERA["lookat"]
-        renderer = self._renderers[key]
         renderer.update_scene(self.data, camera=cam, scene_option=self._scene_option)
         return np.ascontiguousarray(renderer.render())
 
@@ -155,7 +107,5 @@ class KitchenMultiEnv(gym.Env):
         return self.render_frame() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        self._close_renderers()
         self._env.close()

@@ -32,10 +32,10 @@ import numpy as np
 
 import wldm  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 import mujoco
-from wldm._gl import check_render_backend
+from wldm.envs.multitask import MultiTaskEnv
 
 from wldm.envs.metaworld_scene import HAND_HIGH, HAND_INIT, HAND_LOW, SceneLayout, build_model
-from wldm.envs.tasks import METAWORLD, ordered_success_count
+from wldm.envs.tasks import METAWORLD
 
 OBS_DIM = 20
 N_TASKS = METAWORLD.n_tasks
@@ -115,7 +115,7 @@ def calibrate_success_thresholds(model: mujoco.MjModel) -> np.ndarray:
     return thresholds
 
 
-class MetaWorldMultiEnv(gym.Env):
+class MetaWorldMultiEnv(MultiTaskEnv):
     """Drawer, door, button and window in one Sawyer scene; the tasks in a given order.
 
     Args:
@@ -130,6 +130,7 @@ class MetaWorldMultiEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
+    suite = METAWORLD
 
     def __init__(
         self,
@@ -143,20 +144,10 @@ class MetaWorldMultiEnv(gym.Env):
         height: int = 64,
         episode_plan: Sequence[tuple[str, int]] | None = None,
     ) -> None:
-        self._plan = [(METAWORLD.format(METAWORLD.parse(c)), int(s)) for c, s in (episode_plan or [])]
-        self._plan_pos = 0
-        self.episode_seed = -1
-        self.task_ids = np.asarray(METAWORLD.parse(tasks), dtype=np.int64)
-        if max_episode_steps <= 0:
-            raise ValueError(f"max_episode_steps must be positive, got {max_episode_steps}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.max_episode_steps = int(max_episode_steps)
+        self._init_multitask(tasks, max_episode_steps, episode_plan, render_mode, width, height)
         self.layout = layout
         self.frame_skip = int(frame_skip)
-        self.render_mode = render_mode
         self.camera = camera
-        self.width, self.height = int(width), int(height)
 
         self.model = build_model(layout)
         self.data = mujoco.MjData(self.model)
@@ -174,7 +165,6 @@ class MetaWorldMultiEnv(gym.Env):
         self._button = self.model.body("button").id
         self._window_handle = self.model.site("handleOpenStart").id
         self._object_of_body = self._object_roots()
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self._scene_option = mujoco.MjvOption()
         # Fast offscreen defaults: no shadows (also off in the model), no reflections.
         self._scene_option.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
@@ -182,9 +172,6 @@ class MetaWorldMultiEnv(gym.Env):
 
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
-        self._steps = 0
-        self._ordered_count = 0
-        self._completion_step = np.full(N_TASKS, -1, dtype=np.int64)
 
     # ------------------------------------------------------------------ state
     @property
@@ -222,14 +209,6 @@ class MetaWorldMultiEnv(gym.Env):
             ]
         )
 
-    def _info(self) -> dict[str, Any]:
-        return {
-            "task_completed": self._completion_step >= 0,
-            "task_completion_step": self._completion_step.copy(),
-            "episode_seed": np.int64(self.episode_seed),
-            "task_order": self.task_ids.copy(),
-        }
-
     # -------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -242,16 +221,7 @@ class MetaWorldMultiEnv(gym.Env):
         reproduces the episode.  ``options={"tasks": "ODWB"}`` changes the demanded
         order for this and later episodes.
         """
-        super().reset(seed=seed)
-        if self._plan:
-            combo, self.episode_seed = self._plan[self._plan_pos % len(self._plan)]
-            self._plan_pos += 1
-            self.task_ids = np.asarray(METAWORLD.parse(combo), dtype=np.int64)
-        else:
-            self.episode_seed = int(self.np_random.integers(2**31 - 1))
-        if options and "tasks" in options:
-            self.task_ids = np.asarray(METAWORLD.parse(options["tasks"]), dtype=np.int64)
-        rng = np.random.default_rng(self.episode_seed)
+        rng = np.random.default_rng(self._start_episode(seed, options))
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         j = self.layout.jitter
@@ -268,16 +238,8 @@ class MetaWorldMultiEnv(gym.Env):
         for _ in range(50):  # settle the arm under the mocap weld, as Meta-World does
             mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
-        self._steps = 0
-        self._completion_step[:] = -1
-        self._latch_successes()
-        self._ordered_count = self.ordered_success_count()
+        self._start_counting()
         return self._observation(), self._info()
-
-    def _latch_successes(self) -> np.ndarray:
-        newly = self.task_success() & (self._completion_step < 0)
-        self._completion_step[newly] = self._steps
-        return newly
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         action = np.clip(np.asarray(action, dtype=np.float64).reshape(4), -1.0, 1.0)
@@ -289,18 +251,8 @@ class MetaWorldMultiEnv(gym.Env):
         d.ctrl[:] = (action[3], -action[3])
         mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
-        count_before = self._ordered_count
-        self._steps += 1
-        if self._latch_successes().any():
-            self._ordered_count = self.ordered_success_count()
-        reward = float(self._ordered_count - count_before)
-        terminated = bool(np.all(self._completion_step[self.task_ids] >= 0))
-        truncated = self._steps >= self.max_episode_steps and not terminated
+        reward, terminated, truncated = self._count_step()
         return self._observation(), reward, terminated, truncated, self._info()
-
-    def ordered_success_count(self) -> int:
-        """Tasks of ``tasks`` completed so far in the demanded order."""
-        return int(ordered_success_count(self._completion_step, self.task_ids))
 
     def _object_roots(self) -> np.ndarray:
         """``[nbody]`` index of the task object (0..3) each body belongs to, or -1."""
@@ -337,11 +289,7 @@ class MetaWorldMultiEnv(gym.Env):
         camera = self.camera if camera is None else camera
         width = self.width if width is None else int(width)
         height = self.height if height is None else int(height)
-        key = (height, width)
-        if key not in self._renderers:
-            check_render_backend()
-            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
-        renderer = self._renderers[key]
+        renderer = self._renderer(self.model, height, width)
         renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
         frame = renderer.render()
         if camera.startswith("corner"):
@@ -355,6 +303,4 @@ class MetaWorldMultiEnv(gym.Env):
         return self.render_frame()
 
     def close(self) -> None:
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        self._close_renderers()

@@ -17,7 +17,7 @@ Layout on the table (x to the robot's right, y away from it; metres)::
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np

@@ -9,14 +9,12 @@ so two evaluations of one checkpoint agree exactly.
 from __future__ import annotations
 
 import csv
-import json
 import time
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm.auto import tqdm
 
 from wldm.data.storage import write_json_atomic

@@ -7,7 +7,7 @@ exist for training only.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
