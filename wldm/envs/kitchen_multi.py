@@ -11,7 +11,7 @@ Action: 9 joint velocities in [-1, 1].  ``info`` carries ``task_completed`` /
 ``task_completion_step`` over the 7 tasks, ``task_order`` and ``episode_seed``, as
 the Meta-World env does, so the same TorchRL transforms apply.
 
-The scripted Kitchen expert is not part of this module yet.
+The scripted expert is :mod:`wldm.envs.kitchen_expert`.
 """
 
 from __future__ import annotations

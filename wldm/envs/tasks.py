@@ -49,8 +49,11 @@ class Suite:
         keep = set(self.train_combos()) | set(self.test_combos)
         return tuple(c for c in self.all_combos() if c in keep)
 
-    def parse(self, combo: str | Sequence[int]) -> tuple[int, ...]:
+    def parse(self, combo: str | Sequence[int], any_length: bool = False) -> tuple[int, ...]:
         """Turn ``"DOBW"`` (or a sequence of task ids) into task ids, validating it.
+
+        ``any_length=True`` accepts one or more tasks (for scripted sub-sequences)
+        instead of exactly ``combo_length``.
 
         Raises:
             ValueError: unknown letters, repeats, wrong length, or (for suites without
@@ -72,7 +75,7 @@ class Suite:
         text = "".join(self.letters[i] for i in ids)
         if len(set(ids)) != len(ids):
             raise ValueError(f"{self.name}: combination {text!r} repeats a task")
-        if len(ids) != self.combo_length:
+        if (len(ids) != self.combo_length and not any_length) or not ids:
             raise ValueError(
                 f"{self.name}: combination {text!r} has {len(ids)} tasks, "
                 f"expected {self.combo_length}"

@@ -1,0 +1,103 @@
+"""Franka Kitchen scripted expert: the closed-loop arm controller and the per-task phase machines."""
+
+import numpy as np
+import pytest
+
+from wldm.envs.kitchen_control import FRONT, KitchenKinematics, PoseController, orientation_error
+from wldm.envs.kitchen_expert import KitchenExpert
+from wldm.envs.kitchen_multi import KitchenMultiEnv
+from wldm.envs.tasks import KITCHEN
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = KitchenMultiEnv("MKBT", max_episode_steps=1000)
+    yield e
+    e.close()
+
+
+def test_kinematics_match_the_simulation(env):
+    obs, _ = env.reset(seed=0)
+    kin = KitchenKinematics()
+    kin.update(obs)
+    pos, _ = kin.ee_pose()
+    # the observation is noisy (0.001 rad per joint), so agree to a few millimetres
+    assert np.linalg.norm(pos - env.data.site("end_effector").xpos) < 0.005
+    assert kin.jacobian().shape == (6, 7) and np.abs(kin.gravity()).max() > 1.0
+
+
+def test_controller_holds_still_and_reaches(env):
+    """A zero action lets the arm sag; the closed-loop controller holds it and reaches a point."""
+    obs, _ = env.reset(seed=0)
+    start = env.data.site("end_effector").xpos.copy()
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(9, dtype=np.float32))
+    assert np.linalg.norm(env.data.site("end_effector").xpos - start) > 0.005  # the trap: zero does not hold
+
+    obs, _ = env.reset(seed=0)
+    kin, ctl = KitchenKinematics(), PoseController()
+    kin.update(obs)
+    hold, _ = kin.ee_pose()
+    for _ in range(10):
+        kin.update(obs)
+        dq, _, _ = ctl.joint_step(kin, hold, FRONT)
+        obs, *_ = env.step(ctl.action(kin, dq, 1.0))
+    assert np.linalg.norm(env.data.site("end_effector").xpos - hold) < 0.005
+
+    target = hold + np.array([0.1, 0.15, 0.1])
+    for _ in range(30):
+        kin.update(obs)
+        dq, _, _ = ctl.joint_step(kin, target, FRONT)
+        obs, *_ = env.step(ctl.action(kin, dq, 1.0))
+    kin.update(obs)
+    pos, rot = kin.ee_pose()
+    assert np.linalg.norm(pos - target) < 0.01 and np.linalg.norm(orientation_error(rot, FRONT)) < 0.05
+
+
+def _run_single_task(env, letter: str, seed: int, steps: int = 150) -> tuple[bool, int]:
+    obs, info = env.reset(seed=seed)
+    expert = KitchenExpert(letter, seed=seed)
+    task = KITCHEN.letters.index(letter)
+    for t in range(steps):
+        obs, _, _, _, info = env.step(expert.act(obs, info["task_completed"]))
+        if env.task_success()[task]:
+            return True, t + 1
+    return False, steps
+
+
+@pytest.mark.parametrize("letter", list("MKBTLS"))
+def test_expert_completes_each_task(env, letter):
+    """Each task's phase machine completes it from different episode seeds, within 100 steps."""
+    for seed in (0, 1):
+        ok, steps = _run_single_task(env, letter, seed)
+        assert ok and steps <= 100, (letter, seed, steps)
+
+
+def test_expert_completes_a_four_task_chain(env):
+    obs, info = env.reset(seed=0)
+    expert = KitchenExpert("MBLS", seed=0)
+    for _ in range(400):
+        obs, _, terminated, _, info = env.step(expert.act(obs, info["task_completed"]))
+    completion = info["task_completion_step"]
+    steps = [completion[KITCHEN.letters.index(c)] for c in "MBLS"]
+    assert all(s >= 0 for s in steps) and steps == sorted(steps), steps
+
+
+def test_episodes_differ_by_seed(env):
+    actions = []
+    for seed in (0, 1):
+        obs, info = env.reset(seed=0)
+        expert = KitchenExpert("MKBT", seed=seed)
+        actions.append(np.stack([expert.act(obs, info["task_completed"]) for _ in range(1)]))
+        for _ in range(20):
+            obs, _, _, _, info = env.step(expert.act(obs, info["task_completed"]))
+        actions[-1] = obs[:7]
+    assert np.abs(actions[0] - actions[1]).max() > 1e-3
+
+
+def test_sub_sequences_parse_but_bad_letters_raise():
+    assert KitchenExpert("S").tasks.tolist() == [5]
+    with pytest.raises(ValueError, match="unknown"):
+        KitchenExpert("MX")
+    with pytest.raises(ValueError, match="canonical order"):
+        KitchenExpert("KM")

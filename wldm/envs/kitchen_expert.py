@@ -1,0 +1,324 @@
+"""Scripted expert for the seven Franka Kitchen tasks, chained for any combination.
+
+Each task is a phase machine written as a generator that yields one end-effector
+command (position, rotation, gripper, speed) per env step, computed afresh from the
+kinematics of the current observation, so every phase runs in closed loop:
+
+- microwave (M), hinge cabinet (H): approach the handle along the door's normal,
+  grasp it, and swing it about the door's hinge, the hand turning with the door;
+- bottom / top burner (B, T): grasp the knob's grip bar from the front and twist it
+  about its axis with the wrist;
+- kettle (K): grasp the handle with vertical fingers, lift, carry it onto the top-left
+  burner, lower, release;
+- light switch (L), slide cabinet (S): push the lever / handle sideways with the
+  closed fingers, the target leading the object along its joint.
+
+Articulations track the object itself (the grasp is kept fixed in the moving part's
+frame, and the part's pose is advanced along its joint), aim past the success
+threshold to the goal, then release and back off along the approach direction.
+Each episode draws its speed, waypoint offsets, articulation aims and a slowly
+varying action noise from a seeded generator (see :class:`KitchenExpertConfig`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from wldm.envs.kitchen_control import FRONT, KitchenKinematics, PoseController, orientation_error, rotation
+from wldm.envs.tasks import KITCHEN
+
+OPEN, CLOSED = 1.0, -1.0
+_Z = np.array([0.0, 0.0, 1.0])
+_Y = np.array([0.0, 1.0, 0.0])
+# Kettle goal (gymnasium-robotics OBS_ELEMENT_GOALS["kettle"]): on the top-left burner.
+KETTLE_GOAL = np.array([-0.23, 0.75, 1.62])
+MICROWAVE_ANGLE = 0.7
+HINGE_ANGLE = 0.4
+DOOR_LEAD = 0.12
+HINGE_HEIGHT = -0.07  # grasp the handle low: it sits at the edge of the arm's reach
+
+
+@dataclass(frozen=True)
+class KitchenExpertConfig:
+    """Per-episode randomness of the Kitchen expert.
+
+    Attributes:
+        speed_range: factor on the controller's speed limits, drawn per episode.
+        offset_std: std (m) of per-episode offsets of grasp and pre-grasp points.
+        aim_jitter: half-width of the uniform jitter of articulation aims (fraction of the motion).
+        noise_std: std (m) of the slowly varying noise added to position targets.
+        noise_corr: AR(1) correlation of that noise from step to step.
+    """
+
+    speed_range: tuple[float, float] = (0.85, 1.1)
+    offset_std: float = 0.003
+    aim_jitter: float = 0.05
+    noise_std: float = 0.004
+    noise_corr: float = 0.9
+
+
+@dataclass
+class Command:
+    """One step's end-effector command."""
+
+    pos: np.ndarray
+    rot: np.ndarray
+    grip: float
+    speed: float = 1.0
+    free_axis: int | None = None  # hand axis left free to rotate about
+    noisy: bool = False  # add the episode's action noise (transit moves only)
+
+
+class KitchenExpert:
+    """One episode's scripted expert (observation in, action out).
+
+    Args:
+        tasks: the combination to perform in order, e.g. ``"MKBT"`` or task ids.
+        seed: seed of this episode's randomness.
+        config: randomness settings.
+    """
+
+    def __init__(
+        self,
+        tasks: str | np.ndarray,
+        seed: int | np.random.SeedSequence | None = None,
+        config: KitchenExpertConfig = KitchenExpertConfig(),
+    ) -> None:
+        ids = KITCHEN.parse(tasks if isinstance(tasks, str) else [int(t) for t in tasks], any_length=True)
+        self.tasks = np.asarray(ids, dtype=np.int64)
+        self.config = config
+        self._rng = np.random.default_rng(seed)
+        self.speed = float(self._rng.uniform(*config.speed_range))
+        self.kin = KitchenKinematics()
+        self.controller = PoseController()
+        self._noise = np.zeros(3)
+        self._pointer = 0
+        self._plan: Iterator[Command] | None = None
+        self._last: Command | None = None
+        self.phase = ""  # name of the current motion, for tracing
+
+    @property
+    def current_task(self) -> int:
+        """Task id being worked on (the last one once all are done)."""
+        return int(self.tasks[min(self._pointer, len(self.tasks) - 1)])
+
+    # ------------------------------------------------------------------ acting
+    def act(self, obs: np.ndarray, completed: np.ndarray) -> np.ndarray:
+        """Action ``[9]`` float32 for the 59-d observation ``obs``.
+
+        Args:
+            obs: the env's observation.
+            completed: ``[7]`` bool latched completion flags (M, K, B, T, L, S, H).
+        """
+        self.kin.update(np.asarray(obs, dtype=np.float64))
+        command = None
+        while command is None:
+            if self._plan is None:
+                if self._pointer >= len(self.tasks):
+                    pos, rot = self.kin.ee_pose()
+                    command = self._last or Command(pos, rot, OPEN)
+                    break
+                self._plan = self._task_plan(int(self.tasks[self._pointer]))
+            command = next(self._plan, None)
+            if command is None:  # the task's motion is over: on to the next task
+                self._plan = None
+                self._pointer += 1
+        self._last = command
+        cfg = self.config
+        self._noise = cfg.noise_corr * self._noise + np.sqrt(1 - cfg.noise_corr**2) * self._rng.normal(
+            0.0, cfg.noise_std, 3
+        )
+        dq, _, _ = self.controller.joint_step(
+            self.kin, command.pos + (self._noise if command.noisy else 0.0), command.rot, command.speed * self.speed, command.free_axis
+        )
+        return self.controller.action(self.kin, dq, command.grip)
+
+    # --------------------------------------------------------------- primitives
+    def _jitter(self, scale: float = 1.0) -> np.ndarray:
+        return self._rng.normal(0.0, self.config.offset_std * scale, 3)
+
+    def _aim(self, start: float, goal: float) -> float:
+        j = self.config.aim_jitter
+        return start + (goal - start) * float(self._rng.uniform(1.0 - j, 1.0 + j))
+
+    def _reach(
+        self, pos: np.ndarray, rot: np.ndarray, grip: float, tol: float = 0.01, ang_tol: float = 0.08,
+        speed: float = 1.0, max_steps: int = 60, free_axis: int | None = None,
+    ) -> Iterator[Command]:
+        """Move to a fixed pose until within ``tol`` (m) and ``ang_tol`` (rad)."""
+        self.phase = "reach"
+        best, since_best = np.inf, 0
+        for _ in range(max_steps):
+            p, r = self.kin.ee_pose()
+            err = orientation_error(r, rot)
+            if free_axis is not None:
+                err = err - r[:, free_axis] * (r[:, free_axis] @ err)
+            dist, ang = float(np.linalg.norm(pos - p)), float(np.linalg.norm(err))
+            if dist < tol and ang < ang_tol:
+                return
+            score = dist + 0.05 * ang  # stop when no longer improving (blocked, or at the edge of reach)
+            if score < best - 0.001:
+                best, since_best = score, 0
+            else:
+                since_best += 1
+                if since_best >= 6:
+                    return
+            yield Command(pos, rot, grip, speed, free_axis, noisy=tol >= 0.02)
+
+    def _hold(self, grip: float, steps: int) -> Iterator[Command]:
+        """Stay in place for ``steps`` steps while the fingers open or close."""
+        self.phase = "open" if grip > 0 else "close"
+        pos, rot = self.kin.ee_pose()
+        for _ in range(steps):
+            yield Command(pos, rot, grip, 0.5)
+
+    def _retreat(self, distance: float, grip: float = OPEN) -> Iterator[Command]:
+        """Back off along the hand's approach axis."""
+        pos, rot = self.kin.ee_pose()
+        yield from self._reach(pos - rot[:, 2] * distance, rot, grip, tol=0.02, ang_tol=0.3, max_steps=15)
+
+    def _articulate(
+        self, joint: str, body: str, aim: float, grip: float, lead: float, hinge: bool = True,
+        follow: str = "object", tol: float = 0.02, max_steps: int = 60, free_axis: int | None = None,
+    ) -> Iterator[Command]:
+        """Drive ``joint`` to ``aim`` by moving the hand along the joint's motion.
+
+        ``follow="object"``: the hand's pose in ``body``'s frame is fixed when the
+        motion starts, and each step's target is that pose on the body advanced by
+        ``lead`` along the joint (rad for a hinge, m for a slide): right for pushing,
+        where the hand must lead the part.  ``follow="hand"``: each step's target is
+        the hand's own pose advanced by ``lead`` along the joint: right for a grasp,
+        whose compliance would otherwise absorb the lead.  Both stop at ``aim``.
+        """
+        self.phase = f"articulate {joint}"
+        kin = self.kin
+        hand_p, hand_r = kin.ee_pose()
+        body_p, body_r = kin.body_pose(body)
+        offset_p, offset_r = body_r.T @ (hand_p - body_p), body_r.T @ hand_r
+        sign = 1.0 if aim >= kin.joint_q(joint) else -1.0
+        for _ in range(max_steps):
+            q = kin.joint_q(joint)
+            if sign * (aim - q) < tol:
+                return
+            delta = sign * min(lead, sign * (aim - q) + 0.5 * tol)
+            anchor, axis = kin.joint_frame(joint)
+            if follow == "object":
+                body_p, body_r = kin.body_pose(body)
+                pos, rot = body_p + body_r @ offset_p, body_r @ offset_r
+            else:
+                pos, rot = kin.ee_pose()
+            if hinge:
+                turn = rotation(axis, delta)
+                pos, rot = anchor + turn @ (pos - anchor), turn @ rot
+            else:
+                pos = pos + axis * delta
+            yield Command(pos, rot, grip, 1.0, free_axis)
+
+    # -------------------------------------------------------------------- tasks
+    def _task_plan(self, task: int) -> Iterator[Command]:
+        name = KITCHEN.task_names[task]
+        return {
+            "microwave": self._microwave,
+            "kettle": self._kettle,
+            "bottom burner": lambda: self._burner("knob_Joint_2", "knob 2", "knob2_site"),
+            "top burner": lambda: self._burner("knob_Joint_4", "knob 4", "knob4_site"),
+            "light switch": self._light,
+            "slide cabinet": self._slide,
+            "hinge cabinet": self._hinge,
+        }[name]()
+
+    def _door(
+        self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float, height: float = 0.0,
+        free_axis: int | None = 1,
+    ) -> Iterator[Command]:
+        """Grasp a door's vertical handle and swing the door about its hinge.
+
+        The hand approaches at ``angle`` (rad) from the door's normal towards its hinge
+        (``side`` = +1 when the hinge is at the door's -x end, -1 at its +x end), so
+        that the pull presses on the finger that is nearer the door instead of relying
+        on friction alone.  It turns with the door; rotation about the finger axis
+        (pitch) is left free.
+        """
+        kin = self.kin
+        handle = kin.site(handle_site) + self._jitter() + _Z * height
+        _, door_r = kin.body_pose(body)
+        normal = -door_r[:, 1]  # out of the door's face, towards the robot
+        yaw0 = float(np.arctan2(-(-normal)[0], (-normal)[1]))  # rotation about z taking +y to the inward normal
+        rot = rotation(_Z, yaw0 + side * angle) @ FRONT
+        approach = rot[:, 2]
+        center = handle - approach * 0.012
+        pre = center - approach * self._rng.uniform(0.08, 0.11)
+        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2, free_axis=free_axis)
+        yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, free_axis=free_axis, max_steps=15)
+        yield from self._reach(center, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6, free_axis=free_axis)
+        yield from self._hold(CLOSED, 3)
+        yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis)
+        yield from self._hold(OPEN, 2)
+        yield from self._retreat(0.08)
+
+    def _microwave(self) -> Iterator[Command]:
+        start = self.kin.joint_q("microwave")
+        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0, angle=MICROWAVE_ANGLE)
+
+    def _hinge(self) -> Iterator[Command]:
+        start = self.kin.joint_q("right_hinge_cabinet")
+        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0, angle=HINGE_ANGLE, height=HINGE_HEIGHT, free_axis=None)
+
+    def _burner(self, joint: str, body: str, site: str) -> Iterator[Command]:
+        kin = self.kin
+        knob = kin.site(site) + self._jitter()
+        rot = FRONT
+        pre = knob - _Y * self._rng.uniform(0.08, 0.11)
+        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
+        yield from self._reach(pre, rot, OPEN, tol=0.005, ang_tol=0.05, max_steps=15)
+        yield from self._reach(knob - _Y * 0.045, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._hold(CLOSED, 3)
+        yield from self._articulate(joint, body, self._aim(kin.joint_q(joint), -1.0), CLOSED, lead=0.12, follow="hand")
+        yield from self._hold(OPEN, 2)
+        yield from self._retreat(0.08)
+
+    def _light(self) -> Iterator[Command]:
+        kin = self.kin
+        tip = kin.site("light_site") + self._jitter()
+        rot = FRONT
+        side = np.array([0.045, -0.03, 0.0])  # right of the lever, fingertips at its tip
+        yield from self._reach(tip + side + np.array([0.03, -0.06, 0.0]), rot, CLOSED, tol=0.02, ang_tol=0.12)
+        yield from self._reach(tip + side, rot, CLOSED, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._articulate("light_switch", "lightswitchroot", self._aim(kin.joint_q("light_switch"), -0.7),
+                                    CLOSED, lead=0.3)
+        yield from self._retreat(0.06, CLOSED)
+
+    def _slide(self) -> Iterator[Command]:
+        kin = self.kin
+        handle = kin.site("slide_site") + self._jitter()
+        rot = FRONT
+        side = np.array([-0.05, -0.02, 0.0])  # left of the handle
+        yield from self._reach(handle + side + np.array([-0.02, -0.06, 0.0]), rot, CLOSED, tol=0.02, ang_tol=0.12)
+        yield from self._reach(handle + side, rot, CLOSED, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._articulate("slide_cabinet", "slidelink", self._aim(kin.joint_q("slide_cabinet"), 0.38),
+                                    CLOSED, lead=0.05, hinge=False)
+        yield from self._retreat(0.06, CLOSED)
+
+    def _kettle(self) -> Iterator[Command]:
+        kin = self.kin
+        handle = kin.site("kettle_site") + self._jitter()
+        rot = rotation(_Y, -np.pi / 2) @ FRONT  # fingers close vertically around the horizontal handle
+        pre = handle - _Y * self._rng.uniform(0.08, 0.11)
+        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
+        yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, max_steps=15)
+        yield from self._reach(handle - _Y * 0.02, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._hold(CLOSED, 4)
+        kettle_p, _ = kin.body_pose("kettle")
+        hand_p, _ = kin.ee_pose()
+        grasp = hand_p - kettle_p  # hand relative to the kettle's base
+        lift = np.array([0.0, 0.0, self._rng.uniform(0.05, 0.07)])
+        goal = KETTLE_GOAL + np.array([*self._jitter(2.0)[:2], 0.0])
+        yield from self._reach(hand_p + lift, rot, CLOSED, tol=0.015, ang_tol=0.1, speed=0.6)
+        yield from self._reach(goal + grasp + lift, rot, CLOSED, tol=0.015, ang_tol=0.1, speed=0.8)
+        yield from self._reach(goal + grasp + np.array([0, 0, 0.01]), rot, CLOSED, tol=0.01, ang_tol=0.1, speed=0.5)
+        yield from self._hold(OPEN, 2)
+        yield from self._retreat(0.08)
+
