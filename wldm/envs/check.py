@@ -1,4 +1,5 @@
-"""Acceptance check of a suite's scene and expert: ``python -m wldm.envs.check metaworld --episodes 10``.
+"""Acceptance check of a suite's scene and expert: ``python -m wldm.envs.check metaworld --episodes 10``
+(or ``kitchen``).
 
 Runs the scripted expert on every combination of the suite for ``--episodes``
 seeds each and prints, per order, how many episodes completed all tasks in the
@@ -21,6 +22,15 @@ from wldm.envs.metaworld_multi import MetaWorldMultiEnv
 from wldm.envs.tasks import get_suite
 
 
+def _kitchen_expert(combo: str, seed: int):
+    from wldm.envs.kitchen_expert import KitchenExpert
+
+    return KitchenExpert(combo, seed=seed)
+
+
+_EXPERTS = {"metaworld": MetaWorldExpert, "kitchen": _kitchen_expert}
+
+
 @dataclass
 class EpisodeResult:
     combo: str
@@ -31,15 +41,15 @@ class EpisodeResult:
     object_contact_steps: int
 
 
-def run_expert_episode(env: MetaWorldMultiEnv, combo: str, seed: int, render: bool = False) -> EpisodeResult:
+def run_expert_episode(env, combo: str, seed: int, render: bool = False) -> EpisodeResult:
     """One expert episode of ``combo`` with env seed ``seed`` (expert seed derived from it)."""
     obs, info = env.reset(seed=seed, options={"tasks": combo})
-    expert = MetaWorldExpert(combo, seed=10_000 + seed)
+    expert = _EXPERTS[env.suite.name](combo, seed=10_000 + seed)
     steps = contact_steps = 0
     while True:
         obs, _, terminated, truncated, info = env.step(expert.act(obs, info["task_completed"]))
         steps += 1
-        contact_steps += bool(env.object_contacts())
+        contact_steps += bool(env.object_contacts()) if hasattr(env, "object_contacts") else 0
         if render:
             env.render_frame()
         if terminated or truncated:
@@ -49,9 +59,21 @@ def run_expert_episode(env: MetaWorldMultiEnv, combo: str, seed: int, render: bo
     )
 
 
-def check_metaworld(episodes: int, combos: list[str], render_episodes: int, image_size: int) -> bool:
-    suite = get_suite("metaworld")
-    env = MetaWorldMultiEnv(width=image_size, height=image_size)
+def _make_env(suite: str, image_size: int, max_steps: int | None):
+    kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
+    if suite == "metaworld":
+        return MetaWorldMultiEnv(width=image_size, height=image_size, **kwargs)
+    from wldm.envs.kitchen_multi import KitchenMultiEnv
+
+    return KitchenMultiEnv(width=image_size, height=image_size, **kwargs)
+
+
+def check_suite(
+    suite_name: str, episodes: int, combos: list[str], render_episodes: int, image_size: int,
+    max_steps: int | None = None, required: float = 0.98,
+) -> bool:
+    suite = get_suite(suite_name)
+    env = _make_env(suite_name, image_size, max_steps)
     results: list[EpisodeResult] = []
     t0 = time.perf_counter()
     for combo in combos:
@@ -74,6 +96,8 @@ def check_metaworld(episodes: int, combos: list[str], render_episodes: int, imag
             durations = []
             for r in rs:  # steps spent on this task: from the previous completion to this one
                 order = [suite.letters.index(c) for c in combo]
+                if task not in order:
+                    continue
                 k = order.index(task)
                 start = 0 if k == 0 else r.completion_step[order[k - 1]]
                 if r.completion_step[task] >= 0 and start >= 0:
@@ -81,38 +105,49 @@ def check_metaworld(episodes: int, combos: list[str], render_episodes: int, imag
             per_task.append(f"{np.mean(durations):13.1f}" if durations else f"{'-':>13}")
         print(f"{combo:6} {ok:>4}/{len(rs):<4} {np.mean([r.steps for r in rs]):7.1f} " + " ".join(per_task))
     n_ok = sum(r.ordered == 4 for r in results)
+    print(
+        "per task, episodes that reached the task and completed it: "
+        + ", ".join(
+            f"{suite.letters[t]} {sum(r.completion_step[t] >= 0 for r in results if suite.letters[t] in r.combo)}"
+            f"/{sum(suite.letters[t] in r.combo for r in results)}"
+            for t in range(suite.n_tasks)
+        )
+    )
     rate = n_ok / len(results)
-    all_steps = [r.steps for r in results if r.ordered == 4]
+    all_steps = [r.steps for r in results if r.ordered == 4] or [0]
     print(
         f"\nall orders: {n_ok}/{len(results)} episodes ({100 * rate:.1f}%) completed all four tasks in order; "
         f"steps per episode mean {np.mean(all_steps):.0f}, p95 {np.percentile(all_steps, 95):.0f}, "
         f"max {np.max(all_steps)} (budget {env.max_episode_steps})"
     )
     touching = [r for r in results if r.object_contact_steps]
-    print(
-        f"episodes in which one task object touched another: {len(touching)}/{len(results)}"
-        + (f" (e.g. {touching[0].combo} seed {touching[0].seed})" if touching else "")
-    )
+    if hasattr(env, "object_contacts"):
+        print(
+            f"episodes in which one task object touched another: {len(touching)}/{len(results)}"
+            + (f" (e.g. {touching[0].combo} seed {touching[0].seed})" if touching else "")
+        )
     print(f"env steps/s without rendering (expert and contact check included): {sim_steps / sim_time:.0f}")
     if render_episodes:
         print(f"env steps/s rendering {image_size}x{image_size} every step: {render_steps / render_time:.0f}")
-    return rate >= 0.98
+    return rate >= required
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m wldm.envs.check", description=__doc__.splitlines()[0])
-    parser.add_argument("suite", choices=["metaworld"])
+    parser.add_argument("suite", choices=["metaworld", "kitchen"])
     parser.add_argument("--episodes", type=int, default=10, help="seeds per combination")
     parser.add_argument("--combos", nargs="*", default=None, help="combinations (default: all)")
     parser.add_argument("--render-episodes", type=int, default=3, help="episodes timed with rendering")
     parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--max-steps", type=int, default=None, help="episode budget (default: the env's)")
     args = parser.parse_args(argv)
     suite = get_suite(args.suite)
     combos = args.combos or list(suite.all_combos())
     for c in combos:
         suite.parse(c)
-    passed = check_metaworld(args.episodes, combos, args.render_episodes, args.image_size)
-    print("PASS" if passed else "FAIL: fewer than 98% of episodes completed every task in order")
+    required = 0.98 if args.suite == "metaworld" else 0.90
+    passed = check_suite(args.suite, args.episodes, combos, args.render_episodes, args.image_size, args.max_steps, required)
+    print("PASS" if passed else f"FAIL: fewer than {required:.0%} of episodes completed every task in order")
     return 0 if passed else 1
 
 
