@@ -146,6 +146,8 @@ class PoseController:
         max_angular: rotation speed limit (rad per step).
         damping: damped-least-squares damping.
         posture_gain: null-space pull per step towards :data:`REST_POSTURE`.
+        limit_gain: null-space push per step (rad) away from a joint limit at the limit.
+        limit_zone: distance (rad) from a limit where that push starts.
     """
 
     def __init__(
@@ -155,12 +157,16 @@ class PoseController:
         max_angular: float = 0.15,
         damping: float = 0.05,
         posture_gain: float = 0.05,
+        limit_gain: float = 0.05,
+        limit_zone: float = 0.3,
     ) -> None:
         self.gain = gain
         self.max_linear = max_linear
         self.max_angular = max_angular
         self.damping = damping
         self.posture_gain = posture_gain
+        self.limit_gain = limit_gain
+        self.limit_zone = limit_zone
 
     def joint_step(
         self,
@@ -201,13 +207,23 @@ class PoseController:
             j = jac * free  # [6, 7], locked columns zeroed
             jjt = j @ j.T + self.damping**2 * np.eye(6)
             pinv = j.T @ np.linalg.solve(jjt, np.eye(6))  # [7, 6]
-            dq = pinv @ twist + (np.eye(ARM_DOF) - pinv @ j) @ (self.posture_gain * (REST_POSTURE - q)) * free
+            dq = pinv @ twist + (np.eye(ARM_DOF) - pinv @ j) @ self._secondary(q) * free
             blocked = free & (((q + dq < lo) & (dq < 0)) | ((q + dq > hi) & (dq > 0)))
             if not blocked.any():
                 break
             free &= ~blocked
         dq = np.where(free, dq, np.clip(dq, lo - q, hi - q))
         return dq, dist, ang
+
+    def _secondary(self, q: np.ndarray) -> np.ndarray:
+        """``[7]`` null-space joint step: towards the rest posture, and away from joint limits
+        within ``limit_zone`` rad of them."""
+        step = self.posture_gain * (REST_POSTURE - q)
+        lo, hi = _JOINT_LIMITS[:, 0], _JOINT_LIMITS[:, 1]
+        zone = self.limit_zone
+        step += self.limit_gain * np.clip((lo + zone - q) / zone, 0.0, 1.0)
+        step -= self.limit_gain * np.clip((q - (hi - zone)) / zone, 0.0, 1.0)
+        return step
 
     @staticmethod
     def action(kin: KitchenKinematics, dq: np.ndarray, grip: float) -> np.ndarray:

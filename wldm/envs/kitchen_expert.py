@@ -22,12 +22,21 @@ varying action noise from a seeded generator (see :class:`KitchenExpertConfig`).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
 
-from wldm.envs.kitchen_control import FRONT, KitchenKinematics, PoseController, orientation_error, rotation
+from wldm.envs.kitchen_control import (
+    ARM_DOF,
+    FRONT,
+    REST_POSTURE,
+    KitchenKinematics,
+    PoseController,
+    orientation_error,
+    rotation,
+)
 from wldm.envs.tasks import KITCHEN
 
 OPEN, CLOSED = 1.0, -1.0
@@ -35,10 +44,18 @@ _Z = np.array([0.0, 0.0, 1.0])
 _Y = np.array([0.0, 1.0, 0.0])
 # Kettle goal (gymnasium-robotics OBS_ELEMENT_GOALS["kettle"]): on the top-left burner.
 KETTLE_GOAL = np.array([-0.23, 0.75, 1.62])
-MICROWAVE_ANGLE = 0.7
-HINGE_ANGLE = 0.4
-DOOR_LEAD = 0.12
-HINGE_HEIGHT = -0.07  # grasp the handle low: it sits at the edge of the arm's reach
+BOTTOM_KNOB_PITCH = -0.3  # rad about the finger axis: keeps wrist joint 6 off its limit at the low knob
+HOME_STEP = 0.09  # rad per step of the joint-space homing between tasks
+HOME_TOL = 0.25  # homing stops within this many rad of the initial pose on every joint
+TRANSIT_Y = 0.5  # hand depth (m) of the via point between tasks near the panel
+MICROWAVE_ANGLE = 0.35
+MICROWAVE_TURN = 0.5
+MICROWAVE_HEIGHT = 0.0  # grasp height on the handle, from its centre
+MICROWAVE_VIA = np.array([-0.06, -0.28, 0.05])  # detour left of and in front of the kettle, from the pre-grasp
+HINGE_ANGLE = 0.0
+DOOR_LEAD = 0.2
+HINGE_TURN = 0.4
+HINGE_HEIGHT = 0.0  # grasp height on the handle, from its centre
 
 
 @dataclass(frozen=True)
@@ -70,6 +87,7 @@ class Command:
     speed: float = 1.0
     free_axis: int | None = None  # hand axis left free to rotate about
     noisy: bool = False  # add the episode's action noise (transit moves only)
+    joints: np.ndarray | None = None  # joint-space target [7] instead of the pose (homing)
 
 
 class KitchenExpert:
@@ -131,9 +149,13 @@ class KitchenExpert:
         self._noise = cfg.noise_corr * self._noise + np.sqrt(1 - cfg.noise_corr**2) * self._rng.normal(
             0.0, cfg.noise_std, 3
         )
-        dq, _, _ = self.controller.joint_step(
-            self.kin, command.pos + (self._noise if command.noisy else 0.0), command.rot, command.speed * self.speed, command.free_axis
-        )
+        if command.joints is not None:
+            dq = np.clip(0.6 * (command.joints - self.kin.arm_q), -HOME_STEP * self.speed, HOME_STEP * self.speed)
+        else:
+            dq, _, _ = self.controller.joint_step(
+                self.kin, command.pos + (self._noise if command.noisy else 0.0), command.rot,
+                command.speed * self.speed, command.free_axis,
+            )
         return self.controller.action(self.kin, dq, command.grip)
 
     # --------------------------------------------------------------- primitives
@@ -168,6 +190,53 @@ class KitchenExpert:
                     return
             yield Command(pos, rot, grip, speed, free_axis, noisy=tol >= 0.02)
 
+    def _transit(self, pre: np.ndarray, rot: np.ndarray, grip: float, free_axis: int | None = None) -> Iterator[Command]:
+        """Between tasks, pass through a point in front of the cabinets and the stove panel.
+
+        Moving sideways close to the panel catches the fingers on knobs and handles;
+        the via point sits at the pre-grasp's x and z but at most ``TRANSIT_Y`` deep.
+        """
+        hand, _ = self.kin.ee_pose()
+        depth = min(hand[1], pre[1], TRANSIT_Y)
+        if max(hand[1], pre[1]) > TRANSIT_Y and np.linalg.norm(hand - pre) > 0.08:
+            via = np.array([pre[0], depth, pre[2]]) + self._jitter(2.0)
+            yield from self._reach(via, rot, grip, tol=0.04, ang_tol=0.3, free_axis=free_axis)
+
+    def _insert(
+        self, goal: np.ndarray, rot: np.ndarray, grip: float, lateral_tol: float = 0.004,
+        free_axis: int | None = None, max_steps: int = 30,
+    ) -> Iterator[Command]:
+        """Final approach from the pre-grasp: advance along the hand's approach axis only
+        while the sideways error is within ``lateral_tol``, otherwise correct sideways first
+        (fingers straddle handles and knob bars with a few millimetres to spare)."""
+        self.phase = "insert"
+        approach = rot[:, 2]
+        best, since_best = np.inf, 0
+        closest, since_closest = np.inf, 0
+        aligned_once = False
+        for _ in range(max_steps):
+            hand, r = self.kin.ee_pose()
+            err = goal - hand
+            forward = float(err @ approach)
+            lateral = float(np.linalg.norm(err - forward * approach))
+            dist = float(np.linalg.norm(err))
+            if dist < 0.006:
+                return
+            if lateral < best - 0.0005:
+                best, since_best = lateral, 0
+            else:
+                since_best += 1
+            if dist < closest - 0.001:
+                closest, since_closest = dist, 0
+            else:
+                since_closest += 1
+                if since_closest >= 8 and aligned_once:  # blocked (fingertips on the knob's base): as deep as it goes
+                    return
+            aligned = lateral < lateral_tol or since_best >= 4  # aligned, or as aligned as it gets
+            aligned_once = aligned_once or aligned
+            target = goal if aligned else hand + (err - forward * approach)
+            yield Command(target, rot, grip, 0.6, free_axis)
+
     def _hold(self, grip: float, steps: int) -> Iterator[Command]:
         """Stay in place for ``steps`` steps while the fingers open or close."""
         self.phase = "open" if grip > 0 else "close"
@@ -175,14 +244,20 @@ class KitchenExpert:
         for _ in range(steps):
             yield Command(pos, rot, grip, 0.5)
 
-    def _retreat(self, distance: float, grip: float = OPEN) -> Iterator[Command]:
-        """Back off along the hand's approach axis."""
-        pos, rot = self.kin.ee_pose()
-        yield from self._reach(pos - rot[:, 2] * distance, rot, grip, tol=0.02, ang_tol=0.3, max_steps=15)
+    def _retreat(
+        self, distance: float, grip: float = OPEN, rot: np.ndarray | None = None, free_axis: int | None = None
+    ) -> Iterator[Command]:
+        """Back off along the hand's approach axis (turning to ``rot`` on the way, if given)."""
+        pos, now = self.kin.ee_pose()
+        yield from self._reach(
+            pos - now[:, 2] * distance, now if rot is None else rot, grip, tol=0.02, ang_tol=0.3, max_steps=15,
+            free_axis=free_axis,
+        )
 
     def _articulate(
         self, joint: str, body: str, aim: float, grip: float, lead: float, hinge: bool = True,
         follow: str = "object", tol: float = 0.02, max_steps: int = 60, free_axis: int | None = None,
+        turn_fraction: float = 1.0,
     ) -> Iterator[Command]:
         """Drive ``joint`` to ``aim`` by moving the hand along the joint's motion.
 
@@ -192,13 +267,17 @@ class KitchenExpert:
         where the hand must lead the part.  ``follow="hand"``: each step's target is
         the hand's own pose advanced by ``lead`` along the joint: right for a grasp,
         whose compliance would otherwise absorb the lead.  Both stop at ``aim``.
+        ``turn_fraction`` < 1 (object mode, hinges) turns the hand by only that
+        fraction of the part's rotation, so that a grasped handle comes to press on
+        the finger nearer the hinge as a door opens.
         """
         self.phase = f"articulate {joint}"
         kin = self.kin
         hand_p, hand_r = kin.ee_pose()
         body_p, body_r = kin.body_pose(body)
         offset_p, offset_r = body_r.T @ (hand_p - body_p), body_r.T @ hand_r
-        sign = 1.0 if aim >= kin.joint_q(joint) else -1.0
+        q0 = kin.joint_q(joint)
+        sign = 1.0 if aim >= q0 else -1.0
         for _ in range(max_steps):
             q = kin.joint_q(joint)
             if sign * (aim - q) < tol:
@@ -213,17 +292,35 @@ class KitchenExpert:
             if hinge:
                 turn = rotation(axis, delta)
                 pos, rot = anchor + turn @ (pos - anchor), turn @ rot
+                if follow == "object" and turn_fraction != 1.0:
+                    rot = rotation(axis, turn_fraction * (q + delta - q0)) @ hand_r
             else:
                 pos = pos + axis * delta
             yield Command(pos, rot, grip, 1.0, free_axis)
 
     # -------------------------------------------------------------------- tasks
+    def _home(self, tol: float = HOME_TOL, max_steps: int = 30) -> Iterator[Command]:
+        """Joint-space move back towards the env's initial arm pose, from which every task's
+        motion is known to work, until within ``tol`` rad on every joint."""
+        self.phase = "home"
+        home = REST_POSTURE + self._rng.normal(0.0, 0.03, ARM_DOF)
+        for _ in range(max_steps):
+            if np.abs(home - self.kin.arm_q).max() < tol:
+                return
+            pos, rot = self.kin.ee_pose()
+            yield Command(pos, rot, OPEN, joints=home)
+
     def _task_plan(self, task: int) -> Iterator[Command]:
+        if self._pointer > 0:
+            return itertools.chain(self._home(), self._task_motion(task))
+        return self._task_motion(task)
+
+    def _task_motion(self, task: int) -> Iterator[Command]:
         name = KITCHEN.task_names[task]
         return {
             "microwave": self._microwave,
             "kettle": self._kettle,
-            "bottom burner": lambda: self._burner("knob_Joint_2", "knob 2", "knob2_site"),
+            "bottom burner": lambda: self._burner("knob_Joint_2", "knob 2", "knob2_site", BOTTOM_KNOB_PITCH),
             "top burner": lambda: self._burner("knob_Joint_4", "knob 4", "knob4_site"),
             "light switch": self._light,
             "slide cabinet": self._slide,
@@ -232,7 +329,7 @@ class KitchenExpert:
 
     def _door(
         self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float, height: float = 0.0,
-        free_axis: int | None = 1,
+        free_axis: int | None = 1, turn_fraction: float = 1.0, via: np.ndarray | None = None,
     ) -> Iterator[Command]:
         """Grasp a door's vertical handle and swing the door about its hinge.
 
@@ -251,42 +348,54 @@ class KitchenExpert:
         approach = rot[:, 2]
         center = handle - approach * 0.012
         pre = center - approach * self._rng.uniform(0.08, 0.11)
+        if via is not None:  # a fixed detour, e.g. around the kettle on the way to the microwave
+            yield from self._reach(pre + via + self._jitter(2.0), rot, OPEN, tol=0.04, ang_tol=0.4, free_axis=free_axis)
+        yield from self._transit(pre, rot, OPEN, free_axis)
         yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2, free_axis=free_axis)
         yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, free_axis=free_axis, max_steps=15)
         yield from self._reach(center, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6, free_axis=free_axis)
         yield from self._hold(CLOSED, 3)
-        yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis)
+        yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis,
+                                    turn_fraction=turn_fraction)
         yield from self._hold(OPEN, 2)
         yield from self._retreat(0.08)
 
     def _microwave(self) -> Iterator[Command]:
         start = self.kin.joint_q("microwave")
-        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0, angle=MICROWAVE_ANGLE)
+        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0, angle=MICROWAVE_ANGLE,
+                              turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA,
+                              height=MICROWAVE_HEIGHT)
 
     def _hinge(self) -> Iterator[Command]:
         start = self.kin.joint_q("right_hinge_cabinet")
-        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0, angle=HINGE_ANGLE, height=HINGE_HEIGHT, free_axis=None)
+        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0, angle=HINGE_ANGLE, height=HINGE_HEIGHT, free_axis=None,
+                              turn_fraction=HINGE_TURN)
 
-    def _burner(self, joint: str, body: str, site: str) -> Iterator[Command]:
+    def _burner(self, joint: str, body: str, site: str, pitch: float = 0.0) -> Iterator[Command]:
         kin = self.kin
         knob = kin.site(site) + self._jitter()
-        rot = FRONT
-        pre = knob - _Y * self._rng.uniform(0.08, 0.11)
+        rot = rotation(np.array([1.0, 0.0, 0.0]), pitch) @ FRONT  # pitched about the finger axis
+        pre = knob - rot[:, 2] * self._rng.uniform(0.08, 0.11)
+        yield from self._transit(pre, rot, OPEN)
         yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
         yield from self._reach(pre, rot, OPEN, tol=0.005, ang_tol=0.05, max_steps=15)
-        yield from self._reach(knob - _Y * 0.045, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._insert(knob - rot[:, 2] * 0.045, rot, OPEN)
         yield from self._hold(CLOSED, 3)
         yield from self._articulate(joint, body, self._aim(kin.joint_q(joint), -1.0), CLOSED, lead=0.12, follow="hand")
         yield from self._hold(OPEN, 2)
         yield from self._retreat(0.08)
+        hand, _ = kin.ee_pose()  # clear of the knob: untwist the wrist before the next task
+        yield from self._reach(hand, rot, OPEN, tol=0.03, ang_tol=0.25, max_steps=12)
 
     def _light(self) -> Iterator[Command]:
         kin = self.kin
         tip = kin.site("light_site") + self._jitter()
         rot = FRONT
         side = np.array([0.045, -0.03, 0.0])  # right of the lever, fingertips at its tip
-        yield from self._reach(tip + side + np.array([0.03, -0.06, 0.0]), rot, CLOSED, tol=0.02, ang_tol=0.12)
-        yield from self._reach(tip + side, rot, CLOSED, tol=0.006, ang_tol=0.06, speed=0.6)
+        pre = tip + side + np.array([0.03, -0.06, 0.0])
+        yield from self._transit(pre, rot, CLOSED)
+        yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12)
+        yield from self._insert(tip + side, rot, CLOSED)
         yield from self._articulate("light_switch", "lightswitchroot", self._aim(kin.joint_q("light_switch"), -0.7),
                                     CLOSED, lead=0.3)
         yield from self._retreat(0.06, CLOSED)
@@ -296,20 +405,23 @@ class KitchenExpert:
         handle = kin.site("slide_site") + self._jitter()
         rot = FRONT
         side = np.array([-0.05, -0.02, 0.0])  # left of the handle
-        yield from self._reach(handle + side + np.array([-0.02, -0.06, 0.0]), rot, CLOSED, tol=0.02, ang_tol=0.12)
-        yield from self._reach(handle + side, rot, CLOSED, tol=0.006, ang_tol=0.06, speed=0.6)
+        pre = handle + side + np.array([-0.02, -0.06, 0.0])
+        yield from self._transit(pre, rot, CLOSED, free_axis=2)
+        yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12, free_axis=2)
+        yield from self._insert(handle + side, rot, CLOSED, free_axis=2)
         yield from self._articulate("slide_cabinet", "slidelink", self._aim(kin.joint_q("slide_cabinet"), 0.38),
-                                    CLOSED, lead=0.05, hinge=False)
-        yield from self._retreat(0.06, CLOSED)
+                                    CLOSED, lead=0.05, hinge=False, free_axis=2)
+        yield from self._retreat(0.06, CLOSED, free_axis=2)
 
     def _kettle(self) -> Iterator[Command]:
         kin = self.kin
         handle = kin.site("kettle_site") + self._jitter()
         rot = rotation(_Y, -np.pi / 2) @ FRONT  # fingers close vertically around the horizontal handle
         pre = handle - _Y * self._rng.uniform(0.08, 0.11)
+        yield from self._transit(pre, rot, OPEN)
         yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
         yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, max_steps=15)
-        yield from self._reach(handle - _Y * 0.02, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6)
+        yield from self._insert(handle - _Y * 0.02, rot, OPEN)
         yield from self._hold(CLOSED, 4)
         kettle_p, _ = kin.body_pose("kettle")
         hand_p, _ = kin.ee_pose()
@@ -320,5 +432,7 @@ class KitchenExpert:
         yield from self._reach(goal + grasp + lift, rot, CLOSED, tol=0.015, ang_tol=0.1, speed=0.8)
         yield from self._reach(goal + grasp + np.array([0, 0, 0.01]), rot, CLOSED, tol=0.01, ang_tol=0.1, speed=0.5)
         yield from self._hold(OPEN, 2)
-        yield from self._retreat(0.08)
+        yield from self._retreat(0.12)
+        hand, _ = kin.ee_pose()  # clear the kettle's handle before the arm moves on
+        yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12)
 
