@@ -12,6 +12,7 @@ from torchrl.envs.libs.gym import GymWrapper
 
 from wldm.envs.metaworld_multi import DEFAULT_CAMERA, DEFAULT_MAX_EPISODE_STEPS, MetaWorldMultiEnv
 from wldm.envs.metaworld_scene import SceneLayout
+from wldm.envs.multitask import MultiTaskEnv
 from wldm.envs.tasks import get_suite
 from wldm.envs.transforms import DemoVideo, RenderPixels, TaskProgress
 
@@ -25,6 +26,71 @@ def _info_reader(n_tasks: int, combo_length: int) -> default_info_dict_reader:
         shape=(),
     )
     return default_info_dict_reader(list(spec.keys()), spec=spec)
+
+
+def make_scene(
+    suite: str = "metaworld",
+    tasks: str = "DOBW",
+    *,
+    image_size: int = 64,
+    camera: str | None = None,
+    max_episode_steps: int | None = None,
+    layout: SceneLayout | None = None,
+    episode_plan: Sequence[tuple[str, int]] | None = None,
+) -> MultiTaskEnv:
+    """The gymnasium scene of one task combination of ``suite`` (arguments as :func:`make_env`)."""
+    spec = get_suite(suite)
+    spec.parse(tasks)
+    if suite == "metaworld":
+        return MetaWorldMultiEnv(
+            tasks=tasks,
+            max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
+            layout=layout or SceneLayout(),
+            camera=camera or DEFAULT_CAMERA,
+            width=image_size,
+            height=image_size,
+            episode_plan=episode_plan,
+        )
+    from wldm.envs.kitchen_multi import DEFAULT_MAX_EPISODE_STEPS as KITCHEN_STEPS
+    from wldm.envs.kitchen_multi import KitchenMultiEnv
+
+    if layout is not None:
+        raise ValueError("layout applies to the metaworld suite only")
+    return KitchenMultiEnv(
+        tasks=tasks,
+        max_episode_steps=max_episode_steps or KITCHEN_STEPS,
+        width=image_size,
+        height=image_size,
+        episode_plan=episode_plan,
+    )
+
+
+def env_transforms(
+    suite: str,
+    *,
+    pixels: bool = False,
+    image_size: int = 64,
+    camera: str | None = None,
+    demos=None,
+    demo_frames: int = 64,
+    demo_seed: int | None = None,
+    demo_sequential: bool = False,
+    per_env_demos: bool = False,
+) -> Compose:
+    """The project's transforms over a base env (a :class:`GymWrapper` or a :class:`MultiTaskBatchEnv`).
+
+    ``per_env_demos``: ``demos`` holds one pool per batch slot (see :class:`DemoVideo`).
+    """
+    transforms = [InitTracker(), DoubleToFloat(in_keys=["observation"])]
+    if pixels:
+        default_camera = DEFAULT_CAMERA if suite == "metaworld" else None
+        transforms.append(RenderPixels(camera=camera or default_camera, height=image_size, width=image_size))
+    if demos is not None:
+        transforms.append(
+            DemoVideo(demos, num_frames=demo_frames, seed=demo_seed, sequential=demo_sequential, per_env=per_env_demos)
+        )
+    transforms.append(TaskProgress())
+    return Compose(*transforms)
 
 
 def make_env(
@@ -71,40 +137,15 @@ def make_env(
         device: device of the tensordicts.
     """
     spec = get_suite(suite)
-    spec.parse(tasks)
-    if suite == "metaworld":
-        scene = MetaWorldMultiEnv(
-            tasks=tasks,
-            max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
-            layout=layout or SceneLayout(),
-            camera=camera or DEFAULT_CAMERA,
-            width=image_size,
-            height=image_size,
-            episode_plan=episode_plan,
-        )
-    else:
-        from wldm.envs.kitchen_multi import DEFAULT_MAX_EPISODE_STEPS as KITCHEN_STEPS
-        from wldm.envs.kitchen_multi import KitchenMultiEnv
-
-        if layout is not None:
-            raise ValueError("layout applies to the metaworld suite only")
-        scene = KitchenMultiEnv(
-            tasks=tasks,
-            max_episode_steps=max_episode_steps or KITCHEN_STEPS,
-            width=image_size,
-            height=image_size,
-            episode_plan=episode_plan,
-        )
+    scene = make_scene(suite, tasks, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps,
+                       layout=layout, episode_plan=episode_plan)
     base = GymWrapper(scene, device=device)
     base.set_info_dict_reader(_info_reader(spec.n_tasks, spec.combo_length))
-    transforms = [InitTracker(), DoubleToFloat(in_keys=["observation"])]
-    if pixels:
-        default_camera = DEFAULT_CAMERA if suite == "metaworld" else None
-        transforms.append(RenderPixels(camera=camera or default_camera, height=image_size, width=image_size))
-    if demos is not None:
-        transforms.append(DemoVideo(demos, num_frames=demo_frames, seed=demo_seed, sequential=demo_sequential))
-    transforms.append(TaskProgress())
-    env = TransformedEnv(base, Compose(*transforms))
+    env = TransformedEnv(
+        base,
+        env_transforms(suite, pixels=pixels, image_size=image_size, camera=camera, demos=demos,
+                       demo_frames=demo_frames, demo_seed=demo_seed, demo_sequential=demo_sequential),
+    )
     if seed is not None:
         env.set_seed(seed)
     return env

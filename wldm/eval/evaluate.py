@@ -1,9 +1,16 @@
 """Held-out success-count evaluation with TorchRL collectors (paper protocol: 3 videos x 10 runs per combination).
 
-Each test combination gets its own env slot in one batched env (``SerialEnv`` or
-``ParallelEnv``), so the policy runs on a batch; every slot runs a fixed plan of
-episodes (demo video ``v``, run ``r``, episode seed from ``(seed, combo, v, r)``),
-so two evaluations of one checkpoint agree exactly.
+Each test combination gets its own env slot in one batched env, so the policy runs
+on a batch; every slot runs a fixed plan of episodes (demo video ``v``, run ``r``,
+episode seed from ``(seed, combo, v, r)``), so two evaluations of one checkpoint
+agree exactly, whatever the env backend or the number of worker processes.
+
+Env backends: ``"batched"`` (default: one :class:`~wldm.envs.batched.MultiTaskBatchEnv`
+stepping all scenes in-process, one TensorDict per batch step), ``"serial"``
+(``SerialEnv`` of per-scene :func:`~wldm.envs.make_env`) and ``"parallel"``
+(``ParallelEnv``, one process per scene). ``workers=k`` splits the slots over ``k``
+processes of a :class:`~torchrl.collectors.MultiSyncCollector` (each its own policy
+copy and batched env).
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm.auto import tqdm
 
 from wldm.data.storage import write_json_atomic
@@ -95,6 +103,46 @@ class EvalReport:
 
 
 DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/fk"}
+BACKENDS = ("batched", "serial", "parallel")
+
+
+def make_eval_env(slots: list[dict], shared: dict, backend: str = "batched"):
+    """One env over ``slots`` (``make_env`` arguments per slot, ``shared`` by all): batch ``[len(slots)]``."""
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    from wldm.envs import make_env
+    from wldm.envs.batched import make_batched_env
+
+    if backend == "batched":
+        return make_batched_env(slots, **shared)
+    makers = [partial(make_env, **slot, **shared) for slot in slots]
+    return (ParallelEnv if backend == "parallel" else SerialEnv)(len(makers), makers)
+
+
+def split_slots(n: int, workers: int) -> list[range]:
+    """Contiguous shares of ``n`` slots over ``workers`` processes (sizes differ by at most one)."""
+    if workers <= 0:
+        raise ValueError(f"workers must be positive, got {workers}")
+    workers = min(workers, n)
+    bounds = np.linspace(0, n, workers + 1).round().astype(int)
+    return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def make_collector(policy, slots: list[dict], shared: dict, backend: str, workers: int, frames_per_batch: int):
+    """A TorchRL collector over the eval slots: ``Collector`` in this process (``workers=1``), else a
+    ``MultiSyncCollector`` whose worker ``k`` steps a contiguous share of the slots; either way
+    each batch holds ``[len(slots), frames_per_batch]`` frames, slots in order."""
+    from torchrl.collectors import Collector, MultiSyncCollector
+
+    shares = split_slots(len(slots), workers)
+    if len(shares) == 1:
+        env = make_eval_env(slots, shared, backend)
+        return Collector(env, policy, frames_per_batch=frames_per_batch * len(slots), total_frames=-1)
+    fns = [partial(make_eval_env, [slots[i] for i in share], shared, backend) for share in shares]
+    return MultiSyncCollector(
+        fns, policy, frames_per_batch=[frames_per_batch * len(share) for share in shares], total_frames=-1,
+        cat_results=0,
+    )
 
 
 def evaluate(
@@ -110,6 +158,8 @@ def evaluate(
     max_episode_steps: int = 1000,
     seed: int = 0,
     parallel: bool = False,
+    backend: str | None = None,
+    workers: int = 1,
     frames_per_batch: int | None = None,
     progress: bool = True,
     label: str = "policy",
@@ -123,15 +173,12 @@ def evaluate(
             train split for training combinations.
         combos: ``"test"`` (the suite's held-out set), ``"train"``, or a list.
         videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
-        parallel: one process per combination (``ParallelEnv``) instead of ``SerialEnv``.
+        parallel: shorthand for ``backend="parallel"``.
+        backend: ``"batched"`` (default), ``"serial"`` or ``"parallel"`` (see the module doc).
+        workers: processes of a ``MultiSyncCollector`` sharing the slots (``1``: this process).
         frames_per_batch: collector steps per env between result checks (default 100,
             10 for pixel videos: the collector stores the conditioning video at every step).
     """
-    from torchrl.collectors import Collector
-    from torchrl.envs import ParallelEnv, SerialEnv
-
-    from wldm.envs import make_env
-
     spec = get_suite(suite)
     if dataset is None or isinstance(dataset, (str, Path)):
         from wldm.data import load_dataset
@@ -146,7 +193,10 @@ def evaluate(
     combos = [spec.format(spec.parse(c)) for c in combos]
     if videos_per_combo <= 0 or runs_per_video <= 0:
         raise ValueError("videos_per_combo and runs_per_video must be positive")
-    makers, plans = [], []
+    backend = backend or ("parallel" if parallel else "batched")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    slots, plans = [], []
     for ci, c in enumerate(combos):
         split = dataset.test if c in spec.test_combos else dataset.train
         videos = split.demo_videos(frames=frames, combo=c)
@@ -154,57 +204,50 @@ def evaluate(
             raise ValueError(f"{c}: the dataset has {len(videos)} demonstrations, {videos_per_combo} requested")
         plan = [(v, r) for v in range(videos_per_combo) for r in range(runs_per_video)]
         plans.append(plan)
-        makers.append(
-            partial(
-                make_env,
-                suite=suite,
-                tasks=c,
-                max_episode_steps=max_episode_steps,
-                episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in plan],
-                demos=[videos[v] for v, _ in plan],
-                demo_frames=video_frames,
-                demo_sequential=True,
-            )
+        slots.append(
+            dict(tasks=c, episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in plan],
+                 demos=[videos[v] for v, _ in plan])
         )
-    env = (ParallelEnv if parallel else SerialEnv)(len(makers), makers)
+    shared = dict(suite=suite, max_episode_steps=max_episode_steps, demo_frames=video_frames, demo_sequential=True)
     if hasattr(policy, "reset"):
         policy.reset()
     if frames_per_batch is None:
         frames_per_batch = 10 if frames == "pixels" else 100
-    collector = Collector(env, policy, frames_per_batch=frames_per_batch * len(makers), total_frames=-1)
+    collector = make_collector(policy, slots, shared, backend, workers, frames_per_batch)
+    n_slots = len(slots)
     report = EvalReport(suite, combos, label=label)
-    finished = [0] * len(makers)
-    steps_in_episode = [0] * len(makers)
+    finished = [0] * n_slots
+    steps_in_episode = [0] * n_slots
     total = sum(len(p) for p in plans)
     bar = tqdm(total=total, desc=f"eval {label}", disable=not progress, unit="episode")
     t0 = time.perf_counter()
     try:
-        for batch in collector:
-            done = batch["next", "done"].reshape(len(makers), -1)
-            ordered = batch["next", "success_count"].reshape(len(makers), -1)
-            sets = batch["next", "set_count"].reshape(len(makers), -1)
-            for w in range(len(makers)):
-                last = -1
-                for t in done[w].nonzero().flatten().tolist():
-                    steps_in_episode[w] += t - last
-                    last = t
-                    if finished[w] < len(plans[w]):
-                        v, r = plans[w][finished[w]]
-                        report.episodes.append(
-                            {"combo": combos[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
-                             "set": int(sets[w, t]), "steps": steps_in_episode[w]}
-                        )
-                        bar.update(1)
-                    finished[w] += 1
-                    steps_in_episode[w] = 0
-                steps_in_episode[w] += done.shape[1] - 1 - last
-            if all(f >= len(p) for f, p in zip(finished, plans)):
-                break
+        # inference mode: no autograd bookkeeping in the policy nor in the collector's buffers
+        with torch.inference_mode():
+            for batch in collector:
+                done = batch["next", "done"].reshape(n_slots, -1)  # [slots, T]
+                ordered = batch["next", "success_count"].reshape(n_slots, -1)
+                sets = batch["next", "set_count"].reshape(n_slots, -1)
+                for w in range(n_slots):
+                    last = -1
+                    for t in done[w].nonzero().flatten().tolist():
+                        steps_in_episode[w] += t - last
+                        last = t
+                        if finished[w] < len(plans[w]):
+                            v, r = plans[w][finished[w]]
+                            report.episodes.append(
+                                {"combo": combos[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
+                                 "set": int(sets[w, t]), "steps": steps_in_episode[w]}
+                            )
+                            bar.update(1)
+                        finished[w] += 1
+                        steps_in_episode[w] = 0
+                    steps_in_episode[w] += done.shape[1] - 1 - last
+                if all(f >= len(p) for f, p in zip(finished, plans)):
+                    break
     finally:
         collector.shutdown()
         bar.close()
-        if not env.is_closed:
-            env.close()
     report.episodes.sort(key=lambda e: (combos.index(e["combo"]), e["video"], e["run"]))
     report.seconds = time.perf_counter() - t0
     return report
