@@ -6,7 +6,9 @@ videos_per_combo: 3      # paper protocol: 3 demo videos x 10 runs per combinati
 runs_per_video: 10
 max_episode_steps: 1000
 seed: 0
-parallel: false          # true: one process per combination (ParallelEnv)
+backend: batched         # batched (one in-process MultiTaskBatchEnv) | serial (SerialEnv) | parallel (ParallelEnv)
+parallel: false          # true: shorthand for backend=parallel (one process per combination)
+workers: 1               # >1: a MultiSyncCollector of this many processes shares the combinations
 sample: false            # sample action bins instead of argmax
 threads: null
 out_dir: null            # default: <checkpoint dir>/eval

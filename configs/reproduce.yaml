@@ -18,6 +18,7 @@ eval:                       # the paper's protocol
   videos_per_combo: 3
   runs_per_video: 10
   max_episode_steps: 1000
+  workers: 1                 # >1: evaluate each row with a MultiSyncCollector of that many processes
 quick:                      # --quick: same protocol shape, fewer epochs and runs
   train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]
   eval: {videos_per_combo: 3, runs_per_video: 2}

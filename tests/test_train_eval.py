@@ -173,3 +173,27 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     reps = {"h": np.eye(4)[labels] + 0.01 * rng.normal(size=(400, 4)), "current": labels,
             "episode": np.repeat(np.arange(8), 50)}
     assert probe(reps, "current")["accuracy"] == 1.0
+
+
+def test_evaluation_agrees_across_env_backends_and_two_worker_processes(tiny, tmp_path):
+    from wldm.eval.run import evaluate_checkpoint
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
+    base = [f"checkpoint={run}/last.pt", "combos=[ODWB,DOWB,BODW]", "videos_per_combo=1", "runs_per_video=2",
+            "max_episode_steps=30", "progress=false"]
+    batched = evaluate_checkpoint(load_config("eval", base + [f"out_dir={tmp_path / 'a'}"]))
+    serial = evaluate_checkpoint(load_config("eval", base + ["backend=serial", f"out_dir={tmp_path / 'b'}"]))
+    # two local processes of a MultiSyncCollector, 2 + 1 combinations
+    workers = evaluate_checkpoint(load_config("eval", base + ["workers=2", f"out_dir={tmp_path / 'c'}"]))
+    assert len(batched.episodes) == 6
+    assert batched.episodes == serial.episodes == workers.episodes
+
+
+def test_split_slots_shares_contiguously():
+    from wldm.eval.evaluate import split_slots
+
+    assert split_slots(7, 2) == [range(0, 4), range(4, 7)]
+    assert split_slots(2, 4) == [range(0, 1), range(1, 2)]
+    assert sum(len(r) for r in split_slots(8, 3)) == 8
+    with pytest.raises(ValueError):
+        split_slots(3, 0)

@@ -34,6 +34,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         max_episode_steps=int(cfg.max_episode_steps),
         seed=int(cfg.seed),
         parallel=bool(cfg.parallel),
+        backend=cfg.get("backend") or None,
+        workers=int(cfg.get("workers") or 1),
         progress=bool(cfg.progress),
         label=state["method"],
     )

@@ -1,0 +1,145 @@
+"""Evaluation throughput (benchmark, not a test): the full success-count evaluation vs constant actions.
+
+    .venv/bin/python bench/eval_speed.py [--dataset data/mw] [--envs 1 2 4 8] [--steps 300]
+        [--repeats 3] [--backends batched serial] [--workers 1] [--out bench/RESULTS-eval.md]
+
+For each env count ``N`` (one slot per combination: the held-out ones first, then
+training ones), each env backend of :func:`wldm.eval.evaluate` and each worker count,
+runs ``evaluate()`` twice per repeat, side by side: once with the small policy
+(gpt 2 layers x 64, 32-frame videos, the ``check-wldm`` size) and once with a constant
+zero action and no policy, through the same collector, envs and transforms. Each run is
+one collector batch of ``N x steps`` frames; the table keeps the best of ``--repeats``
+(the machine is shared), and ``fraction`` is policy / constant steps/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's wldm, not an installed one
+
+import torch  # noqa: E402
+from tensordict import TensorDictBase  # noqa: E402
+from tensordict.nn import TensorDictModuleBase  # noqa: E402
+
+import wldm  # noqa: E402,F401  (headless GL before torchrl/mujoco)
+
+
+class ConstantPolicy(TensorDictModuleBase):
+    """Writes the same action (zeros by default) for every env: the no-policy baseline."""
+
+    in_keys = ["observation"]
+    out_keys = ["action"]
+
+    def __init__(self, act_dim: int = 4, value: float = 0.0) -> None:
+        super().__init__()
+        self.act_dim, self.value = act_dim, value
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set("action", torch.full((*tensordict.batch_size, self.act_dim), self.value))
+        return tensordict
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    import torchrl
+
+    return (
+        f"{cpu}, {len(os.sched_getaffinity(0))} cores available, {torch.get_num_threads()} torch thread, "
+        f"Python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}"
+    )
+
+
+def combos_for(n: int) -> list[str]:
+    from wldm.envs.tasks import METAWORLD
+
+    pool = list(METAWORLD.test_combos) + [c for c in METAWORLD.train_combos() if c not in METAWORLD.test_combos]
+    return pool[:n]
+
+
+def steps_per_s(policy, data, combos: list[str], steps: int, backend: str, workers: int) -> float:
+    from wldm.eval import evaluate
+
+    report = evaluate(
+        policy, data, combos=combos, videos_per_combo=1, runs_per_video=1, video_frames=32,
+        max_episode_steps=steps, frames_per_batch=steps, backend=backend, workers=workers, progress=False,
+    )
+    return len(combos) * steps / report.seconds
+
+
+def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) -> list[str]:
+    from wldm.modules import make_policy
+
+    torch.manual_seed(0)
+    parts = make_policy("gpt", data, hidden=64, layers=2, heads=4, video_frames=32)
+    lines = [
+        "| backend | workers | envs | constant action steps/s | policy (gpt 2x64) steps/s | fraction |",
+        "|---|---|---|---|---|---|",
+    ]
+    for backend in backends:
+        for workers in workers_list:
+            for n in env_counts:
+                if workers > n:
+                    continue
+                combos = combos_for(n)
+                const, pol = [], []
+                for _ in range(repeats):  # interleaved, so both see the same machine load
+                    const.append(steps_per_s(ConstantPolicy(), data, combos, steps, backend, workers))
+                    pol.append(steps_per_s(parts.policy(), data, combos, steps, backend, workers))
+                c, p = max(const), max(pol)
+                line = f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} |"
+                print(line, flush=True)
+                lines.append(line)
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", default="data/mw")
+    parser.add_argument("--envs", type=int, nargs="*", default=[1, 2, 4, 8])
+    parser.add_argument("--steps", type=int, default=300, help="env steps per slot and run")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--backends", nargs="*", default=["batched", "serial"])
+    parser.add_argument("--workers", type=int, nargs="*", default=[1])
+    parser.add_argument("--out", default="bench/RESULTS-eval.md")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    from wldm.data import load_dataset
+
+    data = load_dataset(args.dataset)
+    load0 = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    lines = sweep(data, args.envs, args.backends, args.workers, args.steps, args.repeats)
+    command = "python bench/eval_speed.py " + " ".join(sys.argv[1:])
+    text = "\n".join(
+        [
+            "# Evaluation throughput",
+            "",
+            f"`{command}` on {machine()}, {time.strftime('%Y-%m-%d')}; "
+            f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end "
+            f"({time.perf_counter() - t0:.0f} s; other jobs shared the machine, so the best of "
+            f"{args.repeats} interleaved repeats is shown).",
+            "",
+            "Full `evaluate()` (collector, envs, transforms, success counts) with the policy vs the same",
+            "stack with a constant zero action and no policy. `batched`: one `MultiTaskBatchEnv` (default);",
+            "`serial`: `SerialEnv` of per-scene `GymWrapper` envs (the previous stack).",
+            "",
+            *lines,
+        ]
+    ) + "\n"
+    print(text)
+    Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+    main()
