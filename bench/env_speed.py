@@ -6,15 +6,20 @@
    env steps/s with a constant action, no rendering, side by side; and 64x64 frames/s.
 2. Evaluation throughput: env steps/s of the success-count evaluation (policy + envs +
    transforms, batched over N envs in a SerialEnv) vs the same envs stepped with a
-   constant action and no policy, for N in --envs.
+   constant action and no policy, for N in --envs (a bare env.step loop on the per-scene
+   SerialEnv stack; bench/eval_speed.py measures the full evaluate() on every env backend).
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 import warnings
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's wldm, not an installed one
 
 import numpy as np
 import torch

@@ -9,14 +9,16 @@ runs ``evaluate()`` twice per repeat, side by side: once with the small policy
 (gpt 2 layers x 64, 32-frame videos, the ``check-wldm`` size) and once with a constant
 zero action and no policy, through the same collector, envs and transforms. Each run is
 one collector batch of ``N x steps`` frames; the table keeps the best of ``--repeats``
-(the machine is shared), and ``fraction`` is policy / constant steps/s.
+(the machine is shared), and ``fraction`` is policy / constant steps/s. The last two
+columns split a batch step: the constant-action stack's time (envs, transforms,
+collector) and one call of the policy alone on a batch of ``N`` (no env), so
+``fraction`` ~ env / (env + policy).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,6 +30,7 @@ from tensordict import TensorDictBase  # noqa: E402
 from tensordict.nn import TensorDictModuleBase  # noqa: E402
 
 import wldm  # noqa: E402,F401  (headless GL before torchrl/mujoco)
+from bench_common import machine  # noqa: E402
 
 
 class ConstantPolicy(TensorDictModuleBase):
@@ -43,21 +46,6 @@ class ConstantPolicy(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict.set("action", torch.full((*tensordict.batch_size, self.act_dim), self.value))
         return tensordict
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    import torchrl
-
-    return (
-        f"{cpu}, {len(os.sched_getaffinity(0))} cores available, {torch.get_num_threads()} torch thread, "
-        f"Python {platform.python_version()}, torch {torch.__version__}, torchrl {torchrl.__version__}"
-    )
 
 
 def combos_for(n: int) -> list[str]:
@@ -77,14 +65,33 @@ def steps_per_s(policy, data, combos: list[str], steps: int, backend: str, worke
     return len(combos) * steps / report.seconds
 
 
+def policy_ms(policy, n: int, calls: int = 200) -> float:
+    """Milliseconds of one policy call on a batch of ``n`` (no env): the policy's own cost."""
+    from tensordict import TensorDict
+
+    td = TensorDict(
+        {"observation": torch.randn(n, 20), "is_init": torch.zeros(n, 1, dtype=torch.bool),
+         "demo": {"video": torch.randn(n, 32, 20), "mask": torch.ones(n, 32, dtype=torch.bool)}},
+        [n],
+    )
+    with torch.inference_mode():
+        for _ in range(20):
+            policy(td)
+        t = time.perf_counter()
+        for _ in range(calls):
+            policy(td)
+    return (time.perf_counter() - t) / calls * 1e3
+
+
 def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) -> list[str]:
     from wldm.modules import make_policy
 
     torch.manual_seed(0)
     parts = make_policy("gpt", data, hidden=64, layers=2, heads=4, video_frames=32)
     lines = [
-        "| backend | workers | envs | constant action steps/s | policy (gpt 2x64) steps/s | fraction |",
-        "|---|---|---|---|---|---|",
+        "| backend | workers | envs | constant action steps/s | policy (gpt 2x64) steps/s | fraction "
+        "| ms / batch step, constant | ms / policy call alone |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for backend in backends:
         for workers in workers_list:
@@ -92,12 +99,14 @@ def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) ->
                 if workers > n:
                     continue
                 combos = combos_for(n)
-                const, pol = [], []
+                const, pol, alone = [], [], []
                 for _ in range(repeats):  # interleaved, so both see the same machine load
                     const.append(steps_per_s(ConstantPolicy(), data, combos, steps, backend, workers))
                     pol.append(steps_per_s(parts.policy(), data, combos, steps, backend, workers))
+                    alone.append(policy_ms(parts.policy(), len(combos) // workers))
                 c, p = max(const), max(pol)
-                line = f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} |"
+                line = (f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} | {1e3 * n / c:.2f} "
+                        f"| {min(alone):.2f} |")
                 print(line, flush=True)
                 lines.append(line)
     return lines
@@ -133,6 +142,8 @@ def main() -> None:
             "Full `evaluate()` (collector, envs, transforms, success counts) with the policy vs the same",
             "stack with a constant zero action and no policy. `batched`: one `MultiTaskBatchEnv` (default);",
             "`serial`: `SerialEnv` of per-scene `GymWrapper` envs (the previous stack).",
+            "The last two columns split one batch step: the constant-action stack's time, and one policy",
+            "call alone on a batch of N (no env): fraction ~ env / (env + policy).",
             "",
             *lines,
         ]

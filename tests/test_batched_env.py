@@ -70,3 +70,11 @@ def test_batched_env_set_seed_and_errors():
         make_batched_env([dict(tasks="DOBW", demos=DEMOS), dict(tasks="ODWB")])
     with pytest.raises(ValueError, match="at least one"):
         make_batched_env([])
+
+
+def test_batched_env_runs_the_kitchen_suite():
+    env = make_batched_env([dict(tasks="MBTH"), dict(tasks="KBLS")], suite="kitchen", max_episode_steps=5)
+    check_env_specs(env)
+    td = env.rollout(3)
+    assert td["next", "task_order"][:, -1].tolist() == [[0, 2, 3, 6], [1, 2, 4, 5]]
+    assert td["next", "task_completed"].shape == (2, 3, 7)
