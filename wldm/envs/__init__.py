@@ -25,12 +25,20 @@ def make_env(*args, **kwargs):
     return _make_env(*args, **kwargs)
 
 
+def make_batched_env(*args, **kwargs):
+    """See :func:`wldm.envs.batched.make_batched_env`: many scenes in one native TorchRL env."""
+    from wldm.envs.batched import make_batched_env as _make_batched_env
+
+    return _make_batched_env(*args, **kwargs)
+
+
 __all__ = [
     "KITCHEN",
     "METAWORLD",
     "SUITES",
     "Suite",
     "get_suite",
+    "make_batched_env",
     "make_env",
     "ordered_success_count",
     "set_success_count",
