@@ -18,6 +18,7 @@ weight_decay: 1.0e-4
 grad_clip: 1.0
 threads: null            # torch intra-op threads (null: torch's default)
 compile: false           # torch.compile the loss module
+distributed: null        # data parallel (DDP) under torchrun: null = auto (WORLD_SIZE > 1) | true | false
 windows:                 # paper: window 20, future L in [20, 40]
   window: 20
   video_frames: 64
@@ -25,6 +26,7 @@ windows:                 # paper: window 20, future L in [20, 40]
   future_max: 40
   skill_min: 1
   skill_max: 10
+  per_video: 1           # windows of one demonstration per group in a batch: its video is encoded once (exact)
 out_dir: runs/${method.name}-seed${seed}
 resume: false
 checkpoint_every: null   # optimizer steps between checkpoints (besides every epoch end)

@@ -2,6 +2,13 @@
 
 ``wldm train experiment=mw/wldm [key=value ...]`` (Hydra composition of
 ``configs/train.yaml``, ``configs/method/*``, ``configs/experiment/*``).
+
+Data parallel: ``torchrun --nproc_per_node N -m wldm train ...`` (``distributed``
+is on by itself when ``WORLD_SIZE > 1``): DDP over NCCL on CUDA, gloo on CPU. Every
+process draws the same global batch order and gathers only its contiguous slice of
+each batch; losses are means over the global batch and the noise is the global
+batch's, so N processes follow single-process training (same global ``batch_size``)
+up to float rounding. Only rank 0 writes the config, logs and checkpoints.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from tqdm.auto import tqdm
 
 import wldm
 from wldm.data import WindowSpec, load_dataset
+from wldm.data.windows import shard_rows
 from wldm.data.kmeans import ActionKMeans
 from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
@@ -152,22 +160,59 @@ def parts_from_checkpoint(state: dict) -> PolicyParts:
     return parts
 
 
+def _distributed(cfg: DictConfig) -> bool:
+    """Whether to train data-parallel: ``cfg.distributed`` (true/false), or auto (null) when ``WORLD_SIZE > 1``."""
+    flag = cfg.get("distributed")
+    if flag is None:
+        return int(os.environ.get("WORLD_SIZE", "1")) > 1
+    return bool(flag)
+
+
+def init_distributed(device: torch.device) -> tuple[int, int, torch.device, bool]:
+    """Join the ``torchrun`` process group: ``(rank, world, device, started_here)``.
+
+    Backend ``nccl`` for CUDA (each process on ``cuda:LOCAL_RANK``), ``gloo`` on CPU.
+    """
+    import torch.distributed as dist
+
+    started = False
+    if not dist.is_initialized():
+        if "RANK" not in os.environ:
+            raise RuntimeError("distributed=true needs torchrun (RANK, WORLD_SIZE, MASTER_ADDR in the environment)")
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+        started = True
+    if device.type == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        torch.cuda.set_device(device)
+    return dist.get_rank(), dist.get_world_size(), device, started
+
+
 def train(cfg: DictConfig) -> Path:
     """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside)."""
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     device = torch.device(cfg.device)
+    rank, world, started = 0, 1, False
+    if _distributed(cfg):
+        rank, world, device, started = init_distributed(device)
+    main = rank == 0
     run_dir = Path(cfg.out_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = run_dir / "last.pt"
-    OmegaConf.save(cfg, run_dir / "config.yaml")
+    if main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(cfg, run_dir / "config.yaml")
     seed_everything(int(cfg.seed))
 
     data = load_dataset(cfg.dataset)
     parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
     loss = build_loss(cfg.method, parts).to(device)
     optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay))
-    step_fn = torch.compile(loss) if cfg.get("compile") else loss
+    model = loss
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        model = DDP(loss, device_ids=[device.index] if device.type == "cuda" else None)
+    step_fn = torch.compile(model) if cfg.get("compile") else model
     spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
     sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
 
@@ -185,20 +230,27 @@ def train(cfg: DictConfig) -> Path:
         epoch, step, batch_in_epoch = state["epoch"], state["step"], state["batch_in_epoch"]
 
     def checkpoint() -> None:
+        if not main:
+            return
         save_checkpoint(ckpt_path, cfg=cfg, parts=parts, loss=loss, optim=optim, epoch=epoch, step=step,
                         batch_in_epoch=batch_in_epoch, dataset_hash=data.hash)
 
-    loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}")
+    loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}") if main else []
     max_steps = cfg.max_steps
     every_ckpt = cfg.get("checkpoint_every")
     planned = cfg.epochs * len(sampler)
-    bar = tqdm(total=min(max_steps or planned, planned), initial=step, disable=not cfg.log.progress,
-               desc=cfg.method.name, unit="step")
+    bar = tqdm(total=min(max_steps or planned, planned), initial=step,
+               desc=cfg.method.name, unit="step", disable=not (cfg.log.progress and main))
     t0, seen = time.perf_counter(), 0
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
         if hasattr(loss, "set_epoch"):
             loss.set_epoch(epoch)
-        for batch in sampler.iter_epoch(epoch, skip=batch_in_epoch):
+        shard = (rank, world) if world > 1 else None
+        for batch in sampler.iter_epoch(epoch, skip=batch_in_epoch, shard=shard):
+            n_global = batch.shape[0]
+            if world > 1:  # this process holds rows offset.. of the global batch
+                n_global = min(int(cfg.batch_size), sampler.n_anchors - batch_in_epoch * int(cfg.batch_size))
+                loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
             losses = step_fn(batch.to(device))
             total = sum(v for k, v in losses.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
@@ -208,8 +260,18 @@ def train(cfg: DictConfig) -> Path:
             optim.step()
             step += 1
             batch_in_epoch += 1
-            seen += batch.shape[0]
+            seen += n_global
             if step % int(cfg.log.every) == 0 or step == 1:
+                if world > 1:  # the global batch's loss terms (each process holds a shard's share)
+                    import torch.distributed as dist
+
+                    terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
+                    dist.all_reduce(terms)
+                    losses = losses.clone()
+                    scalars = [k for k, v in losses.items() if v.numel() == 1]
+                    for k, v in zip(scalars, terms / world):
+                        losses[k] = v
+                    total = sum(v for k, v in losses.items() if k.startswith("loss_"))
                 rate = seen / (time.perf_counter() - t0)
                 bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
                 for lg in loggers:
@@ -231,4 +293,11 @@ def train(cfg: DictConfig) -> Path:
     for lg in loggers:
         if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
             lg.experiment.finish()
+    if world > 1:
+        import torch.distributed as dist
+
+        loss.set_shard(None)
+        dist.barrier()  # rank 0's last checkpoint is on disk for everyone
+        if started:
+            dist.destroy_process_group()
     return run_dir

@@ -10,6 +10,7 @@ For an anchor step ``t`` of a demonstration of length ``T`` a sample holds (batc
     ("demo", "video")      [B, Lv, *frame]   the whole demonstration, Lv frames spread evenly
     ("demo", "mask")       [B, Lv] bool
     ("demo", "tasks")      [B, N]  long      the demonstration's task ids (diagnostics only)
+    ("demo", "id")         [B]     long      which demonstration the video is (equal ids, equal videos)
     ("future", "video")    [B, F, *frame]    f_t .. f_{t+L}, L ~ U[L_min, L_max], F = L_max + 1
     ("future", "mask")     [B, F]  bool      (also False past the demonstration's end)
     ("skill", "target")    [B, M_max] long   x_t .. x_{t+M-1}, M ~ U[M_min, M_max] (-100 padding)
@@ -18,6 +19,10 @@ For an anchor step ``t`` of a demonstration of length ``T`` a sample holds (batc
 
 Frames are the state observations (``frames="state"``) or the rendered pixels.
 Anchors run over every step of the split once per epoch, in a seeded random order.
+With ``WindowSpec.per_video = K > 1`` that order is made of groups of up to ``K``
+anchors of one demonstration (random within it; groups in random order), so a batch
+of ``B`` windows holds about ``B / K`` distinct videos, which the losses encode once
+each (exact: the video tokens of the causal trunks do not depend on the window).
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ class WindowSpec:
     skill_min: int = 1
     skill_max: int = 10
     frames: str = "state"
+    per_video: int = 1  # anchors of one demonstration per group in an epoch's order (1: plain shuffle)
 
     def __post_init__(self) -> None:
         if self.window <= 0 or self.video_frames <= 0:
@@ -53,6 +59,8 @@ class WindowSpec:
             raise ValueError(f"need 0 <= future_min <= future_max, got {self.future_min}, {self.future_max}")
         if not 1 <= self.skill_min <= self.skill_max:
             raise ValueError(f"need 1 <= skill_min <= skill_max, got {self.skill_min}, {self.skill_max}")
+        if self.per_video < 1:
+            raise ValueError(f"per_video must be >= 1, got {self.per_video}")
         if self.frames not in ("state", "pixels"):
             raise ValueError(f"frames must be 'state' or 'pixels', got {self.frames!r}")
 
@@ -103,6 +111,11 @@ class WindowSampler:
             video_mask[e, : idx.numel()] = True
         self._video_idx, self._video_mask = video_idx, video_mask  # [E, Lv]
 
+    @property
+    def n_anchors(self) -> int:
+        """Windows per epoch (one per step of the split)."""
+        return self._anchor_t.numel()
+
     def __len__(self) -> int:
         n = self._anchor_t.numel()
         return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
@@ -112,10 +125,15 @@ class WindowSampler:
         self.epoch += 1
         return self.iter_epoch(epoch)
 
-    def iter_epoch(self, epoch: int, skip: int = 0) -> Iterator[TensorDict]:
-        """The batches of epoch ``epoch`` (a pure function of ``seed`` and ``epoch``), after the first ``skip``."""
+    def iter_epoch(self, epoch: int, skip: int = 0, shard: tuple[int, int] | None = None) -> Iterator[TensorDict]:
+        """The batches of epoch ``epoch`` (a pure function of ``seed`` and ``epoch``), after the first ``skip``.
+
+        ``shard=(rank, world)`` (data parallelism): only this process's rows of each global
+        batch, the ``rank``-th of ``world`` contiguous slices (see :func:`shard_rows`); the
+        random lengths are drawn for the whole global batch, so every process stays in step.
+        """
         g = torch.Generator().manual_seed(int(np.random.SeedSequence([self.seed, epoch]).generate_state(1)[0]))
-        order = torch.randperm(self._anchor_t.numel(), generator=g)
+        order = self._order(g)
         for b in range(len(self)):
             anchors = order[b * self.batch_size : (b + 1) * self.batch_size]
             if b < skip:  # draw the same random lengths, so the generator stays in step
@@ -123,7 +141,23 @@ class WindowSampler:
                 torch.randint(self.spec.future_min, self.spec.future_max + 1, (n,), generator=g)
                 torch.randint(self.spec.skill_min, self.spec.skill_max + 1, (n,), generator=g)
                 continue
-            yield self.gather(self._anchor_episode[anchors], self._anchor_t[anchors], g)
+            rows = None if shard is None else shard_rows(anchors.numel(), *shard)
+            yield self.gather(self._anchor_episode[anchors], self._anchor_t[anchors], g, rows=rows)
+
+    def _order(self, g: torch.Generator) -> torch.Tensor:
+        """The epoch's anchor order ``[A]``: a permutation, grouped by ``spec.per_video``."""
+        A, K = self._anchor_t.numel(), self.spec.per_video
+        order = torch.randperm(A, generator=g)
+        if K == 1:
+            return order
+        # anchors by episode, in random order within each episode
+        by_episode = order[torch.sort(self._anchor_episode[order], stable=True).indices]
+        episode = self._anchor_episode[by_episode]
+        rank = torch.arange(A) - (torch.cumsum(self._lengths, 0) - self._lengths)[episode]  # [A] rank in its episode
+        groups_per_episode = -(-self._lengths // K)
+        group = (torch.cumsum(groups_per_episode, 0) - groups_per_episode)[episode] + rank // K  # [A] global group id
+        shuffled = torch.randperm(int(groups_per_episode.sum()), generator=g)[group]  # random group order
+        return by_episode[torch.sort(shuffled * K + rank % K).indices]
 
     def sample(self, generator: torch.Generator | None = None) -> TensorDict:
         """One batch of uniformly drawn anchors (with replacement)."""
@@ -131,10 +165,19 @@ class WindowSampler:
         anchors = torch.randint(self._anchor_t.numel(), (self.batch_size,), generator=g)
         return self.gather(self._anchor_episode[anchors], self._anchor_t[anchors], g)
 
-    def gather(self, episode: torch.Tensor, t: torch.Tensor, generator: torch.Generator) -> TensorDict:
-        """The sample of anchors ``(episode [B], t [B])``; ``generator`` draws ``L`` and ``M``."""
+    def gather(self, episode: torch.Tensor, t: torch.Tensor, generator: torch.Generator,
+               rows: slice | None = None) -> TensorDict:
+        """The sample of anchors ``(episode [B], t [B])``; ``generator`` draws ``L`` and ``M``.
+
+        ``rows``: keep only these rows (the random draws are made for all ``B`` anchors).
+        """
         spec, steps = self.spec, self.steps
         B = episode.numel()
+        L = torch.randint(spec.future_min, spec.future_max + 1, (B,), generator=generator)
+        M = torch.randint(spec.skill_min, spec.skill_max + 1, (B,), generator=generator)
+        if rows is not None:
+            episode, t, L, M = episode[rows], t[rows], L[rows], M[rows]
+            B = episode.numel()
         start, T = self._starts[episode], self._lengths[episode]  # [B]
 
         # past window o_{t-W+1} .. o_t
@@ -153,7 +196,6 @@ class WindowSampler:
         video = _masked(frames[v_idx], v_mask)
 
         # future segment f_t .. f_{t+L}
-        L = torch.randint(spec.future_min, spec.future_max + 1, (B,), generator=generator)
         k = torch.arange(spec.future_max + 1)
         f_rel = t[:, None] + k  # [B, F]
         f_mask = (k[None] <= L[:, None]) & (f_rel < T[:, None])
@@ -161,7 +203,6 @@ class WindowSampler:
         future = _masked(frames[f_idx], f_mask)
 
         # skill targets x_t .. x_{t+M-1}
-        M = torch.randint(spec.skill_min, spec.skill_max + 1, (B,), generator=generator)
         k = torch.arange(spec.skill_max)
         s_rel = t[:, None] + k
         s_mask = (k[None] < M[:, None]) & (s_rel < T[:, None])
@@ -175,12 +216,24 @@ class WindowSampler:
                 "mask": win_mask,
                 "current_task": current,
                 "skill": {"cluster": clusters, "target": targets, "target_mask": s_mask},
-                "demo": {"video": video, "mask": v_mask, "tasks": self.episodes["tasks"][episode].clone()},
+                "demo": {"video": video, "mask": v_mask, "tasks": self.episodes["tasks"][episode].clone(),
+                         "id": episode.clone()},
                 "future": {"video": future, "mask": f_mask, "length": L},
                 "meta": {"episode": episode, "t": t},
             },
             batch_size=[B],
         )
+
+
+def shard_rows(n: int, rank: int, world: int) -> slice:
+    """Rows of a batch of ``n`` held by ``rank`` of ``world``: contiguous slices, sizes differing by at most 1."""
+    if not 0 <= rank < world:
+        raise ValueError(f"rank {rank} is not in [0, {world})")
+    if n < world:
+        raise ValueError(f"a batch of {n} cannot be split over {world} processes")
+    base, extra = divmod(n, world)
+    start = rank * base + min(rank, extra)
+    return slice(start, start + base + (rank < extra))
 
 
 def _masked(frames: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

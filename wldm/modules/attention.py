@@ -20,9 +20,17 @@ class Attention(nn.Module):
         self.out = nn.Linear(hidden, hidden)
 
     def forward(self, x: torch.Tensor, context: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        return self.attend(x, self.kv(context), mask)
+
+    def attend(self, x: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """Attention of queries from ``x`` ``[B, Sq, H]`` over projected keys/values ``kv`` ``[B, Sk, 2H]``.
+
+        ``kv`` is ``self.kv(context)``; computing it apart lets a shared context (the
+        video tokens of several windows) be projected once.
+        """
         B, Sq, H = x.shape
         q = self.q(x).view(B, Sq, self.heads, -1).transpose(1, 2)  # [B, h, Sq, d]
-        k, v = self.kv(context).view(B, context.shape[1], 2, self.heads, -1).permute(2, 0, 3, 1, 4)
+        k, v = kv.view(B, kv.shape[1], 2, self.heads, -1).permute(2, 0, 3, 1, 4)  # 2 x [B, h, Sk, d]
         y = F.scaled_dot_product_attention(
             q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
         )  # [B, h, Sq, d]
@@ -48,6 +56,41 @@ class Block(nn.Module):
         x = x + self.drop(self.attn(h, ctx, mask))
         return x + self.drop(self.mlp(self.norm2(x)))
 
+    def forward_prefixed(
+        self,
+        prefix: torch.Tensor,
+        prefix_mask: torch.Tensor | None,
+        x: torch.Tensor,
+        mask: torch.Tensor,
+        index: torch.Tensor | None,
+        update_prefix: bool = True,
+    ) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """Causal self-attention over ``[prefix, x]`` where each prefix is shared by several rows of ``x``.
+
+        Exactly :meth:`forward` on ``cat([prefix[index], x], 1)`` with a causal mask, but
+        the prefix rows, which attend only among themselves, are computed once each.
+
+        Args:
+            prefix: ``[U, P, H]`` the distinct prefixes (e.g. the video tokens of U videos).
+            prefix_mask: ``[U, 1, P, P]`` their self-attention mask.
+            x: ``[B, S, H]`` the tokens after the prefix (e.g. a window of observations).
+            mask: ``[B, 1, S, P + S]`` the mask of ``x``'s queries over ``[prefix[index], x]``.
+            index: ``[B]`` long, the prefix of each row of ``x`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
+            update_prefix: ``False`` in the last block, whose prefix outputs nobody reads.
+
+        Returns:
+            ``(prefix', x')``, ``prefix'`` ``None`` when not updated.
+        """
+        hp, hx = self.norm1(prefix), self.norm1(x)
+        kv_p = self.attn.kv(hp)  # [U, P, 2H]
+        kv = torch.cat([kv_p if index is None else kv_p[index], self.attn.kv(hx)], 1)  # [B, P+S, 2H]
+        x = x + self.drop(self.attn.attend(hx, kv, mask))
+        x = x + self.drop(self.mlp(self.norm2(x)))
+        if not update_prefix:
+            return None, x
+        prefix = prefix + self.drop(self.attn.attend(hp, kv_p, prefix_mask))
+        return prefix + self.drop(self.mlp(self.norm2(prefix))), x
+
 
 def causal_mask(valid: torch.Tensor) -> torch.Tensor:
     """``[B, 1, S, S]`` bool: causal attention over valid tokens (``valid`` ``[B, S]``).
@@ -67,3 +110,23 @@ def key_mask(valid_keys: torch.Tensor, n_queries: int) -> torch.Tensor:
     allowed = valid_keys.clone()
     allowed[~allowed.any(-1), 0] = True
     return allowed[:, None, None, :].expand(-1, 1, n_queries, -1)
+
+
+def prefixed_causal_mask(prefix_valid: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """``[B, 1, S, P + S]`` bool: the rows of :func:`causal_mask` over ``[prefix, x]`` that belong to ``x``.
+
+    ``prefix_valid`` ``[B, P]``, ``valid`` ``[B, S]``; a token of ``x`` sees the valid
+    prefix, the valid earlier tokens of ``x``, and itself.
+    """
+    S = valid.shape[-1]
+    tril = torch.ones(S, S, dtype=torch.bool, device=valid.device).tril()
+    own = (tril & valid[:, None, :]) | torch.eye(S, dtype=torch.bool, device=valid.device)  # [B, S, S]
+    return torch.cat([prefix_valid[:, None, :].expand(-1, S, -1), own], -1)[:, None]
+
+
+def attention_bias(mask: torch.Tensor, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Boolean mask (True = may attend) -> additive bias (0 / -inf), the form SDPA's CPU kernel runs fastest.
+
+    Built once per trunk call and shared by its blocks; every row must allow a key.
+    """
+    return torch.zeros(mask.shape, dtype=dtype, device=mask.device).masked_fill_(~mask, float("-inf"))

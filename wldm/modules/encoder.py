@@ -62,8 +62,13 @@ class VideoStateEncoder(nn.Module):
         video: torch.Tensor | None = None,
         video_mask: torch.Tensor | None = None,
         action: torch.Tensor | None = None,
+        video_index: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Trunk features ``[B, W, hidden]``."""
+        """Trunk features ``[B, W, hidden]``.
+
+        With ``video_index`` ``[B]`` the ``video`` holds the distinct videos ``[U, L, *frame]``
+        and row ``b`` is conditioned on ``video[video_index[b]]`` (each video tokenized once).
+        """
         obs_tokens = self.obs_tokenizer(observation)  # [B, W, H]
         video_tokens = None
         if self.sees_video:
@@ -75,7 +80,7 @@ class VideoStateEncoder(nn.Module):
             if action is None:
                 raise ValueError(f"the {self.backbone} trunk needs the window's actions")
             act_tokens = self.action_tokenizer(action)
-        return self.trunk(video_tokens, video_mask, obs_tokens, mask, act_tokens)
+        return self.trunk(video_tokens, video_mask, obs_tokens, mask, act_tokens, video_index)
 
     def forward(
         self,
@@ -84,9 +89,10 @@ class VideoStateEncoder(nn.Module):
         video: torch.Tensor | None = None,
         video_mask: torch.Tensor | None = None,
         action: torch.Tensor | None = None,
+        video_index: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(loc, scale)`` ``[B, W, repr_dim]`` of ``h_v`` at each window step."""
-        return self.head(self.features(observation, mask, video, video_mask, action))
+        """``(loc, scale)`` ``[B, W, repr_dim]`` of ``h_v`` at each window step (``video_index``: see :meth:`features`)."""
+        return self.head(self.features(observation, mask, video, video_mask, action, video_index))
 
     def video_embedding(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, hidden]`` embedding of a whole video (the ``vip`` trunk only)."""

@@ -7,6 +7,11 @@ Every trunk maps::
     action tokens [B, W, H] (only trunks with ``uses_actions``)
     -> features at each observation position [B, W, H]
 
+With ``video_index`` ``[B]`` (long) the video is given once per distinct video,
+``[U, Lv, H]`` (+ mask ``[U, Lv]``), and row ``b`` of the window is conditioned on
+video ``video_index[b]``: trunks whose video tokens do not depend on the window
+(``gpt``, ``dt``: a causal video prefix) then encode each video once.
+
 and is causal along the window: the feature at step ``t`` sees the video and steps
 ``<= t`` (and, for ``dt``, actions ``< t``).
 """
@@ -18,7 +23,7 @@ from typing import Callable
 import torch
 from torch import nn
 
-from wldm.modules.attention import Block, causal_mask, key_mask
+from wldm.modules.attention import Block, attention_bias, causal_mask, key_mask, prefixed_causal_mask
 
 TRUNKS: dict[str, type["Trunk"]] = {}
 
@@ -88,8 +93,32 @@ class Trunk(nn.Module):
         obs: torch.Tensor,
         obs_mask: torch.Tensor,
         actions: torch.Tensor | None = None,
+        video_index: torch.Tensor | None = None,
     ) -> torch.Tensor:
         raise NotImplementedError
+
+
+def _expand(video, video_mask, video_index):
+    """Per-row videos from distinct ones (trunks that do not share video computation)."""
+    if video is None or video_index is None:
+        return video, video_mask
+    return video[video_index], None if video_mask is None else video_mask[video_index]
+
+
+def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
+              valid: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
+    """Causal blocks over ``[prefix[index], x]``, each distinct prefix computed once; returns the ``x`` part.
+
+    ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
+    ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
+    """
+    prefix_mask = attention_bias(causal_mask(prefix_valid), x.dtype)  # [U, 1, P, P]
+    mask = prefixed_causal_mask(prefix_valid if index is None else prefix_valid[index], valid)  # [B, 1, S, P+S]
+    mask = attention_bias(mask, x.dtype)
+    last = len(blocks) - 1
+    for i, block in enumerate(blocks):
+        prefix, x = block.forward_prefixed(prefix, prefix_mask, x, mask, index, update_prefix=i < last)
+    return x
 
 
 def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
@@ -109,15 +138,17 @@ class GPTTrunk(Trunk):
         super().__init__(**kwargs)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
 
-    def forward(self, video, video_mask, obs, obs_mask, actions=None):
-        video, video_mask = _prefix(video, video_mask, obs)
-        Lv = video.shape[1]
-        x = torch.cat([self._embed_video(video), self._embed_window(obs, 1)], 1)  # [B, Lv+W, H]
-        mask = causal_mask(torch.cat([video_mask, obs_mask], 1))
-        x = self.drop(x)
-        for block in self.blocks:
-            x = block(x, mask)
-        return self.norm(x[:, Lv:])
+    def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
+        x = self.drop(self._embed_window(obs, 1))  # [B, W, H]
+        if video is None:
+            mask = attention_bias(causal_mask(obs_mask), x.dtype)
+            for block in self.blocks:
+                x = block(x, mask)
+            return self.norm(x)
+        video, video_mask = _prefix(video, video_mask, video)
+        # the video tokens see only earlier video tokens: a prefix computed once per video
+        x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, obs_mask, video_index)
+        return self.norm(x)
 
 
 @register_trunk("dt")
@@ -130,19 +161,21 @@ class DTTrunk(Trunk):
         super().__init__(**kwargs)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
 
-    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+    def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         if actions is None:
             raise ValueError("the dt trunk needs action tokens")
-        video, video_mask = _prefix(video, video_mask, obs)
         B, W, H = obs.shape
-        Lv = video.shape[1]
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
         traj_mask = obs_mask.repeat_interleave(2, dim=1)
-        x = self.drop(torch.cat([self._embed_video(video), traj], 1))
-        mask = causal_mask(torch.cat([video_mask, traj_mask], 1))
-        for block in self.blocks:
-            x = block(x, mask)
-        return self.norm(x[:, Lv::2])
+        x = self.drop(traj)  # [B, 2W, H]
+        if video is None:
+            mask = attention_bias(causal_mask(traj_mask), x.dtype)
+            for block in self.blocks:
+                x = block(x, mask)
+        else:
+            video, video_mask = _prefix(video, video_mask, video)
+            x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index)
+        return self.norm(x[:, ::2])
 
 
 @register_trunk("vima")
@@ -154,13 +187,14 @@ class VIMATrunk(Trunk):
         self.cross = nn.ModuleList(Block(self.hidden, self.heads, cross=True) for _ in range(self.layers))
         self.selfs = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
 
-    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+    def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
+        video, video_mask = _expand(video, video_mask, video_index)
         x = self.drop(self._embed_window(obs, 1))
-        self_mask = causal_mask(obs_mask)
+        self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
         if video is not None:
             video, video_mask = _prefix(video, video_mask, obs)
             ctx = self._embed_video(video)
-            cross_mask = key_mask(video_mask, x.shape[1])
+            cross_mask = attention_bias(key_mask(video_mask, x.shape[1]), x.dtype)
         for i in range(self.layers):
             if video is not None:
                 x = self.cross[i](x, cross_mask, context=ctx)
@@ -186,21 +220,22 @@ class ViPTrunk(Trunk):
         """``[B, Lv, H]`` frame tokens -> ``[B, H]`` video embedding."""
         video, video_mask = _prefix(video, video_mask, video)
         x = self._embed_video(video)
-        mask = key_mask(video_mask, x.shape[1])
+        mask = attention_bias(key_mask(video_mask, x.shape[1]), x.dtype)
         for block in self.video_blocks:
             x = block(x, mask)
         x = self.video_norm(x)
         w = video_mask.to(x.dtype)[..., None]
         return (x * w).sum(1) / w.sum(1).clamp_min(1.0)
 
-    def forward(self, video, video_mask, obs, obs_mask, actions=None):
+    def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
+        video, video_mask = _expand(video, video_mask, video_index)
         if video is None:
             prefix = obs.new_zeros(obs.shape[0], 0, obs.shape[-1])
         else:
             prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]
         x = self.drop(torch.cat([prefix, self._embed_window(obs, 1)], 1))
         valid = torch.cat([torch.ones(prefix.shape[:2], dtype=torch.bool, device=obs.device), obs_mask], 1)
-        mask = causal_mask(valid)
+        mask = attention_bias(causal_mask(valid), x.dtype)
         for block in self.blocks:
             x = block(x, mask)
         return self.norm(x[:, prefix.shape[1] :])

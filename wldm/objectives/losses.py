@@ -39,8 +39,12 @@ def gaussian_kl(loc_q, scale_q, loc_p, scale_p) -> torch.Tensor:
     return torch.log(scale_p / scale_q) + (var_q + (loc_q - loc_p).pow(2)) / (2 * var_p) - 0.5
 
 
-def _rsample(loc: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-    return loc + scale * torch.randn_like(loc)
+def _distinct(ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(first [U], inverse [B])``: a row holding each distinct id, and each row's distinct id."""
+    _, inverse = torch.unique(ids, return_inverse=True)
+    rows = torch.arange(ids.shape[0], device=ids.device)
+    first = torch.full((int(inverse.max()) + 1,), ids.shape[0], dtype=torch.long, device=ids.device)
+    return first.scatter_reduce(0, inverse, rows, "amin"), inverse
 
 
 class VideoBCLoss(LossModule):
@@ -65,6 +69,8 @@ class VideoBCLoss(LossModule):
             mask: valid window steps ``[B, W]``.
             video: the conditioning demonstration video ``[B, L, *frame]``.
             video_mask: its valid frames ``[B, L]``.
+            video_id: optional ``[B]`` long: rows with equal ids hold the same video; when the
+                batch has it, each distinct video is encoded once (``WindowSpec.per_video``).
         """
 
         observation: NestedKey = "observation"
@@ -72,10 +78,12 @@ class VideoBCLoss(LossModule):
         mask: NestedKey = "mask"
         video: NestedKey = ("demo", "video")
         video_mask: NestedKey = ("demo", "mask")
+        video_id: NestedKey = ("demo", "id")
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
     _out_keys = ["loss_bc", "bin_accuracy"]
+    _shard: tuple[int, int] | None = None
 
     def __init__(
         self,
@@ -109,6 +117,17 @@ class VideoBCLoss(LossModule):
     def out_keys(self) -> list[str]:
         return list(self._out_keys)
 
+    def set_shard(self, offset: int | None, total: int | None = None) -> None:
+        """Data parallelism: this process holds rows ``offset .. offset + B`` of a global batch of ``total``.
+
+        Then ``reduction="mean"`` losses are means over the *global* batch (the valid-step
+        counts are all-reduced over the default process group, so that DDP's gradient
+        average equals the gradient of the global batch), and the reparameterisation noise
+        is drawn for the global batch and sliced, so N processes train exactly as one.
+        ``set_shard(None)`` goes back to a single process.
+        """
+        self._shard = None if offset is None else (int(offset), int(total))
+
     # -- pieces shared by the subclasses -------------------------------------------
     def _encode(self, module: TensorDictModule, td: TensorDictBase, video_key, mask_key):
         k = self.tensor_keys
@@ -116,7 +135,33 @@ class VideoBCLoss(LossModule):
         video = td.get(video_key) if enc.sees_video else None
         video_mask = td.get(mask_key) if enc.sees_video else None
         action = td.get(k.action) if enc.uses_actions else None
-        return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action)
+        video_index = None
+        ids = td.get(k.video_id, None) if video is not None and video_key == k.video else None
+        if ids is not None:  # one encoding per distinct video
+            first, video_index = _distinct(ids)
+            video, video_mask = video[first], video_mask[first]
+        return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action, video_index)
+
+    def _reduce_loss(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """``_reduce`` with ``self.reduction``; under :meth:`set_shard` a mean over the global batch."""
+        if self._shard is None or self.reduction != "mean":
+            return _reduce(x, mask, self.reduction)
+        import torch.distributed as dist
+
+        count = mask.sum().to(x.dtype).detach()
+        world = 1
+        if dist.is_available() and dist.is_initialized():
+            dist.all_reduce(count)
+            world = dist.get_world_size()
+        return (x * mask.to(x.dtype)).sum() / (count.clamp_min(1) / world)
+
+    def _rsample(self, loc: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        """``loc + scale * eps``; under :meth:`set_shard` ``eps`` is this shard's rows of the global batch's noise."""
+        if self._shard is None:
+            return loc + scale * torch.randn_like(loc)
+        offset, total = self._shard
+        eps = torch.randn((total, *loc.shape[1:]), dtype=loc.dtype, device=loc.device)
+        return loc + scale * eps[offset : offset + loc.shape[0]]
 
     def _position_mask(self, mask: torch.Tensor, positions: str) -> torch.Tensor:
         if positions == "all":
@@ -129,12 +174,12 @@ class VideoBCLoss(LossModule):
         logits, offsets = head(h)
         per_step, bins = head.loss(logits, offsets, action, self.focal_gamma, self.offset_weight)
         accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
-        return _reduce(per_step, mask, self.reduction), accuracy.detach()
+        return self._reduce_loss(per_step, mask), accuracy.detach()
 
     def _representation(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         k = self.tensor_keys
         loc, scale = self._encode(self.encoder, td, k.video, k.video_mask)
-        return loc, scale, _rsample(loc, scale)
+        return loc, scale, self._rsample(loc, scale)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         k = self.tensor_keys
@@ -256,13 +301,13 @@ class WLDMLoss(VideoBCLoss):
         if self.mi_minus:
             ib_mask = self._position_mask(window_mask, self.ib_positions)
             p_loc, p_scale = self._encode(self.prior, tensordict, k.future_video, k.future_mask)
-            loss_prior_bc, prior_acc = self._bc(self.prior_action_head, _rsample(p_loc, p_scale), action, ib_mask)
+            loss_prior_bc, prior_acc = self._bc(self.prior_action_head, self._rsample(p_loc, p_scale), action, ib_mask)
             kl_dims = gaussian_kl(loc, scale, p_loc, p_scale)  # [B, W, D]
             kl = kl_dims.sum(-1)  # [B, W]
             valid = ib_mask[..., None].to(kl_dims.dtype)
             out |= {
                 "loss_prior_bc": loss_prior_bc,
-                "loss_mi_minus": alpha1 * _reduce(kl, ib_mask, self.reduction),
+                "loss_mi_minus": alpha1 * self._reduce_loss(kl, ib_mask),
                 "kl": (_reduce(kl, ib_mask, "mean")).detach(),
                 "kl_per_dim": ((kl_dims * valid).sum((0, 1)) / valid.sum().clamp_min(1)).detach(),
                 "prior_bin_accuracy": prior_acc,
@@ -279,7 +324,7 @@ class WLDMLoss(VideoBCLoss):
             ce = F.cross_entropy(logits.transpose(1, 2), targets.clamp_min(0), reduction="none")  # [B, M]
             acc = ((logits.argmax(-1) == targets) & t_mask).sum() / t_mask.sum().clamp_min(1)
             out |= {
-                "loss_mi_plus": alpha2 * _reduce(ce, t_mask, self.reduction),
+                "loss_mi_plus": alpha2 * self._reduce_loss(ce, t_mask),
                 "skill_ce": _reduce(ce, t_mask, "mean").detach(),
                 "skill_accuracy": acc.detach(),
             }

@@ -1,0 +1,75 @@
+"""Data-parallel training (torchrun + DDP over gloo on CPU) follows single-process training."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from wldm.data import load_dataset
+from wldm.data.collect import CollectConfig, collect
+from wldm.data.windows import shard_rows
+from wldm.train import load_checkpoint, train
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "mw"
+    cfg = CollectConfig(combos=["DOWB", "BODW", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8)
+    return collect(cfg, out, progress=False)
+
+
+def overrides(tiny, out_dir, method="wldm"):
+    return [
+        f"experiment=mw/{method}", f"dataset={tiny}", f"out_dir={out_dir}",
+        "model.hidden=32", "model.layers=1", "model.heads=2",
+        "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4", "windows.per_video=4",
+        "batch_size=50", "max_steps=3", "threads=1", "grad_clip=1.0",
+        "log.progress=false", "log.wandb=false", "log.every=1",
+    ] + (["method.alpha1=1.0e-3"] if method == "wldm" else [])
+
+
+def test_shard_rows_partition_a_batch():
+    for n, world in [(64, 2), (50, 3), (7, 7)]:
+        rows = [range(n)[shard_rows(n, r, world)] for r in range(world)]
+        assert [i for r in rows for i in r] == list(range(n))
+        assert max(map(len, rows)) - min(map(len, rows)) <= 1
+    with pytest.raises(ValueError):
+        shard_rows(1, 0, 2)
+
+
+def test_sampler_shards_are_the_global_batch(tiny):
+    split = load_dataset(tiny).train
+    full = next(split.sampler(9, seed=3, per_video=2).iter_epoch(0))
+    parts = [next(split.sampler(9, seed=3, per_video=2).iter_epoch(0, shard=(r, 2))) for r in range(2)]
+    for key in full.keys(True, True):
+        assert torch.equal(torch.cat([p[key] for p in parts]), full[key]), key
+
+
+@pytest.mark.parametrize("method", ["wldm", "vbet"])
+def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
+    """``torchrun --nproc_per_node 2`` gives the parameters of a single process with the same global batch."""
+    single = train(__import__("wldm.config", fromlist=["load_config"]).load_config(
+        "train", overrides(tiny, tmp_path / "single", method)))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    a, b = load_checkpoint(Path(single) / "last.pt"), load_checkpoint(tmp_path / "ddp" / "last.pt")
+    assert a["step"] == b["step"] == 3
+    for key, value in a["model"].items():
+        got = b["model"][key]
+        if key.endswith("attn.kv.bias"):
+            # the key bias has an exactly zero gradient (softmax ignores a shift), so Adam
+            # turns float noise into steps of up to lr: compare the value bias only
+            H = value.shape[0] // 2
+            assert (got[:H] - value[:H]).abs().max() <= 2 * 3 * 3e-4, key
+            got, value = got[H:], value[H:]
+        torch.testing.assert_close(got, value, rtol=1e-4, atol=1e-5, msg=key)
+    # only rank 0 wrote: one log directory, no stray temporary files
+    assert not list((tmp_path / "ddp").glob(".*.tmp"))
