@@ -206,7 +206,9 @@ def train(cfg: DictConfig) -> Path:
     data = load_dataset(cfg.dataset)
     parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
     loss = build_loss(cfg.method, parts).to(device)
-    optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay))
+    # fused: one kernel per step for all parameters (CPU and CUDA), instead of a loop over them
+    optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay),
+                              fused=device.type in ("cpu", "cuda"))
     model = loss
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel as DDP

@@ -1,4 +1,4 @@
-"""Transformer blocks on fused scaled-dot-product attention, with boolean masks."""
+"""Transformer blocks (scaled-dot-product attention, boolean masks or additive biases), with a shared-prefix path."""
 
 from __future__ import annotations
 
@@ -8,7 +8,11 @@ from torch import nn
 
 
 class Attention(nn.Module):
-    """Multi-head attention; ``mask`` ``[B, 1|heads, Sq, Sk]`` bool, True = may attend."""
+    """Multi-head attention on ``F.scaled_dot_product_attention`` (fused kernels).
+
+    ``mask`` ``[B, 1|heads, Sq, Sk]``: bool (True = may attend) or an additive bias (see
+    :func:`attention_bias`; faster on SDPA's CPU kernel).
+    """
 
     def __init__(self, hidden: int, heads: int, dropout: float = 0.0) -> None:
         super().__init__()
@@ -28,13 +32,38 @@ class Attention(nn.Module):
         ``kv`` is ``self.kv(context)``; computing it apart lets a shared context (the
         video tokens of several windows) be projected once.
         """
-        B, Sq, H = x.shape
-        q = self.q(x).view(B, Sq, self.heads, -1).transpose(1, 2)  # [B, h, Sq, d]
+        return self.out(self.core(self.q(x), kv, mask))
+
+    def core(self, q: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """Projected queries ``[B, Sq, H]``, keys/values ``[B, Sk, 2H]`` -> heads' outputs ``[B, Sq, H]`` (before ``out``)."""
+        B, Sq, H = q.shape
+        q = q.view(B, Sq, self.heads, -1).transpose(1, 2)  # [B, h, Sq, d]
         k, v = kv.view(B, kv.shape[1], 2, self.heads, -1).permute(2, 0, 3, 1, 4)  # 2 x [B, h, Sk, d]
-        y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
-        )  # [B, h, Sq, d]
-        return self.out(y.transpose(1, 2).reshape(B, Sq, H))
+        p = self.dropout if self.training else 0.0
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)  # [B, h, Sq, d]
+        return y.transpose(1, 2).reshape(B, Sq, H)
+
+
+class Packing:
+    """The valid tokens of a padded ``[U, P, *]`` batch, packed as ``[N, *]`` (per-token layers skip the padding).
+
+    ``valid`` ``[U, P]`` bool; with every token valid, packing is the identity reshape.
+    """
+
+    def __init__(self, valid: torch.Tensor) -> None:
+        self.shape = valid.shape
+        self.index = None if bool(valid.all()) else valid.reshape(-1).nonzero().squeeze(-1)  # [N]
+
+    def pack(self, x: torch.Tensor) -> torch.Tensor:
+        """``[U, P, C]`` -> ``[N, C]``."""
+        flat = x.reshape(-1, x.shape[-1])
+        return flat if self.index is None else flat.index_select(0, self.index)
+
+    def unpack(self, x: torch.Tensor) -> torch.Tensor:
+        """``[N, C]`` -> ``[U, P, C]`` with zeros at the padding."""
+        if self.index is not None:
+            x = x.new_zeros(self.shape.numel(), x.shape[-1]).index_copy(0, self.index, x)
+        return x.view(*self.shape, x.shape[-1])
 
 
 class Block(nn.Module):
@@ -59,6 +88,7 @@ class Block(nn.Module):
     def forward_prefixed(
         self,
         prefix: torch.Tensor,
+        packing: Packing,
         prefix_mask: torch.Tensor | None,
         x: torch.Tensor,
         mask: torch.Tensor,
@@ -68,10 +98,12 @@ class Block(nn.Module):
         """Causal self-attention over ``[prefix, x]`` where each prefix is shared by several rows of ``x``.
 
         Exactly :meth:`forward` on ``cat([prefix[index], x], 1)`` with a causal mask, but
-        the prefix rows, which attend only among themselves, are computed once each.
+        the prefix tokens, which attend only among themselves, are computed once per
+        distinct prefix, and only the valid ones go through the per-token layers.
 
         Args:
-            prefix: ``[U, P, H]`` the distinct prefixes (e.g. the video tokens of U videos).
+            prefix: ``[N, H]`` the valid tokens of the distinct prefixes, packed by ``packing``
+                (``[U, P]`` padded: e.g. the video tokens of U videos).
             prefix_mask: ``[U, 1, P, P]`` their self-attention mask.
             x: ``[B, S, H]`` the tokens after the prefix (e.g. a window of observations).
             mask: ``[B, 1, S, P + S]`` the mask of ``x``'s queries over ``[prefix[index], x]``.
@@ -79,16 +111,17 @@ class Block(nn.Module):
             update_prefix: ``False`` in the last block, whose prefix outputs nobody reads.
 
         Returns:
-            ``(prefix', x')``, ``prefix'`` ``None`` when not updated.
+            ``(prefix', x')``, ``prefix'`` (packed) ``None`` when not updated.
         """
         hp, hx = self.norm1(prefix), self.norm1(x)
-        kv_p = self.attn.kv(hp)  # [U, P, 2H]
-        kv = torch.cat([kv_p if index is None else kv_p[index], self.attn.kv(hx)], 1)  # [B, P+S, 2H]
+        kv_p = packing.unpack(self.attn.kv(hp))  # [U, P, 2H]
+        kv = torch.cat([kv_p if index is None else kv_p.index_select(0, index), self.attn.kv(hx)], 1)  # [B, P+S, 2H]
         x = x + self.drop(self.attn.attend(hx, kv, mask))
         x = x + self.drop(self.mlp(self.norm2(x)))
         if not update_prefix:
             return None, x
-        prefix = prefix + self.drop(self.attn.attend(hp, kv_p, prefix_mask))
+        y = packing.pack(self.attn.core(packing.unpack(self.attn.q(hp)), kv_p, prefix_mask))  # [N, H]
+        prefix = prefix + self.drop(self.attn.out(y))
         return prefix + self.drop(self.mlp(self.norm2(prefix))), x
 
 

@@ -23,7 +23,7 @@ from typing import Callable
 import torch
 from torch import nn
 
-from wldm.modules.attention import Block, attention_bias, causal_mask, key_mask, prefixed_causal_mask
+from wldm.modules.attention import Block, Packing, attention_bias, causal_mask, key_mask, prefixed_causal_mask
 
 TRUNKS: dict[str, type["Trunk"]] = {}
 
@@ -111,13 +111,16 @@ def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.T
 
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
     ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
+    Padding prefix tokens (a future segment past ``L``) skip the per-token layers.
     """
+    packing = Packing(prefix_valid)
     prefix_mask = attention_bias(causal_mask(prefix_valid), x.dtype)  # [U, 1, P, P]
-    mask = prefixed_causal_mask(prefix_valid if index is None else prefix_valid[index], valid)  # [B, 1, S, P+S]
-    mask = attention_bias(mask, x.dtype)
+    rows_valid = prefix_valid if index is None else prefix_valid.index_select(0, index)
+    mask = attention_bias(prefixed_causal_mask(rows_valid, valid), x.dtype)  # [B, 1, S, P+S]
+    prefix = packing.pack(prefix)  # [N, H]
     last = len(blocks) - 1
     for i, block in enumerate(blocks):
-        prefix, x = block.forward_prefixed(prefix, prefix_mask, x, mask, index, update_prefix=i < last)
+        prefix, x = block.forward_prefixed(prefix, packing, prefix_mask, x, mask, index, update_prefix=i < last)
     return x
 
 

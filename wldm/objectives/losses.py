@@ -139,7 +139,7 @@ class VideoBCLoss(LossModule):
         ids = td.get(k.video_id, None) if video is not None and video_key == k.video else None
         if ids is not None:  # one encoding per distinct video
             first, video_index = _distinct(ids)
-            video, video_mask = video[first], video_mask[first]
+            video, video_mask = video.index_select(0, first), video_mask.index_select(0, first)
         return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action, video_index)
 
     def _reduce_loss(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

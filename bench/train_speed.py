@@ -1,0 +1,287 @@
+"""Training-step speed at the paper's Meta-World size, against a plain-PyTorch WL-DM (benchmark, not a test).
+
+    PYTHONPATH=. .venv/bin/python bench/train_speed.py [--batch 64] [--rounds 5] [--steps 2]
+        [--compile] [--methods wldm vbet ...] [--dataset data/mw] [--out bench/RESULTS-train.md]
+
+Two tables, every number measured in this run:
+
+1. *Methods*: for wldm, vbet, vdt, vima, vip (6 layers, 6 heads, hidden 120, window 20,
+   64 video frames, future segment of up to 41 frames), forward + backward + AdamW of
+   the TorchRL loss module: ms/step, samples/s, FLOPs of the step as executed (torch's
+   ``FlopCounterMode``) and FLOP/s as a share of this machine's fp32 matmul peak,
+   measured first; eager and (``--compile``) torch.compile.
+2. *WL-DM against the plain reference* (``bench/plain_wldm.py``: the same networks and
+   loss in plain tensors, every token through every block): the reference first
+   checks that it computes the same loss as ``WLDMLoss`` for the same weights, batch
+   and seed (asserted), then both train side by side, interleaved in rounds so the
+   load of a shared machine hits both alike; the table gives the best and median
+   round, and the speedup of each variant over the reference; their FLOP/s are the
+   reference's FLOPs over each variant's time (work skipped is not counted as done).
+
+The batch: windows like ``WindowSampler``'s (future length ``L ~ U[20, 40]``, skill
+horizon ``M ~ U[1, 10]``), ``per_video`` windows per demonstration (``("demo", "id")``);
+``--dataset`` draws them from a dataset on disk instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "bench")]  # this checkout's wldm, and plain_wldm
+
+from plain_wldm import PlainWLDM, plain_inputs  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
+
+from wldm.data import ActionKMeans  # noqa: E402
+from wldm.modules import make_policy  # noqa: E402
+from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss  # noqa: E402
+
+METHODS = {"wldm": ("gpt", "wldm"), "vbet": ("gpt", "bc"), "vdt": ("dt", "bc"), "vima": ("vima", "bc"), "vip": ("vip", "vip")}
+SIZE = dict(hidden=120, layers=6, heads=6)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        names = [line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")]
+        cpu = f"{names[0]} ({len(names)} logical CPUs)"
+    except (OSError, IndexError):
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"{cpu}; torch {torch.__version__}, {torch.get_num_threads()} threads; "
+            f"load average at start {load:.1f} (a shared machine: compare numbers of one run only)")
+
+
+def matmul_peak(n: int = 2048, reps: int = 8) -> float:
+    """Best-of fp32 ``n x n`` matmul FLOP/s."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = 0.0
+    for _ in range(reps):
+        t = time.perf_counter()
+        a @ b
+        best = max(best, 2 * n**3 / (time.perf_counter() - t))
+    return best
+
+
+def synthetic_batch(B: int, per_video: int = 1, W: int = 20, Lv: int = 64, F: int = 41, M: int = 10, obs: int = 20,
+                    act: int = 4, K: int = 32, seed: int = 0) -> TensorDict:
+    """Windows shaped like the sampler's; ``per_video`` consecutive rows share a demonstration video."""
+    g = torch.Generator().manual_seed(seed)
+    video_id = torch.arange(B) // per_video
+    video = torch.randn(int(video_id.max()) + 1, Lv, obs, generator=g)[video_id]
+    L = torch.randint(20, F, (B,), generator=g)
+    m = torch.randint(1, M + 1, (B,), generator=g)
+    f_mask = torch.arange(F)[None] <= L[:, None]
+    s_mask = torch.arange(M)[None] < m[:, None]
+    return TensorDict(
+        {
+            "observation": torch.randn(B, W, obs, generator=g),
+            "action": torch.rand(B, W, act, generator=g) * 2 - 1,
+            "mask": torch.ones(B, W, dtype=torch.bool),
+            "demo": {"video": video, "mask": torch.ones(B, Lv, dtype=torch.bool), "id": video_id},
+            "future": {"video": torch.randn(B, F, obs, generator=g) * f_mask[..., None], "mask": f_mask},
+            "skill": {"target": torch.randint(K, (B, M), generator=g).masked_fill(~s_mask, -100), "target_mask": s_mask},
+            "meta": {"episode": video_id},
+        },
+        [B],
+    )
+
+
+def dataset_batch(path: str, B: int, per_video: int, seed: int = 0) -> tuple[TensorDict, ActionKMeans]:
+    from wldm.data import load_dataset
+
+    data = load_dataset(path)
+    batch = next(data.train.sampler(B, seed=seed, per_video=per_video).iter_epoch(0))
+    return batch, data.kmeans
+
+
+def build(method: str, kmeans: ActionKMeans, obs_dim: int = 20):
+    backbone, kind = METHODS[method]
+    if kind == "wldm":
+        p = make_policy(backbone, kmeans=kmeans, obs_dim=obs_dim, act_dim=kmeans.centers.shape[1], **SIZE)
+        return WLDMLoss(p.encoder, p.action_head, p.prior, p.prior_action_head, p.skill_head), p
+    p = make_policy(backbone, kmeans=kmeans, obs_dim=obs_dim, act_dim=kmeans.centers.shape[1], prior=None,
+                    skill_head=False, deterministic=True, **SIZE)
+    return (ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)), p
+
+
+def loss_step(fn, params, batch, fused: bool = False):
+    opt = torch.optim.AdamW(params, lr=3e-4, fused=fused)
+
+    def step():
+        out = fn(batch)
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+
+    return step
+
+
+def plain_step(model: PlainWLDM, batch, alpha1: float, alpha2: float):
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-4)
+    inputs = plain_inputs(batch)
+
+    def step():
+        out = model(*inputs, alpha1=alpha1, alpha2=alpha2)
+        total = sum(out.values())
+        opt.zero_grad(set_to_none=True)
+        total.backward()
+        opt.step()
+
+    return step
+
+
+def count_flops(step) -> float:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        step()
+    return counter.get_total_flops()
+
+
+def race(steps: dict, rounds: int, n: int) -> dict[str, list[float]]:
+    """Seconds per step of each callable, interleaved: ``rounds`` rounds of ``n`` steps each."""
+    for f in steps.values():  # warm up (and compile)
+        f()
+        f()
+    times = {name: [] for name in steps}
+    for _ in range(rounds):
+        for name, f in steps.items():
+            t = time.perf_counter()
+            for _ in range(n):
+                f()
+            times[name].append((time.perf_counter() - t) / n)
+    return times
+
+
+def check_reference(kmeans: ActionKMeans, batch: TensorDict) -> tuple[float, float]:
+    """Same weights, batch and seed: the plain reference's loss equals ``WLDMLoss``'s (asserted)."""
+    loss, parts = build("wldm", kmeans, batch["observation"].shape[-1])
+    ref = PlainWLDM(kmeans.centers, obs_dim=batch["observation"].shape[-1], **SIZE)
+    ref.load_from_parts(parts.modules().state_dict())
+    torch.manual_seed(0)
+    a = loss(batch)
+    torch.manual_seed(0)
+    b = ref(*plain_inputs(batch), alpha1=loss.alpha1, alpha2=loss.alpha2)
+    ta = sum(v for k, v in a.items() if k.startswith("loss_"))
+    tb = sum(b.values())
+    for k in b:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-5, msg=k)
+    return ta.item(), tb.item()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--per-video", type=int, default=4, help="windows per demonstration in the fast WL-DM rows")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=2, help="steps per round")
+    parser.add_argument("--compile", action="store_true", help="also torch.compile (slow to compile on CPU)")
+    parser.add_argument("--methods", nargs="*", default=list(METHODS), help=f"subset of {list(METHODS)}")
+    parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")
+    parser.add_argument("--out", default=None, help="write the report (markdown) here too")
+    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    lines: list[str] = []
+
+    def say(text: str = "") -> None:
+        print(text, flush=True)
+        lines.append(text)
+
+    peak = matmul_peak()
+    say("# Training speed (`bench/train_speed.py`)")
+    say()
+    say(f"Machine: {machine()}. fp32 matmul peak (2048^3, best of 8): **{peak / 1e9:.0f} GFLOP/s**.")
+    cmd = "PYTHONPATH=. python bench/train_speed.py " + " ".join(sys.argv[1:])
+    say(f"Command: `{cmd.strip()}`; batch {args.batch}, {args.rounds} rounds x {args.steps} steps, interleaved.")
+    say()
+
+    def make(per_video: int):
+        if args.dataset:
+            return dataset_batch(args.dataset, args.batch, per_video)
+        return synthetic_batch(args.batch, per_video), ActionKMeans(torch.rand(32, 4, generator=torch.Generator().manual_seed(0)) * 2 - 1)
+
+    plain_batch, kmeans = make(1)
+    fast_batch, _ = make(args.per_video)
+    obs_dim = plain_batch["observation"].shape[-1]
+
+    # -- 1. methods ---------------------------------------------------------------
+    say("## Methods (TorchRL loss modules, random batches: one window per demonstration)")
+    say()
+    say("| method | mode | ms/step (best) | ms/step (median) | samples/s | GFLOP/step | GFLOP/s | % of peak |")
+    say("|---|---|---|---|---|---|---|---|")
+    for method in args.methods:
+        batch = plain_batch.exclude(("demo", "id"))
+        steps, flops = {}, None
+        for mode in ["eager"] + (["compile"] if args.compile else []):
+            loss, _ = build(method, kmeans, obs_dim)
+            fn = torch.compile(loss) if mode == "compile" else loss
+            steps[mode] = loss_step(fn, loss.parameters(), batch)
+            if flops is None:
+                flops = count_flops(steps[mode])
+        times = race(steps, args.rounds, args.steps)
+        for mode, ts in times.items():
+            best, med = min(ts), statistics.median(ts)
+            say(f"| {method} | {mode} | {best * 1e3:.0f} | {med * 1e3:.0f} | {args.batch / best:.0f} | {flops / 1e9:.1f} | "
+                f"{flops / best / 1e9:.0f} | {100 * flops / best / peak:.0f}% |")
+    say()
+
+    # -- 2. WL-DM vs the plain reference -----------------------------------------------
+    a, b = check_reference(kmeans, plain_batch)
+    c, d = check_reference(kmeans, fast_batch)
+    say(f"## WL-DM: TorchRL `WLDMLoss` vs the plain-PyTorch reference (`bench/plain_wldm.py`)")
+    say()
+    say(f"Same weights, batch, seed: total loss {a:.6f} (WLDMLoss) vs {b:.6f} (plain); with {args.per_video} windows "
+        f"per video {c:.6f} vs {d:.6f} (asserted equal per term).")
+    say()
+    loss, parts = build("wldm", kmeans, obs_dim)
+    ref = PlainWLDM(kmeans.centers, obs_dim=obs_dim, **SIZE)
+    ref.load_from_parts(parts.modules().state_dict())
+    flops = count_flops(plain_step(ref, plain_batch, loss.alpha1, loss.alpha2))
+    variants = {
+        "plain reference, eager": plain_step(ref, plain_batch, loss.alpha1, loss.alpha2),
+        "WLDMLoss eager, per_video=1": loss_step(loss, loss.parameters(), plain_batch.exclude(("demo", "id"))),
+        f"WLDMLoss eager, per_video={args.per_video}": loss_step(loss, loss.parameters(), fast_batch),
+        f"WLDMLoss eager, per_video={args.per_video}, fused AdamW (as `wldm train`)": loss_step(
+            loss, loss.parameters(), fast_batch, fused=True),
+    }
+    if args.compile:
+        compiled = torch.compile(loss)
+        variants[f"WLDMLoss compiled, per_video={args.per_video}, fused AdamW"] = loss_step(
+            compiled, loss.parameters(), fast_batch, fused=True)
+        ref_c = torch.compile(ref)
+        variants["plain reference, compiled"] = plain_step(ref_c, plain_batch, loss.alpha1, loss.alpha2)
+    times = race(variants, args.rounds, args.steps)
+    base = min(times["plain reference, eager"])
+    say("| variant | ms/step (best) | ms/step (median) | samples/s | speedup vs reference | reference GFLOP/s equivalent |")
+    say("|---|---|---|---|---|---|")
+    for name, ts in times.items():
+        best, med = min(ts), statistics.median(ts)
+        say(f"| {name} | {best * 1e3:.0f} | {med * 1e3:.0f} | {args.batch / best:.0f} | {base / best:.2f}x | "
+            f"{flops / best / 1e9:.0f} ({100 * flops / best / peak:.0f}% of peak) |")
+    say()
+    say(f"Reference step: {flops / 1e9:.1f} GFLOP (FlopCounterMode). `per_video=1` against the reference is the "
+        "framework overhead (TensorDict, TorchRL LossModule, key routing) plus the exact savings that need no "
+        "batch change (last block's video queries skipped, padded future frames packed out of the per-token "
+        "layers, CPU attention kernel); `per_video=K` adds one encoding per distinct demonstration video.")
+    if args.out:
+        Path(args.out).write_text("\n".join(lines) + "\n")
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
