@@ -161,3 +161,42 @@ def plain_inputs(td) -> tuple[torch.Tensor, ...]:
     """The plain tensors of a training batch (a TensorDict of windows), in :meth:`PlainWLDM.forward` order."""
     return (td["observation"], td["action"], td["mask"], td["demo", "video"], td["demo", "mask"],
             td["future", "video"], td["future", "mask"], td["skill", "target"], td["skill", "target_mask"])
+
+
+class ModulesPlainLoss(torch.nn.Module):
+    """The *library's* networks (``PolicyParts``) driven with plain tensors: no TensorDict, no LossModule.
+
+    The same loss as :class:`PlainWLDM`; timing it against ``WLDMLoss`` on the same
+    modules isolates the framework's own cost (TensorDict batches, key routing,
+    LossModule dispatch) from the modules' computation.
+    """
+
+    def __init__(self, parts) -> None:
+        super().__init__()
+        self.encoder, self.prior = parts.encoder.module, parts.prior.module
+        self.action_head, self.prior_action_head = parts.action_head, parts.prior_action_head
+        self.skill_head = parts.skill_head
+
+    @staticmethod
+    def _bc(head, h, action, m, n):
+        logits, offsets = head(h)
+        per_step, _ = head.loss(logits, offsets, action)
+        return (per_step * m).sum() / n
+
+    def forward(self, obs, action, mask, video, video_mask, future, future_mask, targets, target_mask,
+                alpha1: float, alpha2: float) -> dict[str, torch.Tensor]:
+        m = mask.float()
+        n = m.sum().clamp_min(1)
+        loc, scale = self.encoder(obs, mask, video, video_mask)
+        h = loc + scale * torch.randn_like(loc)
+        p_loc, p_scale = self.prior(obs, mask, future, future_mask)
+        h_prior = p_loc + p_scale * torch.randn_like(p_loc)
+        kl = (torch.log(p_scale / scale) + (scale**2 + (loc - p_loc) ** 2) / (2 * p_scale**2) - 0.5).sum(-1)
+        logits = self.skill_head(h[:, -1])
+        M = min(logits.shape[1], targets.shape[1])
+        t_mask = (target_mask & (targets != -100))[:, :M]
+        ce = F.cross_entropy(logits[:, :M].transpose(1, 2), targets[:, :M].clamp_min(0), reduction="none")
+        return {"loss_bc": self._bc(self.action_head, h, action, m, n),
+                "loss_prior_bc": self._bc(self.prior_action_head, h_prior, action, m, n),
+                "loss_mi_minus": alpha1 * (kl * m).sum() / n,
+                "loss_mi_plus": alpha2 * (ce * t_mask).sum() / t_mask.sum().clamp_min(1)}

@@ -1,7 +1,11 @@
 """Training-step speed at the paper's Meta-World size, against a plain-PyTorch WL-DM (benchmark, not a test).
 
-    PYTHONPATH=. .venv/bin/python bench/train_speed.py [--batch 64] [--rounds 5] [--steps 2]
-        [--compile] [--methods wldm vbet ...] [--dataset data/mw] [--out bench/RESULTS-train.md]
+    .venv/bin/python bench/train_speed.py [--batch 64] [--rounds 5] [--steps 2] [--per-video 4 8]
+        [--compile] [--methods wldm vbet ...] [--dataset data/mw] [--threads 1 --clock cpu]
+        [--out bench/RESULTS-train.md]
+
+On a machine shared with other jobs, ``--threads 1 --clock cpu`` (this process's CPU
+time on one thread) gives ratios that other loads hardly move.
 
 Two tables, every number measured in this run:
 
@@ -38,7 +42,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "bench")]  # this checkout's wldm, and plain_wldm
 
-from plain_wldm import PlainWLDM, plain_inputs  # noqa: E402
+from plain_wldm import ModulesPlainLoss, PlainWLDM, plain_inputs  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
 from wldm.data import ActionKMeans  # noqa: E402
@@ -61,15 +65,19 @@ def machine() -> str:
             f"load average at start {load:.1f} (a shared machine: compare numbers of one run only)")
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+CLOCK = time.perf_counter
+
+
 def matmul_peak(n: int = 2048, reps: int = 8) -> float:
-    """Best-of fp32 ``n x n`` matmul FLOP/s."""
+    """Best-of fp32 ``n x n`` matmul FLOP/s (timed by ``CLOCK``, as the steps)."""
     a, b = torch.randn(n, n), torch.randn(n, n)
     a @ b
     best = 0.0
     for _ in range(reps):
-        t = time.perf_counter()
+        t = CLOCK()
         a @ b
-        best = max(best, 2 * n**3 / (time.perf_counter() - t))
+        best = max(best, 2 * n**3 / max(CLOCK() - t, 1e-9))
     return best
 
 
@@ -151,17 +159,17 @@ def count_flops(step) -> float:
 
 
 def race(steps: dict, rounds: int, n: int) -> dict[str, list[float]]:
-    """Seconds per step of each callable, interleaved: ``rounds`` rounds of ``n`` steps each."""
+    """Seconds per step of each callable (by ``CLOCK``), interleaved: ``rounds`` rounds of ``n`` steps each."""
     for f in steps.values():  # warm up (and compile)
         f()
         f()
     times = {name: [] for name in steps}
     for _ in range(rounds):
         for name, f in steps.items():
-            t = time.perf_counter()
+            t = CLOCK()
             for _ in range(n):
                 f()
-            times[name].append((time.perf_counter() - t) / n)
+            times[name].append((CLOCK() - t) / n)
     return times
 
 
@@ -184,7 +192,8 @@ def check_reference(kmeans: ActionKMeans, batch: TensorDict) -> tuple[float, flo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=64)
-    parser.add_argument("--per-video", type=int, default=4, help="windows per demonstration in the fast WL-DM rows")
+    parser.add_argument("--per-video", type=int, nargs="+", default=[4, 8],
+                        help="windows per demonstration in the fast WL-DM rows (the first also compiled)")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2, help="steps per round")
     parser.add_argument("--compile", action="store_true", help="also torch.compile (slow to compile on CPU)")
@@ -192,7 +201,11 @@ def main() -> None:
     parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")
     parser.add_argument("--out", default=None, help="write the report (markdown) here too")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--clock", choices=list(CLOCKS), default="wall",
+                        help="wall time, or this process's CPU time (with --threads 1: robust to other loads)")
     args = parser.parse_args()
+    global CLOCK
+    CLOCK = CLOCKS[args.clock]
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
@@ -206,8 +219,9 @@ def main() -> None:
     say("# Training speed (`bench/train_speed.py`)")
     say()
     say(f"Machine: {machine()}. fp32 matmul peak (2048^3, best of 8): **{peak / 1e9:.0f} GFLOP/s**.")
-    cmd = "PYTHONPATH=. python bench/train_speed.py " + " ".join(sys.argv[1:])
-    say(f"Command: `{cmd.strip()}`; batch {args.batch}, {args.rounds} rounds x {args.steps} steps, interleaved.")
+    cmd = "python bench/train_speed.py " + " ".join(sys.argv[1:])
+    say(f"Command: `{cmd.strip()}`; batch {args.batch}, {args.rounds} rounds x {args.steps} steps, interleaved; "
+        f"times are {'process CPU' if args.clock == 'cpu' else 'wall-clock'} seconds.")
     say()
 
     def make(per_video: int):
@@ -216,7 +230,9 @@ def main() -> None:
         return synthetic_batch(args.batch, per_video), ActionKMeans(torch.rand(32, 4, generator=torch.Generator().manual_seed(0)) * 2 - 1)
 
     plain_batch, kmeans = make(1)
-    fast_batch, _ = make(args.per_video)
+    fast_batches = {k: make(k)[0] for k in args.per_video}
+    K0 = args.per_video[0]
+    fast_batch = fast_batches[K0]
     obs_dim = plain_batch["observation"].shape[-1]
 
     # -- 1. methods ---------------------------------------------------------------
@@ -243,9 +259,9 @@ def main() -> None:
     # -- 2. WL-DM vs the plain reference -----------------------------------------------
     a, b = check_reference(kmeans, plain_batch)
     c, d = check_reference(kmeans, fast_batch)
-    say(f"## WL-DM: TorchRL `WLDMLoss` vs the plain-PyTorch reference (`bench/plain_wldm.py`)")
+    say("## WL-DM: TorchRL `WLDMLoss` vs the plain-PyTorch reference (`bench/plain_wldm.py`)")
     say()
-    say(f"Same weights, batch, seed: total loss {a:.6f} (WLDMLoss) vs {b:.6f} (plain); with {args.per_video} windows "
+    say(f"Same weights, batch, seed: total loss {a:.6f} (WLDMLoss) vs {b:.6f} (plain); with {K0} windows "
         f"per video {c:.6f} vs {d:.6f} (asserted equal per term).")
     say()
     loss, parts = build("wldm", kmeans, obs_dim)
@@ -254,14 +270,17 @@ def main() -> None:
     flops = count_flops(plain_step(ref, plain_batch, loss.alpha1, loss.alpha2))
     variants = {
         "plain reference, eager": plain_step(ref, plain_batch, loss.alpha1, loss.alpha2),
+        "library modules on plain tensors, eager, per_video=1": plain_step(ModulesPlainLoss(parts), plain_batch,
+                                                                           loss.alpha1, loss.alpha2),
         "WLDMLoss eager, per_video=1": loss_step(loss, loss.parameters(), plain_batch.exclude(("demo", "id"))),
-        f"WLDMLoss eager, per_video={args.per_video}": loss_step(loss, loss.parameters(), fast_batch),
-        f"WLDMLoss eager, per_video={args.per_video}, fused AdamW (as `wldm train`)": loss_step(
-            loss, loss.parameters(), fast_batch, fused=True),
+        f"WLDMLoss eager, per_video={K0}": loss_step(loss, loss.parameters(), fast_batch),
     }
+    for k, batch in fast_batches.items():
+        variants[f"WLDMLoss eager, per_video={k}, fused AdamW (as `wldm train`)"] = loss_step(
+            loss, loss.parameters(), batch, fused=True)
     if args.compile:
         compiled = torch.compile(loss)
-        variants[f"WLDMLoss compiled, per_video={args.per_video}, fused AdamW"] = loss_step(
+        variants[f"WLDMLoss compiled, per_video={K0}, fused AdamW"] = loss_step(
             compiled, loss.parameters(), fast_batch, fused=True)
         ref_c = torch.compile(ref)
         variants["plain reference, compiled"] = plain_step(ref_c, plain_batch, loss.alpha1, loss.alpha2)
@@ -274,10 +293,12 @@ def main() -> None:
         say(f"| {name} | {best * 1e3:.0f} | {med * 1e3:.0f} | {args.batch / best:.0f} | {base / best:.2f}x | "
             f"{flops / best / 1e9:.0f} ({100 * flops / best / peak:.0f}% of peak) |")
     say()
-    say(f"Reference step: {flops / 1e9:.1f} GFLOP (FlopCounterMode). `per_video=1` against the reference is the "
-        "framework overhead (TensorDict, TorchRL LossModule, key routing) plus the exact savings that need no "
-        "batch change (last block's video queries skipped, padded future frames packed out of the per-token "
-        "layers, CPU attention kernel); `per_video=K` adds one encoding per distinct demonstration video.")
+    over = min(times["WLDMLoss eager, per_video=1"]) / min(times["library modules on plain tensors, eager, per_video=1"]) - 1
+    say(f"Reference step: {flops / 1e9:.1f} GFLOP (FlopCounterMode). Framework overhead (TensorDict batch, key "
+        f"routing, LossModule; `WLDMLoss` vs the same modules driven with plain tensors): **{100 * over:+.1f}%**. "
+        "The library's modules vs the reference: exact savings that need no batch change (the last block skips "
+        "the video tokens' queries, padded future frames skip the per-token layers, additive attention biases); "
+        "`per_video=K` adds one encoding per distinct demonstration video.")
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
         print(f"wrote {args.out}")

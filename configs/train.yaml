@@ -26,7 +26,7 @@ windows:                 # paper: window 20, future L in [20, 40]
   future_max: 40
   skill_min: 1
   skill_max: 10
-  per_video: 1           # windows of one demonstration per group in a batch: its video is encoded once (exact)
+  per_video: 4           # windows of one demonstration per group in a batch: its video is encoded once (exact); 1: plain shuffle
 out_dir: runs/${method.name}-seed${seed}
 resume: false
 checkpoint_every: null   # optimizer steps between checkpoints (besides every epoch end)

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from wldm.config import load_config
 from wldm.data import load_dataset
 from wldm.data.collect import CollectConfig, collect
 from wldm.data.windows import shard_rows
@@ -53,8 +54,7 @@ def test_sampler_shards_are_the_global_batch(tiny):
 @pytest.mark.parametrize("method", ["wldm", "vbet"])
 def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
     """``torchrun --nproc_per_node 2`` gives the parameters of a single process with the same global batch."""
-    single = train(__import__("wldm.config", fromlist=["load_config"]).load_config(
-        "train", overrides(tiny, tmp_path / "single", method)))
+    single = train(load_config("train", overrides(tiny, tmp_path / "single", method)))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)]

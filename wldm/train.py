@@ -21,13 +21,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 import wldm
 from wldm.data import WindowSpec, load_dataset
-from wldm.data.windows import shard_rows
 from wldm.data.kmeans import ActionKMeans
+from wldm.data.windows import shard_rows
 from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
@@ -173,8 +174,6 @@ def init_distributed(device: torch.device) -> tuple[int, int, torch.device, bool
 
     Backend ``nccl`` for CUDA (each process on ``cuda:LOCAL_RANK``), ``gloo`` on CPU.
     """
-    import torch.distributed as dist
-
     started = False
     if not dist.is_initialized():
         if "RANK" not in os.environ:
@@ -265,8 +264,6 @@ def train(cfg: DictConfig) -> Path:
             seen += n_global
             if step % int(cfg.log.every) == 0 or step == 1:
                 if world > 1:  # the global batch's loss terms (each process holds a shard's share)
-                    import torch.distributed as dist
-
                     terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
                     dist.all_reduce(terms)
                     losses = losses.clone()
@@ -296,8 +293,6 @@ def train(cfg: DictConfig) -> Path:
         if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
             lg.experiment.finish()
     if world > 1:
-        import torch.distributed as dist
-
         loss.set_shard(None)
         dist.barrier()  # rank 0's last checkpoint is on disk for everyone
         if started:

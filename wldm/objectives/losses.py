@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import torch
+import torch.distributed as dist
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
@@ -146,8 +147,6 @@ class VideoBCLoss(LossModule):
         """``_reduce`` with ``self.reduction``; under :meth:`set_shard` a mean over the global batch."""
         if self._shard is None or self.reduction != "mean":
             return _reduce(x, mask, self.reduction)
-        import torch.distributed as dist
-
         count = mask.sum().to(x.dtype).detach()
         world = 1
         if dist.is_available() and dist.is_initialized():
