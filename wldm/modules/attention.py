@@ -48,11 +48,15 @@ class Packing:
     """The valid tokens of a padded ``[U, P, *]`` batch, packed as ``[N, *]`` (per-token layers skip the padding).
 
     ``valid`` ``[U, P]`` bool; with every token valid, packing is the identity reshape.
+    Under ``torch.compile`` it is always the identity (no data-dependent shapes, no graph
+    break): padding tokens are then computed, as in a plain transformer.
     """
 
     def __init__(self, valid: torch.Tensor) -> None:
         self.shape = valid.shape
-        self.index = None if bool(valid.all()) else valid.reshape(-1).nonzero().squeeze(-1)  # [N]
+        self.index = None
+        if not torch.compiler.is_compiling() and not bool(valid.all()):
+            self.index = valid.reshape(-1).nonzero().squeeze(-1)  # [N]
 
     def pack(self, x: torch.Tensor) -> torch.Tensor:
         """``[U, P, C]`` -> ``[N, C]``."""

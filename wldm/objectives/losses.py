@@ -138,7 +138,8 @@ class VideoBCLoss(LossModule):
         action = td.get(k.action) if enc.uses_actions else None
         video_index = None
         ids = td.get(k.video_id, None) if video is not None and video_key == k.video else None
-        if ids is not None:  # one encoding per distinct video
+        if ids is not None and not torch.compiler.is_compiling():  # one encoding per distinct video
+            # (not under torch.compile: the number of distinct videos is data-dependent)
             first, video_index = _distinct(ids)
             video, video_mask = video.index_select(0, first), video_mask.index_select(0, first)
         return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action, video_index)
