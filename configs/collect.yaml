@@ -1,13 +1,13 @@
 # `wldm collect`: expert demonstrations of every combination (paper: 20 per combination).
 suite: metaworld
-combos: null            # null: all combinations of the suite (24 Meta-World orders)
-demos_per_combo: 20
+combos: null            # null: the suite's 24 dataset combinations (17 train + 7 held out)
+demos_per_combo: null    # null: the suite's default (20 Meta-World, 24 Kitchen)
 pixels: false           # also store rendered frames (pixel videos)
 image_size: 64
-camera: wldm_front
+camera: null            # null: wldm_front (Meta-World), the env's view (Kitchen)
 seed: 0
 workers: 2              # ParallelEnv workers
-max_episode_steps: 1000
+max_episode_steps: null # null: the suite's budget (1000 Meta-World, 500 Kitchen)
 n_clusters: 32          # action k-means bins (BeT head and skill labels)
 max_passes: 4
 frames_per_batch: 200

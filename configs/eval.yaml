@@ -4,7 +4,7 @@ dataset: null            # default: the checkpoint's training dataset
 combos: test             # test (held-out) | train | [ODWB, ...]
 videos_per_combo: 3      # paper protocol: 3 demo videos x 10 runs per combination
 runs_per_video: 10
-max_episode_steps: 1000
+max_episode_steps: null  # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)
 seed: 0
 backend: batched         # batched (one in-process MultiTaskBatchEnv) | serial (SerialEnv) | parallel (ParallelEnv)
 parallel: false          # true: shorthand for backend=parallel (one process per combination)

@@ -1,4 +1,5 @@
-"""Franka Kitchen scripted expert: the closed-loop arm controller and the per-task phase machines."""
+"""Franka Kitchen scripted expert: the closed-loop arm controller, the per-task phase machines, the
+TorchRL policy and a tiny Kitchen dataset."""
 
 import numpy as np
 import pytest
@@ -101,3 +102,36 @@ def test_sub_sequences_parse_but_bad_letters_raise():
         KitchenExpert("MX")
     with pytest.raises(ValueError, match="canonical order"):
         KitchenExpert("KM")
+
+
+def test_expert_policy_runs_in_a_collector():
+    """The TensorDict expert drives the TorchRL env inside a Collector and labels the current task."""
+    from torchrl.collectors import Collector
+
+    from wldm.envs import make_env
+    from wldm.envs.kitchen_expert import KitchenExpertPolicy
+
+    env = make_env(suite="kitchen", tasks="KBTL", seed=0, max_episode_steps=60)
+    collector = Collector(env, KitchenExpertPolicy(seed=0), frames_per_batch=60, total_frames=60)
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch["action"].shape == (60, 9) and batch["action"].abs().max() <= 1.0
+    assert batch["current_task"][0] == KITCHEN.letters.index("K")
+    assert batch["next", "task_completed"][-1, KITCHEN.letters.index("K")]  # the kettle is placed within 60 steps
+
+
+def test_tiny_kitchen_dataset_collects_and_loads(tmp_path):
+    from wldm.data import load_dataset
+    from wldm.data.collect import CollectConfig, collect
+
+    cfg = CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=1, workers=1)
+    assert cfg.max_episode_steps == 500 and cfg.camera is None  # the suite's defaults
+    collect(cfg, tmp_path / "kitchen", progress=False)
+    data = load_dataset(tmp_path / "kitchen")
+    assert data.suite == "kitchen" and len(data.train) == 1
+    episode = data.train.episode(0)
+    assert episode["action"].shape[-1] == 9 and episode["observation"].shape[-1] == 59
+    assert int(episode["next", "success_count"][-1]) == 4
+    # ground-truth current task: K, then B, T, L in order
+    changes = episode["current_task"].unique_consecutive().tolist()
+    assert changes == [KITCHEN.letters.index(c) for c in "KBTL"]

@@ -43,19 +43,25 @@ from wldm.envs.tasks import get_suite
 STEP_KEYS = ("observation", "action", "current_task", ("next", "task_completed"), ("next", "success_count"))
 
 
+SUITE_DEFAULTS = {
+    "metaworld": {"demos_per_combo": 20, "camera": "wldm_front", "max_episode_steps": 1000},
+    "kitchen": {"demos_per_combo": 24, "camera": None, "max_episode_steps": 500},
+}
+
+
 @dataclass
 class CollectConfig:
     """What to collect.  Defaults follow the paper: 20 demonstrations of each of the 24 orders."""
 
     suite: str = "metaworld"
-    combos: list[str] | None = None  # default: every combination of the suite
-    demos_per_combo: int = 20
+    combos: list[str] | None = None  # default: the suite's dataset combinations
+    demos_per_combo: int | None = None  # default: 20 (Meta-World), 24 (Kitchen: ~566 over 24 combinations)
     pixels: bool = False
     image_size: int = 64
-    camera: str = "wldm_front"
+    camera: str | None = None  # default: "wldm_front" (Meta-World), the env's view (Kitchen)
     seed: int = 0
     workers: int = 2
-    max_episode_steps: int = 1000
+    max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     n_clusters: int = 32
     max_passes: int = 4  # rounds of replacement episodes for rejected demonstrations
     frames_per_batch: int = 200  # per worker
@@ -69,9 +75,15 @@ class CollectConfig:
             raise ValueError(f"combinations repeat: {combos}")
         return combos
 
+    def __post_init__(self) -> None:
+        defaults = SUITE_DEFAULTS.get(self.suite)
+        if defaults is None:
+            raise ValueError(f"unknown suite {self.suite!r}; expected one of {sorted(SUITE_DEFAULTS)}")
+        for name, value in defaults.items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
+
     def validate(self) -> None:
-        if self.suite != "metaworld":
-            raise ValueError(f"collection for suite {self.suite!r} is not available yet")
         for name in ("demos_per_combo", "image_size", "workers", "max_episode_steps", "n_clusters", "frames_per_batch"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -105,7 +117,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
     from torchrl.collectors import Collector, MultiSyncCollector
 
     from wldm.envs import make_env
-    from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+    from wldm.envs.kitchen_expert import expert_policy
 
     chunks = _split_plan(plan, cfg.workers)
     makers = [
@@ -122,7 +134,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
         for chunk in chunks
     ]
     keys = list(STEP_KEYS) + (["pixels"] if cfg.pixels else []) + ["task_order", "episode_seed"]
-    policy = MetaWorldExpertPolicy(seed=cfg.seed)
+    policy = expert_policy(cfg.suite, seed=cfg.seed)
     if len(makers) > 1:
         env = None
         collector = MultiSyncCollector(

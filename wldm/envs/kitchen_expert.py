@@ -37,6 +37,7 @@ from wldm.envs.kitchen_control import (
     orientation_error,
     rotation,
 )
+from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
 from wldm.envs.tasks import KITCHEN
 
 OPEN, CLOSED = 1.0, -1.0
@@ -436,3 +437,26 @@ class KitchenExpert:
         hand, _ = kin.ee_pose()  # clear the kettle's handle before the arm moves on
         yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12)
 
+
+
+class KitchenExpertPolicy(MetaWorldExpertPolicy):
+    """The Kitchen expert as a TorchRL policy (``td -> td`` writing ``"action"`` [9] and
+    ``"current_task"``); same keys, seeding and per-episode resets as
+    :class:`wldm.envs.metaworld_expert.MetaWorldExpertPolicy`."""
+
+    action_dim = 9
+
+    def __init__(self, seed: int | None = None, config: KitchenExpertConfig | None = None) -> None:
+        super().__init__(seed=seed, config=KitchenExpertConfig() if config is None else config)
+
+    def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence) -> KitchenExpert:
+        return KitchenExpert(order, seed=seed, config=self.config)
+
+
+def expert_policy(suite: str, seed: int | None = None):
+    """The scripted expert policy of a suite (``"metaworld"`` or ``"kitchen"``)."""
+    if suite == "kitchen":
+        return KitchenExpertPolicy(seed=seed)
+    if suite == "metaworld":
+        return MetaWorldExpertPolicy(seed=seed)
+    raise ValueError(f"unknown suite {suite!r}; expected 'metaworld' or 'kitchen'")

@@ -145,13 +145,19 @@ class MetaWorldExpertPolicy(TensorDictModuleBase):
 
     in_keys = ["observation", "task_completed", "task_order", "is_init", "episode_seed"]
     out_keys = ["action", "current_task"]
+    action_dim = 4
 
-    def __init__(self, seed: int | None = None, config: ExpertConfig = ExpertConfig()) -> None:
+    def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence):
+        """A fresh one-episode expert for the demanded ``order`` (subclasses: other suites)."""
+        return MetaWorldExpert(order, seed=seed, config=self.config)
+
+    def __init__(self, seed: int | None = None, config=None) -> None:
         super().__init__()
+        config = ExpertConfig() if config is None else config
         self._base_seed = 0 if seed is None else int(seed)
         self._seeds = np.random.default_rng(seed)
         self.config = config
-        self._experts: list[MetaWorldExpert | None] = []
+        self._experts: list = []
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
@@ -165,7 +171,7 @@ class MetaWorldExpertPolicy(TensorDictModuleBase):
             episode_seed = episode_seed.reshape(obs.shape[0]).cpu().numpy()
         if len(self._experts) != obs.shape[0]:
             self._experts = [None] * obs.shape[0]
-        actions = np.empty((obs.shape[0], 4), dtype=np.float32)
+        actions = np.empty((obs.shape[0], self.action_dim), dtype=np.float32)
         current = np.empty(obs.shape[0], dtype=np.int64)
         for i in range(obs.shape[0]):
             if is_init[i] or self._experts[i] is None:
@@ -173,10 +179,10 @@ class MetaWorldExpertPolicy(TensorDictModuleBase):
                     seed = np.random.SeedSequence([self._base_seed, int(episode_seed[i])])
                 else:
                     seed = int(self._seeds.integers(2**31))
-                self._experts[i] = MetaWorldExpert(order[i], seed=seed, config=self.config)
+                self._experts[i] = self.make_expert(order[i], seed)
             actions[i] = self._experts[i].act(obs[i], completed[i])
             current[i] = self._experts[i].current_task
         device = tensordict.device
-        tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, 4))
+        tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, self.action_dim))
         tensordict.set("current_task", torch.as_tensor(current, device=device).reshape(batch))
         return tensordict

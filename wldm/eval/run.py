@@ -22,6 +22,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     if dataset.hash != state["dataset_hash"]:
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
+    budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
     report = evaluate(
         parts.policy(sample=bool(cfg.sample)),
         dataset,
@@ -31,7 +32,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         runs_per_video=int(cfg.runs_per_video),
         frames=parts.config.frames,
         video_frames=parts.config.video_frames,
-        max_episode_steps=int(cfg.max_episode_steps),
+        max_episode_steps=budget,
         seed=int(cfg.seed),
         parallel=bool(cfg.parallel),
         backend=cfg.get("backend") or None,
@@ -49,7 +50,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         for combo in suite_combos:
             index = next(i for i in range(len(split)) if dataset_combo(split, i) == combo)
             policy = parts.policy(sample=bool(cfg.sample))
-            ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=int(cfg.max_episode_steps),
+            ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
                                 size=int(cfg.video_size), video_frames=parts.config.video_frames,
                                 frames=parts.config.frames)
             demo = demo_frames(split, index, size=int(cfg.video_size))
