@@ -26,7 +26,7 @@ import mujoco
 from wldm.envs.multitask import MultiTaskEnv
 from wldm.envs.tasks import KITCHEN
 
-DEFAULT_MAX_EPISODE_STEPS = 500  # FrankaKitchen-v1 gives 280; our scripted expert needs 389 on average (p95 428)
+DEFAULT_MAX_EPISODE_STEPS = 500  # FrankaKitchen-v1 gives 280; our scripted expert needs 378 on average (p95 428)
 OBS_DIM = 59
 CAMERA = {"distance": 2.2, "azimuth": 70.0, "elevation": -35.0, "lookat": (-0.2, 0.5, 2.0)}  # the env's default view
 
