@@ -1,6 +1,6 @@
-# `wldm reproduce table1 --suite metaworld [--quick]`: collect (if needed), train, evaluate, tabulate.
+# `wldm reproduce table1 --suite metaworld|kitchen [--quick]`: collect (if needed), train, evaluate, tabulate.
 suite: metaworld
-dataset: data/mw            # collected with the paper's defaults if missing
+dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
 out_dir: outputs/reproduce
 seed: 0
 tables:
@@ -17,7 +17,7 @@ eval:                       # the paper's protocol
   combos: test
   videos_per_combo: 3
   runs_per_video: 10
-  max_episode_steps: 1000
+  max_episode_steps: null    # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)
   workers: 1                 # >1: evaluate each row with a MultiSyncCollector of that many processes
 quick:                      # --quick: same protocol shape, fewer epochs and runs
   train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]

@@ -120,18 +120,53 @@ def test_expert_policy_runs_in_a_collector():
     assert batch["next", "task_completed"][-1, KITCHEN.letters.index("K")]  # the kettle is placed within 60 steps
 
 
-def test_tiny_kitchen_dataset_collects_and_loads(tmp_path):
-    from wldm.data import load_dataset
+@pytest.fixture(scope="module")
+def tiny_kitchen(tmp_path_factory):
+    """One training and one held-out combination, one demonstration each."""
     from wldm.data.collect import CollectConfig, collect
 
-    cfg = CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=1, workers=1)
+    cfg = CollectConfig(suite="kitchen", combos=["KBTL", KITCHEN.test_combos[0]], demos_per_combo=1, workers=1)
     assert cfg.max_episode_steps == 500 and cfg.camera is None  # the suite's defaults
-    collect(cfg, tmp_path / "kitchen", progress=False)
-    data = load_dataset(tmp_path / "kitchen")
-    assert data.suite == "kitchen" and len(data.train) == 1
+    return collect(cfg, tmp_path_factory.mktemp("data") / "kitchen", progress=False)
+
+
+def test_tiny_kitchen_dataset_collects_and_loads(tiny_kitchen):
+    from wldm.data import load_dataset
+
+    data = load_dataset(tiny_kitchen)
+    assert data.suite == "kitchen" and len(data.train) == 1 and len(data.test) == 1
     episode = data.train.episode(0)
     assert episode["action"].shape[-1] == 9 and episode["observation"].shape[-1] == 59
     assert int(episode["next", "success_count"][-1]) == 4
     # ground-truth current task: K, then B, T, L in order
     changes = episode["current_task"].unique_consecutive().tolist()
     assert changes == [KITCHEN.letters.index(c) for c in "KBTL"]
+
+
+def test_reproduce_runs_on_kitchen(tiny_kitchen, tmp_path):
+    """``wldm reproduce --suite kitchen`` trains with the Kitchen experiment configs and evaluates."""
+    from omegaconf import OmegaConf
+
+    from wldm.config import load_config
+    from wldm.reproduce import reproduce
+
+    combo = KITCHEN.test_combos[0]
+    cfg = load_config("reproduce", ["suite=kitchen", f"dataset={tiny_kitchen}", f"out_dir={tmp_path}",
+                                    "eval.max_episode_steps=20", f"eval.combos=[{combo}]"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.tiny = ["wldm"]
+    text = reproduce("tiny", cfg, quick=True).read_text()
+    assert f"| {combo} |" in text.splitlines()[0] and "| wldm (ordered) |" in text
+    run_config = (tmp_path / "tiny-quick" / "runs" / "wldm" / "config.yaml").read_text()
+    assert "alpha2: 0.1" in run_config  # the Kitchen experiment's alpha2
+
+
+def test_reproduce_rejects_a_dataset_of_the_other_suite(tiny_kitchen):
+    from wldm.config import load_config
+    from wldm.reproduce import reproduce
+
+    with pytest.raises(ValueError, match="expected suite 'metaworld'"):
+        reproduce("table1", load_config("reproduce", [f"dataset={tiny_kitchen}"]))

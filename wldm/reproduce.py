@@ -9,6 +9,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
 
+EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
+
 
 def _entries(spec) -> list[tuple[str, str, list[str]]]:
     """``(label, method, overrides)`` for each row of a table spec."""
@@ -29,14 +31,19 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
     if table not in cfg.tables:
         raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+    if cfg.suite not in EXPERIMENTS:
+        raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
     t0 = time.perf_counter()
-    data_dir = Path(cfg.dataset)
+    data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
         print(f"collecting the {cfg.suite} dataset with the paper's defaults -> {data_dir}")
         collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed)), data_dir)
     data = load_dataset(data_dir)
+    if data.suite != cfg.suite:
+        raise ValueError(f"{data_dir} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
     out = Path(cfg.out_dir) / (table + ("-quick" if quick else ""))
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
+    ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     extra = list(cfg.quick.train) if quick else []
@@ -46,7 +53,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     for label, method, overrides in _entries(cfg.tables[table]):
         run_name = label.replace(" ", "_")
         t = time.perf_counter()
-        run_dir = train(load_config("train", [f"experiment=mw/{method}", f"dataset={data_dir}",
+        run_dir = train(load_config("train", [f"experiment={EXPERIMENTS[cfg.suite]}/{method}", f"dataset={data_dir}",
                                               f"out_dir={out / 'runs' / run_name}", f"seed={cfg.seed}",
                                               "resume=true", *extra, *overrides]))
         parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
@@ -69,6 +76,4 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
 def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None) -> Path:
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
-    if suite != "metaworld":
-        raise ValueError(f"reproduction for suite {suite!r} needs its dataset and configs (not available yet)")
     return reproduce(table, cfg, quick=quick, threads=threads)
