@@ -9,5 +9,5 @@ seed: 0
 workers: 2              # ParallelEnv workers
 max_episode_steps: null # null: the suite's budget (1000 Meta-World, 500 Kitchen)
 n_clusters: 32          # action k-means bins (BeT head and skill labels)
-max_passes: 4
+max_passes: null         # null: 4 (Meta-World), 10 (Kitchen: some chains succeed ~60% of the time)
 frames_per_batch: 200

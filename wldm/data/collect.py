@@ -44,8 +44,8 @@ STEP_KEYS = ("observation", "action", "current_task", ("next", "task_completed")
 
 
 SUITE_DEFAULTS = {
-    "metaworld": {"demos_per_combo": 20, "camera": "wldm_front", "max_episode_steps": 1000},
-    "kitchen": {"demos_per_combo": 24, "camera": None, "max_episode_steps": 500},
+    "metaworld": {"demos_per_combo": 20, "camera": "wldm_front", "max_episode_steps": 1000, "max_passes": 4},
+    "kitchen": {"demos_per_combo": 24, "camera": None, "max_episode_steps": 500, "max_passes": 10},
 }
 
 
@@ -63,7 +63,7 @@ class CollectConfig:
     workers: int = 2
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     n_clusters: int = 32
-    max_passes: int = 4  # rounds of replacement episodes for rejected demonstrations
+    max_passes: int | None = None  # rounds of replacement episodes for rejected demonstrations (4; Kitchen 10)
     frames_per_batch: int = 200  # per worker
 
     def resolved_combos(self) -> list[str]:
