@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup run test check
+.PHONY: setup run test check check-kitchen
 
 $(VENV)/.installed: pyproject.toml scripts/setup.sh
 	scripts/setup.sh
@@ -17,3 +17,6 @@ test: setup
 
 check: setup
 	$(PY) -m wldm.envs.check metaworld --episodes 10
+
+check-kitchen: setup
+	$(PY) -m wldm.envs.check kitchen --episodes 10
