@@ -4,18 +4,23 @@ Each task is a phase machine written as a generator that yields one end-effector
 command (position, rotation, gripper, speed) per env step, computed afresh from the
 kinematics of the current observation, so every phase runs in closed loop:
 
-- microwave (M), hinge cabinet (H): approach the handle along the door's normal,
-  grasp it, and swing it about the door's hinge, the hand turning with the door;
-- bottom / top burner (B, T): grasp the knob's grip bar from the front and twist it
-  about its axis with the wrist;
+- microwave (M), hinge cabinet (H): approach the handle near the door's normal,
+  grasp it, and swing it about the door's hinge; the hand turns by only a fraction
+  of the door's rotation, so the handle comes to press on the finger nearer the
+  hinge instead of slipping out of a friction pinch;
+- bottom / top burner (B, T): grasp the knob's grip bar from the front (aligned
+  sideways before moving in) and twist it about its axis with the wrist;
 - kettle (K): grasp the handle with vertical fingers, lift, carry it onto the top-left
   burner, lower, release;
 - light switch (L), slide cabinet (S): push the lever / handle sideways with the
   closed fingers, the target leading the object along its joint.
 
-Articulations track the object itself (the grasp is kept fixed in the moving part's
-frame, and the part's pose is advanced along its joint), aim past the success
-threshold to the goal, then release and back off along the approach direction.
+Articulations track the object (the grasp is kept fixed in the moving part's frame
+and the part's pose is advanced along its joint) or, for twists, the hand; they aim
+past the success threshold towards the goal, then release and back off along the
+approach direction.  Between tasks the arm homes in joint space towards the env's
+initial pose, from which every task's motion works, and passes via points in front
+of the panel.  The module constants below are the tuned geometry.
 Each episode draws its speed, waypoint offsets, articulation aims and a slowly
 varying action noise from a seeded generator (see :class:`KitchenExpertConfig`).
 """
