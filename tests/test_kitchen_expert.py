@@ -41,14 +41,14 @@ def test_controller_holds_still_and_reaches(env):
     hold, _ = kin.ee_pose()
     for _ in range(10):
         kin.update(obs)
-        dq, _, _ = ctl.joint_step(kin, hold, FRONT)
+        dq = ctl.joint_step(kin, hold, FRONT)
         obs, *_ = env.step(ctl.action(kin, dq, 1.0))
     assert np.linalg.norm(env.data.site("end_effector").xpos - hold) < 0.005
 
     target = hold + np.array([0.1, 0.15, 0.1])
     for _ in range(30):
         kin.update(obs)
-        dq, _, _ = ctl.joint_step(kin, target, FRONT)
+        dq = ctl.joint_step(kin, target, FRONT)
         obs, *_ = env.step(ctl.action(kin, dq, 1.0))
     kin.update(obs)
     pos, rot = kin.ee_pose()

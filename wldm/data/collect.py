@@ -117,7 +117,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
     from torchrl.collectors import Collector, MultiSyncCollector
 
     from wldm.envs import make_env
-    from wldm.envs.kitchen_expert import expert_policy
+    from wldm.envs import expert_policy
 
     chunks = _split_plan(plan, cfg.workers)
     makers = [

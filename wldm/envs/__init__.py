@@ -32,11 +32,25 @@ def make_batched_env(*args, **kwargs):
     return _make_batched_env(*args, **kwargs)
 
 
+def expert_policy(suite: str, seed: int | None = None):
+    """The scripted expert of ``suite`` as a TorchRL policy (``MetaWorldExpertPolicy`` or ``KitchenExpertPolicy``)."""
+    if suite == "metaworld":
+        from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+
+        return MetaWorldExpertPolicy(seed=seed)
+    if suite == "kitchen":
+        from wldm.envs.kitchen_expert import KitchenExpertPolicy
+
+        return KitchenExpertPolicy(seed=seed)
+    raise ValueError(f"unknown suite {suite!r}; expected 'metaworld' or 'kitchen'")
+
+
 __all__ = [
     "KITCHEN",
     "METAWORLD",
     "SUITES",
     "Suite",
+    "expert_policy",
     "get_suite",
     "make_batched_env",
     "make_env",

@@ -175,8 +175,8 @@ class PoseController:
         target_rot: np.ndarray,
         speed: float = 1.0,
         free_axis: int | None = None,
-    ) -> tuple[np.ndarray, float, float]:
-        """Joint step ``[7]`` towards the target, and the current position / rotation errors.
+    ) -> np.ndarray:
+        """Joint step ``[7]`` towards the target pose.
 
         ``free_axis`` (0, 1 or 2) leaves rotation about that axis of the hand free
         (e.g. pitch about the finger axis while holding a vertical handle).
@@ -189,7 +189,6 @@ class PoseController:
             axis = rot[:, free_axis]
             project = project - np.outer(axis, axis)
             e_rot = project @ e_rot
-        dist, ang = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
         v = self.gain * e_pos
         w = self.gain * e_rot
         lim_v, lim_w = self.max_linear * speed, self.max_angular * speed
@@ -202,18 +201,19 @@ class PoseController:
         jac[3:] = project @ jac[3:]
         twist = np.concatenate([v, w])
         lo, hi = _JOINT_LIMITS[:, 0] + _LIMIT_MARGIN, _JOINT_LIMITS[:, 1] - _LIMIT_MARGIN
+        secondary = self._secondary(q)  # [7]
         free = np.ones(ARM_DOF, dtype=bool)
         for _ in range(3):  # lock joints that the step would push past their limits, and solve again
             j = jac * free  # [6, 7], locked columns zeroed
             jjt = j @ j.T + self.damping**2 * np.eye(6)
             pinv = j.T @ np.linalg.solve(jjt, np.eye(6))  # [7, 6]
-            dq = pinv @ twist + (np.eye(ARM_DOF) - pinv @ j) @ self._secondary(q) * free
+            dq = pinv @ twist + (np.eye(ARM_DOF) - pinv @ j) @ secondary * free
             blocked = free & (((q + dq < lo) & (dq < 0)) | ((q + dq > hi) & (dq > 0)))
             if not blocked.any():
                 break
             free &= ~blocked
         dq = np.where(free, dq, np.clip(dq, lo - q, hi - q))
-        return dq, dist, ang
+        return dq
 
     def _secondary(self, q: np.ndarray) -> np.ndarray:
         """``[7]`` null-space joint step: towards the rest posture, and away from joint limits

@@ -54,14 +54,13 @@ BOTTOM_KNOB_PITCH = -0.3  # rad about the finger axis: keeps wrist joint 6 off i
 HOME_STEP = 0.09  # rad per step of the joint-space homing between tasks
 HOME_TOL = 0.25  # homing stops within this many rad of the initial pose on every joint
 TRANSIT_Y = 0.5  # hand depth (m) of the via point between tasks near the panel
+# Doors: approach angle off the normal (rad), hand turn as a fraction of the door's, lead of the target (rad).
 MICROWAVE_ANGLE = 0.35
 MICROWAVE_TURN = 0.3
-MICROWAVE_HEIGHT = 0.0  # grasp height on the handle, from its centre
 MICROWAVE_VIA = np.array([-0.06, -0.28, 0.05])  # detour left of and in front of the kettle, from the pre-grasp
 HINGE_ANGLE = 0.0
 DOOR_LEAD = 0.2
 HINGE_TURN = 0.4
-HINGE_HEIGHT = 0.0  # grasp height on the handle, from its centre
 
 
 @dataclass(frozen=True)
@@ -158,7 +157,7 @@ class KitchenExpert:
         if command.joints is not None:
             dq = np.clip(0.6 * (command.joints - self.kin.arm_q), -HOME_STEP * self.speed, HOME_STEP * self.speed)
         else:
-            dq, _, _ = self.controller.joint_step(
+            dq = self.controller.joint_step(
                 self.kin, command.pos + (self._noise if command.noisy else 0.0), command.rot,
                 command.speed * self.speed, command.free_axis,
             )
@@ -208,6 +207,14 @@ class KitchenExpert:
             via = np.array([pre[0], depth, pre[2]]) + self._jitter(2.0)
             yield from self._reach(via, rot, grip, tol=0.04, ang_tol=0.3, free_axis=free_axis)
 
+    def _pregrasp(
+        self, pre: np.ndarray, rot: np.ndarray, grip: float, free_axis: int | None = None, tol: float = 0.006,
+    ) -> Iterator[Command]:
+        """Transit to the pre-grasp pose, then settle there within ``tol`` (m; 10 ``tol`` rad) before the final approach."""
+        yield from self._transit(pre, rot, grip, free_axis)
+        yield from self._reach(pre, rot, grip, tol=0.03, ang_tol=0.2, free_axis=free_axis)
+        yield from self._reach(pre, rot, grip, tol=tol, ang_tol=10 * tol, free_axis=free_axis, max_steps=15)
+
     def _insert(
         self, goal: np.ndarray, rot: np.ndarray, grip: float, lateral_tol: float = 0.004,
         free_axis: int | None = None, max_steps: int = 30,
@@ -250,15 +257,11 @@ class KitchenExpert:
         for _ in range(steps):
             yield Command(pos, rot, grip, 0.5)
 
-    def _retreat(
-        self, distance: float, grip: float = OPEN, rot: np.ndarray | None = None, free_axis: int | None = None
-    ) -> Iterator[Command]:
-        """Back off along the hand's approach axis (turning to ``rot`` on the way, if given)."""
-        pos, now = self.kin.ee_pose()
-        yield from self._reach(
-            pos - now[:, 2] * distance, now if rot is None else rot, grip, tol=0.02, ang_tol=0.3, max_steps=15,
-            free_axis=free_axis,
-        )
+    def _retreat(self, distance: float, grip: float = OPEN, free_axis: int | None = None) -> Iterator[Command]:
+        """Back off along the hand's approach axis."""
+        pos, rot = self.kin.ee_pose()
+        yield from self._reach(pos - rot[:, 2] * distance, rot, grip, tol=0.02, ang_tol=0.3, max_steps=15,
+                               free_axis=free_axis)
 
     def _articulate(
         self, joint: str, body: str, aim: float, grip: float, lead: float, hinge: bool = True,
@@ -334,31 +337,30 @@ class KitchenExpert:
         }[name]()
 
     def _door(
-        self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float, height: float = 0.0,
+        self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float,
         free_axis: int | None = 1, turn_fraction: float = 1.0, via: np.ndarray | None = None,
     ) -> Iterator[Command]:
         """Grasp a door's vertical handle and swing the door about its hinge.
 
-        The hand approaches at ``angle`` (rad) from the door's normal towards its hinge
-        (``side`` = +1 when the hinge is at the door's -x end, -1 at its +x end), so
-        that the pull presses on the finger that is nearer the door instead of relying
-        on friction alone.  It turns with the door; rotation about the finger axis
-        (pitch) is left free.
+        The hand approaches at ``angle`` (rad) from the door's inward normal, turned
+        towards the hinge (``side`` = +1 when the hinge is at the door's -x end, -1 at
+        its +x end), and while the door swings it turns by ``turn_fraction`` of the
+        door's rotation, so the pull comes to press on a finger instead of relying on
+        friction alone.  ``free_axis`` leaves that hand axis free (1: pitch about the
+        fingers); ``via`` is a detour (offset from the pre-grasp) passed on the way.
         """
         kin = self.kin
-        handle = kin.site(handle_site) + self._jitter() + _Z * height
+        handle = kin.site(handle_site) + self._jitter()
         _, door_r = kin.body_pose(body)
-        normal = -door_r[:, 1]  # out of the door's face, towards the robot
-        yaw0 = float(np.arctan2(-(-normal)[0], (-normal)[1]))  # rotation about z taking +y to the inward normal
+        inward = door_r[:, 1]  # into the door's face, away from the robot
+        yaw0 = float(np.arctan2(-inward[0], inward[1]))  # rotation about z taking +y (FRONT's approach) to it
         rot = rotation(_Z, yaw0 + side * angle) @ FRONT
         approach = rot[:, 2]
         center = handle - approach * 0.012
         pre = center - approach * self._rng.uniform(0.08, 0.11)
         if via is not None:  # a fixed detour, e.g. around the kettle on the way to the microwave
             yield from self._reach(pre + via + self._jitter(2.0), rot, OPEN, tol=0.04, ang_tol=0.4, free_axis=free_axis)
-        yield from self._transit(pre, rot, OPEN, free_axis)
-        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2, free_axis=free_axis)
-        yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, free_axis=free_axis, max_steps=15)
+        yield from self._pregrasp(pre, rot, OPEN, free_axis)
         yield from self._reach(center, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6, free_axis=free_axis)
         yield from self._hold(CLOSED, 3)
         yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis,
@@ -368,23 +370,20 @@ class KitchenExpert:
 
     def _microwave(self) -> Iterator[Command]:
         start = self.kin.joint_q("microwave")
-        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0, angle=MICROWAVE_ANGLE,
-                              turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA,
-                              height=MICROWAVE_HEIGHT)
+        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0,
+                              angle=MICROWAVE_ANGLE, turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA)
 
     def _hinge(self) -> Iterator[Command]:
         start = self.kin.joint_q("right_hinge_cabinet")
-        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0, angle=HINGE_ANGLE, height=HINGE_HEIGHT, free_axis=None,
-                              turn_fraction=HINGE_TURN)
+        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0,
+                              angle=HINGE_ANGLE, free_axis=None, turn_fraction=HINGE_TURN)
 
     def _burner(self, joint: str, body: str, site: str, pitch: float = 0.0) -> Iterator[Command]:
         kin = self.kin
         knob = kin.site(site) + self._jitter()
         rot = rotation(np.array([1.0, 0.0, 0.0]), pitch) @ FRONT  # pitched about the finger axis
         pre = knob - rot[:, 2] * self._rng.uniform(0.08, 0.11)
-        yield from self._transit(pre, rot, OPEN)
-        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
-        yield from self._reach(pre, rot, OPEN, tol=0.005, ang_tol=0.05, max_steps=15)
+        yield from self._pregrasp(pre, rot, OPEN, tol=0.005)
         yield from self._insert(knob - rot[:, 2] * 0.045, rot, OPEN)
         yield from self._hold(CLOSED, 3)
         yield from self._articulate(joint, body, self._aim(kin.joint_q(joint), -1.0), CLOSED, lead=0.12, follow="hand")
@@ -424,9 +423,7 @@ class KitchenExpert:
         handle = kin.site("kettle_site") + self._jitter()
         rot = rotation(_Y, -np.pi / 2) @ FRONT  # fingers close vertically around the horizontal handle
         pre = handle - _Y * self._rng.uniform(0.08, 0.11)
-        yield from self._transit(pre, rot, OPEN)
-        yield from self._reach(pre, rot, OPEN, tol=0.03, ang_tol=0.2)
-        yield from self._reach(pre, rot, OPEN, tol=0.006, ang_tol=0.06, max_steps=15)
+        yield from self._pregrasp(pre, rot, OPEN)
         yield from self._insert(handle - _Y * 0.02, rot, OPEN)
         yield from self._hold(CLOSED, 4)
         kettle_p, _ = kin.body_pose("kettle")
@@ -443,7 +440,6 @@ class KitchenExpert:
         yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12)
 
 
-
 class KitchenExpertPolicy(MetaWorldExpertPolicy):
     """The Kitchen expert as a TorchRL policy (``td -> td`` writing ``"action"`` [9] and
     ``"current_task"``); same keys, seeding and per-episode resets as
@@ -457,11 +453,3 @@ class KitchenExpertPolicy(MetaWorldExpertPolicy):
     def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence) -> KitchenExpert:
         return KitchenExpert(order, seed=seed, config=self.config)
 
-
-def expert_policy(suite: str, seed: int | None = None):
-    """The scripted expert policy of a suite (``"metaworld"`` or ``"kitchen"``)."""
-    if suite == "kitchen":
-        return KitchenExpertPolicy(seed=seed)
-    if suite == "metaworld":
-        return MetaWorldExpertPolicy(seed=seed)
-    raise ValueError(f"unknown suite {suite!r}; expected 'metaworld' or 'kitchen'")
