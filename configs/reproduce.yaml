@@ -5,7 +5,7 @@ out_dir: outputs/reproduce
 seed: 0
 tables:
   table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
-  table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus]                # ablations (Table 2)
+  table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")
   table5: [wldm, vip]                                              # ViP baseline (Table 5)
   table7: [vdt, wldm_vdt, vima, wldm_vima]                         # IB on other backbones (Table 7)
   table8:                                                          # alpha grid (Table 8)

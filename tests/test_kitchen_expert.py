@@ -160,7 +160,7 @@ def test_reproduce_runs_on_kitchen(tiny_kitchen, tmp_path):
     cfg.tables.tiny = ["wldm"]
     text = reproduce("tiny", cfg, quick=True).read_text()
     assert f"| {combo} |" in text.splitlines()[0] and "| wldm (ordered) |" in text
-    run_config = (tmp_path / "tiny-quick" / "runs" / "wldm" / "config.yaml").read_text()
+    run_config = (tmp_path / "runs" / "kitchen-quick" / "wldm" / "config.yaml").read_text()
     assert "alpha2: 0.1" in run_config  # the Kitchen experiment's alpha2
 
 

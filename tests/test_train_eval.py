@@ -59,6 +59,19 @@ def test_resume_reaches_the_same_result_as_an_uninterrupted_run(tiny, tmp_path):
         assert torch.equal(a[key], c[key]), key
 
 
+def test_resume_refuses_a_run_trained_with_another_config(tiny, tmp_path):
+    train(small_cfg(tiny, tmp_path / "a", "max_steps=2"))
+    before = (tmp_path / "a" / "last.pt").read_bytes()
+    with pytest.raises(ValueError, match=r"different config \(lr: checkpoint 0.0003, now 0.001"):
+        train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "lr=1e-3", "resume=true"))
+    with pytest.raises(ValueError, match=r"model: checkpoint"):
+        train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "model.hidden=16", "resume=true"))
+    assert (tmp_path / "a" / "last.pt").read_bytes() == before
+    # how long it runs may change
+    run = train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "threads=1", "resume=true"))
+    assert load_checkpoint(run / "last.pt")["step"] == 4
+
+
 def test_seeded_training_is_deterministic_and_seeds_matter(tiny, tmp_path):
     a = model_state(train(small_cfg(tiny, tmp_path / "a", "max_steps=4")))
     b = model_state(train(small_cfg(tiny, tmp_path / "b", "max_steps=4")))
@@ -197,3 +210,35 @@ def test_split_slots_shares_contiguously():
     assert sum(len(r) for r in split_slots(8, 3)) == 8
     with pytest.raises(ValueError):
         split_slots(3, 0)
+
+
+def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
+    from wldm.reproduce import row_config
+
+    paper = row_config("metaworld", "wldm", [], [])
+    quick = row_config("metaworld", "wldm", [], ["epochs=3"])
+    assert (paper.epochs, paper.method.alpha1.start) == (30, 10)
+    assert (quick.epochs, quick.method.alpha1.start) == (3, 1.0)  # alpha1 on for the last 2 of 3 epochs
+    assert row_config("metaworld", "vbet", [], ["epochs=3"]).method.name == "vbet"
+
+
+def test_reproduce_tables_share_runs_of_the_same_config(tiny, tmp_path):
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce import reproduce
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+                                    "eval.combos=[ODWB]"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.future_max=24", "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.first = ["wldm", "vbet"]
+    cfg.tables.second = ["wldm"]
+    reproduce("first", cfg, quick=True)
+    ckpt = tmp_path / "runs" / "mw-quick" / "wldm" / "last.pt"
+    stamp = ckpt.stat().st_mtime_ns
+    text = reproduce("second", cfg, quick=True).read_text()
+    assert ckpt.stat().st_mtime_ns == stamp  # finished run reused, not retrained
+    assert "| wldm (ordered) |" in text and "vbet" not in text
+    assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()

@@ -23,6 +23,31 @@ def _entries(spec) -> list[tuple[str, str, list[str]]]:
     return rows
 
 
+SCHEDULE_EPOCH_FIELDS = {"delayed": "start", "linear": "epochs"}
+
+
+def scale_schedules(cfg: DictConfig, factor: float) -> None:
+    """Stretch the epoch fields of ``cfg.method``'s alpha schedules by ``factor`` (in place).
+
+    ``--quick`` trains for fewer epochs than the paper; Meta-World's alpha1 (0 for 10
+    of 30 epochs, then 1e-3) would otherwise never switch on in a 3-epoch run."""
+    for name in ("alpha1", "alpha2"):
+        spec = cfg.method.get(name)
+        if isinstance(spec, DictConfig) and spec.get("kind") in SCHEDULE_EPOCH_FIELDS:
+            field = SCHEDULE_EPOCH_FIELDS[spec.kind]
+            spec[field] = float(spec[field]) * factor
+
+
+def row_config(suite: str, method: str, overrides: list[str], quick_train: list[str]) -> DictConfig:
+    """The training config of one table row; a quick profile keeps the schedules' share of the epochs."""
+    base = [f"experiment={EXPERIMENTS[suite]}/{method}", *overrides]
+    cfg = load_config("train", base + quick_train)
+    if quick_train:
+        paper_epochs = int(load_config("train", base).epochs)
+        scale_schedules(cfg, int(cfg.epochs) / paper_epochs)
+    return cfg
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None) -> Path:
     from wldm.data import load_dataset
     from wldm.data.collect import CollectConfig, collect
@@ -47,15 +72,17 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     extra = list(cfg.quick.train) if quick else []
-    if threads:
-        extra.append(f"threads={threads}")
+    # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
+    # resuming refuses a run directory that was trained with another config
+    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + ("-quick" if quick else ""))
     rows, timings = [], {}
     for label, method, overrides in _entries(cfg.tables[table]):
         run_name = label.replace(" ", "_")
         t = time.perf_counter()
-        run_dir = train(load_config("train", [f"experiment={EXPERIMENTS[cfg.suite]}/{method}", f"dataset={data_dir}",
-                                              f"out_dir={out / 'runs' / run_name}", f"seed={cfg.seed}",
-                                              "resume=true", *extra, *overrides]))
+        run_cfg = row_config(cfg.suite, method, [f"dataset={data_dir}", f"out_dir={runs / run_name}",
+                                                 f"seed={cfg.seed}", "resume=true", *overrides,
+                                                 *([f"threads={threads}"] if threads else [])], extra)
+        run_dir = train(run_cfg)
         parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
         report = evaluate(parts.policy(), data, suite=cfg.suite, video_frames=parts.config.video_frames,
                           seed=int(cfg.seed), label=label, **ev)

@@ -161,6 +161,21 @@ def parts_from_checkpoint(state: dict) -> PolicyParts:
     return parts
 
 
+# keys a resumed run may change: how long and where it runs, not what it learns
+RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
+                            "log", "checkpoint_every", "dataset"})
+
+
+def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
+    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job)."""
+    now = OmegaConf.to_container(cfg, resolve=True)
+    differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
+    if differ:
+        detail = "; ".join(f"{k}: checkpoint {saved.get(k)!r}, now {now.get(k)!r}" for k in differ)
+        raise ValueError(f"cannot resume {path}: it was trained with a different config ({detail}); "
+                         f"use another out_dir or resume=false")
+
+
 def _distributed(cfg: DictConfig) -> bool:
     """Whether to train data-parallel: ``cfg.distributed`` (true/false), or auto (null) when ``WORLD_SIZE > 1``."""
     flag = cfg.get("distributed")
@@ -197,6 +212,9 @@ def train(cfg: DictConfig) -> Path:
     main = rank == 0
     run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "last.pt"
+    state = load_checkpoint(ckpt_path) if cfg.resume and ckpt_path.exists() else None
+    if state is not None:  # before anything in run_dir is touched
+        check_resumable(state["config"], cfg, ckpt_path)
     if main:
         run_dir.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(cfg, run_dir / "config.yaml")
@@ -218,8 +236,7 @@ def train(cfg: DictConfig) -> Path:
     sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
 
     epoch, step, batch_in_epoch = 0, 0, 0
-    if cfg.resume and ckpt_path.exists():
-        state = load_checkpoint(ckpt_path)
+    if state is not None:
         if state["dataset_hash"] != data.hash:
             raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
         parts.modules().load_state_dict(state["model"])

@@ -102,7 +102,7 @@ class EvalReport:
         return out
 
 
-DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/fk"}
+DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/kitchen"}
 BACKENDS = ("batched", "serial", "parallel")
 
 
