@@ -262,6 +262,43 @@ def test_policy_window_resets_on_is_init(kmeans):
     assert policy._act[:, -1].abs().sum() > 0, "dt keeps the actions it took"
 
 
+@pytest.mark.parametrize("backbone", sorted(TRUNKS))
+def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmeans):
+    """``encode_video`` once + ``step`` = the full forward at the last window position (padded windows and videos)."""
+    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    enc = parts.encoder.module.eval()
+    batch = synthetic_batch(B=4)
+    obs, mask, act = batch["observation"], batch["mask"].clone(), batch["action"]
+    mask[1, :7] = False  # a first step: one valid observation
+    video, video_mask = batch["demo", "video"], batch["demo", "mask"].clone()
+    video_mask[2, 10:] = False
+    with torch.no_grad():
+        full_loc, full_scale = enc(obs, mask, video, video_mask, act)
+        loc, scale = enc.step(enc.encode_video(video, video_mask, 4), obs, mask, act)
+    torch.testing.assert_close(loc, full_loc[:, -1], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(scale, full_scale[:, -1], rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("backbone", ["gpt", "dt"])
+def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans):
+    """The per-episode video cache follows ``is_init`` row by row, as the windows do."""
+    from tensordict import TensorDict
+
+    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    cached, full = parts.policy(), parts.policy(cache_video=False)
+    g = torch.Generator().manual_seed(0)
+    videos = torch.randn(3, 16, 20, generator=g)
+    for t in range(12):
+        is_init = torch.tensor([t == 0, t in (0, 5), t in (0, 9)])
+        if t == 5:
+            videos[1] = torch.randn(16, 20, generator=g)  # a new episode brings a new video
+        td = TensorDict({"observation": torch.randn(3, 20, generator=g), "is_init": is_init[:, None],
+                         "demo": {"video": videos.clone(), "mask": torch.ones(3, 16, dtype=torch.bool)}}, [3])
+        a, b = cached(td.clone())["action"], full(td.clone())["action"]
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+    assert torch.equal(cached._obs, full._obs)
+
+
 def test_overfits_a_handful_of_windows(kmeans):
     """On 16 fixed windows, loss_bc falls by a large factor within a few hundred CPU steps."""
     torch.manual_seed(0)

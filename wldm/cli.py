@@ -42,7 +42,12 @@ def main(argv: list[str] | None = None) -> int:
     info.add_argument("--no-verify", action="store_true", help="skip the file hash check")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
-    args = parser.parse_args(argv)
+    # overrides may also follow the options (`wldm reproduce table1 --quick seed=1`)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        if not hasattr(args, "overrides") or any(e.startswith("-") for e in extra):
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        args.overrides = [*args.overrides, *extra]
 
     if args.command == "quickstart":
         from wldm.config import load_config

@@ -1,4 +1,10 @@
-"""Transformer blocks (scaled-dot-product attention, boolean masks or additive biases), with a shared-prefix path."""
+"""Transformer blocks (scaled-dot-product attention, boolean masks or additive biases), with a shared-prefix path.
+
+A causal prefix (the video tokens of ``gpt``/``dt``) attends only among itself, so its
+per-block keys and values (:meth:`Block.prefix_step`) can be computed once per distinct
+prefix and reused by every row that follows it (:meth:`Block.forward_after`): once per
+video in a training batch, once per episode at execution.
+"""
 
 from __future__ import annotations
 
@@ -84,49 +90,48 @@ class Block(nn.Module):
         self.drop = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None, context: torch.Tensor | None = None) -> torch.Tensor:
+        if self.cross:
+            return self.forward_kv(x, self.context_kv(context), mask)
         h = self.norm1(x)
-        ctx = self.norm_ctx(context) if self.cross else h
-        x = x + self.drop(self.attn(h, ctx, mask))
+        x = x + self.drop(self.attn(h, h, mask))
         return x + self.drop(self.mlp(self.norm2(x)))
 
-    def forward_prefixed(
-        self,
-        prefix: torch.Tensor,
-        packing: Packing,
-        prefix_mask: torch.Tensor | None,
-        x: torch.Tensor,
-        mask: torch.Tensor,
-        index: torch.Tensor | None,
-        update_prefix: bool = True,
-    ) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """Causal self-attention over ``[prefix, x]`` where each prefix is shared by several rows of ``x``.
+    def context_kv(self, context: torch.Tensor) -> torch.Tensor:
+        """A cross block's keys/values ``[B, Sk, 2H]`` of ``context`` ``[B, Sk, H]`` (cacheable per context)."""
+        return self.attn.kv(self.norm_ctx(context))
 
-        Exactly :meth:`forward` on ``cat([prefix[index], x], 1)`` with a causal mask, but
-        the prefix tokens, which attend only among themselves, are computed once per
-        distinct prefix, and only the valid ones go through the per-token layers.
+    def forward_kv(self, x: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """:meth:`forward` of a cross block given its context's :meth:`context_kv`."""
+        x = x + self.drop(self.attn.attend(self.norm1(x), kv, mask))
+        return x + self.drop(self.mlp(self.norm2(x)))
 
-        Args:
-            prefix: ``[N, H]`` the valid tokens of the distinct prefixes, packed by ``packing``
-                (``[U, P]`` padded: e.g. the video tokens of U videos).
-            prefix_mask: ``[U, 1, P, P]`` their self-attention mask.
-            x: ``[B, S, H]`` the tokens after the prefix (e.g. a window of observations).
-            mask: ``[B, 1, S, P + S]`` the mask of ``x``'s queries over ``[prefix[index], x]``.
-            index: ``[B]`` long, the prefix of each row of ``x`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
-            update_prefix: ``False`` in the last block, whose prefix outputs nobody reads.
-
-        Returns:
-            ``(prefix', x')``, ``prefix'`` (packed) ``None`` when not updated.
-        """
-        hp, hx = self.norm1(prefix), self.norm1(x)
+    def prefix_step(
+        self, prefix: torch.Tensor, packing: Packing, prefix_mask: torch.Tensor | None, update: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The prefix's own pass: its keys/values ``[U, P, 2H]`` for the tokens after it, and
+        its packed output ``[N, H]`` (``None`` without ``update``)."""
+        hp = self.norm1(prefix)
         kv_p = packing.unpack(self.attn.kv(hp))  # [U, P, 2H]
-        kv = torch.cat([kv_p if index is None else kv_p.index_select(0, index), self.attn.kv(hx)], 1)  # [B, P+S, 2H]
-        x = x + self.drop(self.attn.attend(hx, kv, mask))
-        x = x + self.drop(self.mlp(self.norm2(x)))
-        if not update_prefix:
-            return None, x
+        if not update:
+            return kv_p, None
         y = packing.pack(self.attn.core(packing.unpack(self.attn.q(hp)), kv_p, prefix_mask))  # [N, H]
         prefix = prefix + self.drop(self.attn.out(y))
-        return prefix + self.drop(self.mlp(self.norm2(prefix))), x
+        return kv_p, prefix + self.drop(self.mlp(self.norm2(prefix)))
+
+    def forward_after(
+        self, x: torch.Tensor, kv_prefix: torch.Tensor, mask: torch.Tensor, queries: slice | None = None
+    ) -> torch.Tensor:
+        """The tokens ``x`` ``[B, S, H]`` after a prefix whose keys/values are ``kv_prefix`` ``[B, P, 2H]``.
+
+        ``mask`` ``[B, 1, S, P + S]``; ``queries`` (e.g. ``slice(-1, None)``) computes only
+        those positions' outputs (all of ``x`` still gives keys and values): ``[B, S', H]``.
+        """
+        hx = self.norm1(x)
+        kv = torch.cat([kv_prefix, self.attn.kv(hx)], 1)  # [B, P+S, 2H]
+        if queries is not None:
+            x, hx, mask = x[:, queries], hx[:, queries], mask[:, :, queries]
+        x = x + self.drop(self.attn.attend(hx, kv, mask))
+        return x + self.drop(self.mlp(self.norm2(x)))
 
 
 def causal_mask(valid: torch.Tensor) -> torch.Tensor:

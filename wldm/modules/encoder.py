@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDict
 from torch import nn
 
 from wldm.modules.heads import GaussianHead
@@ -93,6 +94,35 @@ class VideoStateEncoder(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """``(loc, scale)`` ``[B, W, repr_dim]`` of ``h_v`` at each window step (``video_index``: see :meth:`features`)."""
         return self.head(self.features(observation, mask, video, video_mask, action, video_index))
+
+    def encode_video(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int) -> TensorDict:
+        """The per-episode part of execution: the trunk's cache of ``video`` ``[batch, L, *frame]``.
+
+        For ``gpt``/``dt`` (causal video prefix) and ``vip`` the keys/values every block
+        gives the window, for ``vima`` those of its cross-attention context; see :meth:`step`.
+        """
+        tokens = None
+        if self.sees_video:
+            if video is None:
+                raise ValueError("this encoder conditions on a video but got none")
+            tokens = self.frame_tokenizer(video)  # [B, L, H]
+        return self.trunk.video_cache(tokens, video_mask, batch)
+
+    def step(
+        self, cache: TensorDict, observation: torch.Tensor, mask: torch.Tensor, action: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loc, scale)`` ``[B, repr_dim]`` of ``h_v`` at the newest step of the window only.
+
+        Equals ``forward(observation, mask, video, video_mask, action)`` at position ``-1``,
+        with ``cache = encode_video(video, video_mask, B)``, at a fraction of the cost: the
+        video is not recomputed and the last block computes one query.
+        """
+        act_tokens = None
+        if self.action_tokenizer is not None:
+            if action is None:
+                raise ValueError(f"the {self.backbone} trunk needs the window's actions")
+            act_tokens = self.action_tokenizer(action)
+        return self.head(self.trunk.step(cache, self.obs_tokenizer(observation), mask, act_tokens))
 
     def video_embedding(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, hidden]`` embedding of a whole video (the ``vip`` trunk only)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torch import nn
 
@@ -88,9 +88,10 @@ class PolicyParts:
                 parts[name] = getattr(self, name)
         return nn.ModuleDict(parts)
 
-    def policy(self, sample: bool = False) -> "VideoConditionedPolicy":
-        """The executable policy: encoder + action head only."""
-        return VideoConditionedPolicy(self.encoder.module, self.action_head, self.config.window, sample=sample)
+    def policy(self, sample: bool = False, cache_video: bool = True) -> "VideoConditionedPolicy":
+        """The executable policy: encoder + action head only (``cache_video``: see :class:`VideoConditionedPolicy`)."""
+        return VideoConditionedPolicy(self.encoder.module, self.action_head, self.config.window, sample=sample,
+                                      cache_video=cache_video)
 
 
 def make_policy(
@@ -148,22 +149,30 @@ class VideoConditionedPolicy(TensorDictModuleBase):
     ``dt`` trunk) per batch element, cleared where ``"is_init"`` is set; conditions
     on ``("demo", "video")``/``("demo", "mask")``; uses the mean of ``h_v`` and the
     argmax bin (or a sampled one with ``sample=True``).
+
+    With ``cache_video=True`` (default) the video is encoded once per episode, when
+    ``"is_init"`` is set (:meth:`VideoStateEncoder.encode_video`), and each call computes
+    only the newest step (:meth:`VideoStateEncoder.step`): the same actions as the full
+    forward (``cache_video=False``) up to float rounding. The cache follows ``"is_init"``
+    like the windows; without ``"is_init"`` every call is a first step.
     """
 
     in_keys = ["observation", ("demo", "video"), ("demo", "mask"), "is_init"]
     out_keys = ["action"]
 
-    def __init__(self, encoder: VideoStateEncoder, action_head: BeTHead, window: int, sample: bool = False) -> None:
+    def __init__(self, encoder: VideoStateEncoder, action_head: BeTHead, window: int, sample: bool = False,
+                 cache_video: bool = True) -> None:
         super().__init__()
         self.encoder, self.action_head = encoder, action_head
-        self.window, self.sample = window, sample
+        self.window, self.sample, self.cache_video = window, sample, cache_video
+        self._video: TensorDict | None = None  # batch [N]: encoder.encode_video of each row's episode
         self._obs: torch.Tensor | None = None  # [N, W, obs_dim]
         self._act: torch.Tensor | None = None  # [N, W, act_dim]
         self._mask: torch.Tensor | None = None  # [N, W]
 
     def reset(self) -> None:
         """Forget every rolling window."""
-        self._obs = self._act = self._mask = None
+        self._obs = self._act = self._mask = self._video = None
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -178,6 +187,7 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._act = obs.new_zeros(N, self.window, act_dim)
             self._mask = torch.zeros(N, self.window, dtype=torch.bool, device=device)
             is_init = torch.ones_like(is_init)
+            self._video = None
         self._obs[is_init] = 0
         self._act[is_init] = 0
         self._mask[is_init] = False
@@ -193,8 +203,22 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         if video is not None:
             video = video.reshape(N, *video.shape[len(batch) :])
             video_mask = video_mask.reshape(N, -1)
-        loc, _ = self.encoder(self._obs, self._mask, video, video_mask, self._act)
-        action = self.action_head.act(loc[:, -1], sample=self.sample)  # [N, A]
+        if self.cache_video:
+            self._update_video_cache(video, video_mask, is_init, N)
+            loc, _ = self.encoder.step(self._video, self._obs, self._mask, self._act)  # [N, D]
+        else:
+            loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
+        action = self.action_head.act(loc, sample=self.sample)  # [N, A]
         self._act[:, -1] = action
         tensordict.set("action", action.reshape(*batch, act_dim).clamp(-1.0, 1.0))
         return tensordict
+
+    def _update_video_cache(self, video, video_mask, is_init: torch.Tensor, N: int) -> None:
+        """Encode the videos of the rows that start an episode (all rows on the first call)."""
+        if self._video is None or bool(is_init.all()):
+            self._video = self.encoder.encode_video(video, video_mask, N)
+        elif bool(is_init.any()):
+            rows = is_init.nonzero().squeeze(-1)
+            self._video[rows] = self.encoder.encode_video(
+                None if video is None else video[rows], None if video_mask is None else video_mask[rows], len(rows)
+            )

@@ -23,6 +23,8 @@ from typing import Callable
 import torch
 from torch import nn
 
+from tensordict import TensorDict
+
 from wldm.modules.attention import Block, Packing, attention_bias, causal_mask, key_mask, prefixed_causal_mask
 
 TRUNKS: dict[str, type["Trunk"]] = {}
@@ -97,6 +99,29 @@ class Trunk(nn.Module):
     ) -> torch.Tensor:
         raise NotImplementedError
 
+    # -- execution: one new step at a time, the video encoded once per episode -----------------
+    def video_cache(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int) -> TensorDict:
+        """What :meth:`step` needs of a video, computed once per episode: ``TensorDict`` of batch ``[batch]``.
+
+        ``video`` ``[batch, Lv, H]`` tokens (``None``: no video). This default keeps the
+        tokens and :meth:`step` runs :meth:`forward`; trunks whose video part does not
+        depend on the window cache its keys/values instead.
+        """
+        cache = TensorDict({}, batch_size=[batch], device=None if video is None else video.device)
+        if video is not None:
+            cache["video"] = video
+            if video_mask is not None:
+                cache["valid"] = video_mask
+        return cache
+
+    def step(self, cache: TensorDict, obs: torch.Tensor, obs_mask: torch.Tensor,
+             actions: torch.Tensor | None = None) -> torch.Tensor:
+        """Features ``[B, H]`` at the newest window step (the last position), given :meth:`video_cache`.
+
+        Equals ``forward(video, video_mask, obs, obs_mask, actions)[:, -1]``.
+        """
+        return self.forward(cache.get("video", None), cache.get("valid", None), obs, obs_mask, actions)[:, -1]
+
 
 def _expand(video, video_mask, video_index):
     """Per-row videos from distinct ones (trunks that do not share video computation)."""
@@ -105,23 +130,48 @@ def _expand(video, video_mask, video_index):
     return video[video_index], None if video_mask is None else video_mask[video_index]
 
 
+def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor) -> torch.Tensor:
+    """Keys/values ``[U, blocks, P, 2H]`` that causal ``blocks`` give the tokens after ``prefix``.
+
+    ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``; the prefix attends causally among
+    its valid tokens only, and padding tokens (a future segment past ``L``) skip the
+    per-token layers.
+    """
+    packing = Packing(prefix_valid)
+    prefix_mask = attention_bias(causal_mask(prefix_valid), prefix.dtype)  # [U, 1, P, P]
+    tokens = packing.pack(prefix)  # [N, H]
+    last, kvs = len(blocks) - 1, []
+    for i, block in enumerate(blocks):
+        kv, tokens = block.prefix_step(tokens, packing, prefix_mask, update=i < last)
+        kvs.append(kv)
+    return torch.stack(kvs, 1)
+
+
+def after_prefix(blocks: nn.ModuleList, kv: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
+                 valid: torch.Tensor, queries: slice | None = None) -> torch.Tensor:
+    """Causal ``blocks`` over ``[prefix, x]`` given the prefix's :func:`prefix_kv` ``[B, blocks, P, 2H]``.
+
+    ``prefix_valid`` ``[B, P]``, ``x`` ``[B, S, H]``, ``valid`` ``[B, S]``; returns the ``x``
+    part ``[B, S, H]``, or only the positions ``queries`` of the last block.
+    """
+    mask = attention_bias(prefixed_causal_mask(prefix_valid, valid), x.dtype)  # [B, 1, S, P+S]
+    last = len(blocks) - 1
+    for i, block in enumerate(blocks):
+        x = block.forward_after(x, kv[:, i], mask, queries if i == last else None)
+    return x
+
+
 def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
               valid: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
     """Causal blocks over ``[prefix[index], x]``, each distinct prefix computed once; returns the ``x`` part.
 
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
     ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
-    Padding prefix tokens (a future segment past ``L``) skip the per-token layers.
     """
-    packing = Packing(prefix_valid)
-    prefix_mask = attention_bias(causal_mask(prefix_valid), x.dtype)  # [U, 1, P, P]
-    rows_valid = prefix_valid if index is None else prefix_valid.index_select(0, index)
-    mask = attention_bias(prefixed_causal_mask(rows_valid, valid), x.dtype)  # [B, 1, S, P+S]
-    prefix = packing.pack(prefix)  # [N, H]
-    last = len(blocks) - 1
-    for i, block in enumerate(blocks):
-        prefix, x = block.forward_prefixed(prefix, packing, prefix_mask, x, mask, index, update_prefix=i < last)
-    return x
+    kv = prefix_kv(blocks, prefix, prefix_valid)  # [U, blocks, P, 2H]
+    if index is not None:
+        kv, prefix_valid = kv.index_select(0, index), prefix_valid.index_select(0, index)
+    return after_prefix(blocks, kv, prefix_valid, x, valid)
 
 
 def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
@@ -153,6 +203,19 @@ class GPTTrunk(Trunk):
         x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, obs_mask, video_index)
         return self.norm(x)
 
+    def video_cache(self, video, video_mask, batch):
+        if video is None:
+            return Trunk.video_cache(self, video, video_mask, batch)
+        video, video_mask = _prefix(video, video_mask, video)
+        kv = prefix_kv(self.blocks, self._embed_video(video), video_mask)  # [B, layers, Lv, 2H]
+        return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
+
+    def step(self, cache, obs, obs_mask, actions=None):
+        if "kv" not in cache.keys():
+            return Trunk.step(self, cache, obs, obs_mask, actions)
+        x = after_prefix(self.blocks, cache["kv"], cache["valid"], self._embed_window(obs, 1), obs_mask, slice(-1, None))
+        return self.norm(x[:, 0])
+
 
 @register_trunk("dt")
 class DTTrunk(Trunk):
@@ -180,6 +243,19 @@ class DTTrunk(Trunk):
             x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index)
         return self.norm(x[:, ::2])
 
+    video_cache = GPTTrunk.video_cache
+
+    def step(self, cache, obs, obs_mask, actions=None):
+        if "kv" not in cache.keys():
+            return Trunk.step(self, cache, obs, obs_mask, actions)
+        if actions is None:
+            raise ValueError("the dt trunk needs action tokens")
+        B, W, H = obs.shape
+        traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
+        x = after_prefix(self.blocks, cache["kv"], cache["valid"], traj, obs_mask.repeat_interleave(2, dim=1),
+                         slice(-2, -1))  # o_t: the last action token is not seen by it
+        return self.norm(x[:, 0])
+
 
 @register_trunk("vima")
 class VIMATrunk(Trunk):
@@ -203,6 +279,27 @@ class VIMATrunk(Trunk):
                 x = self.cross[i](x, cross_mask, context=ctx)
             x = self.selfs[i](x, self_mask)
         return self.norm(x)
+
+    def video_cache(self, video, video_mask, batch):
+        if video is None:
+            return Trunk.video_cache(self, video, video_mask, batch)
+        video, video_mask = _prefix(video, video_mask, video)
+        ctx = self._embed_video(video)
+        kv = torch.stack([block.context_kv(ctx) for block in self.cross], 1)  # [B, layers, Lv, 2H]
+        return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
+
+    def step(self, cache, obs, obs_mask, actions=None):
+        if "kv" not in cache.keys():
+            return Trunk.step(self, cache, obs, obs_mask, actions)
+        x = self._embed_window(obs, 1)
+        W, last = x.shape[1], self.layers - 1
+        self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
+        cross_mask = attention_bias(key_mask(cache["valid"], W), x.dtype)
+        no_prefix = x.new_zeros(x.shape[0], 0, 2 * x.shape[-1])
+        for i in range(self.layers):
+            x = self.cross[i].forward_kv(x, cache["kv"][:, i], cross_mask)
+            x = self.selfs[i].forward_after(x, no_prefix, self_mask, slice(-1, None) if i == last else None)
+        return self.norm(x[:, 0])
 
 
 @register_trunk("vip")
@@ -242,3 +339,12 @@ class ViPTrunk(Trunk):
         for block in self.blocks:
             x = block(x, mask)
         return self.norm(x[:, prefix.shape[1] :])
+
+    def video_cache(self, video, video_mask, batch):
+        if video is None:
+            return Trunk.video_cache(self, video, video_mask, batch)
+        prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]: the embedding is a 1-token prefix
+        valid = torch.ones(batch, 1, dtype=torch.bool, device=video.device)
+        return TensorDict({"kv": prefix_kv(self.blocks, prefix, valid), "valid": valid}, batch_size=[batch])
+
+    step = GPTTrunk.step
