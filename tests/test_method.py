@@ -274,7 +274,8 @@ def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmea
     video_mask[2, 10:] = False
     with torch.no_grad():
         full_loc, full_scale = enc(obs, mask, video, video_mask, act)
-        loc, scale = enc.step(enc.encode_video(video, video_mask, 4), obs, mask, act)
+        loc, scale = enc.step(enc.encode_video(video, video_mask, 4), *enc.tokenize(obs, act)[:1], mask,
+                              enc.tokenize(obs, act)[1])
     torch.testing.assert_close(loc, full_loc[:, -1], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(scale, full_scale[:, -1], rtol=1e-5, atol=1e-5)
 

@@ -153,7 +153,7 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
     table = reproduce("tiny", cfg, quick=True)
     text = table.read_text()
     assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
-    assert (tmp_path / "tiny-quick" / "runs" / "no_MI+" / "eval" / "results.json").exists()
+    assert (tmp_path / "runs" / "mw-quick" / "no_MI+" / "eval" / "results.json").exists()
 
 
 def test_rollout_video_shows_demo_beside_policy(tiny, tmp_path):

@@ -108,21 +108,32 @@ class VideoStateEncoder(nn.Module):
             tokens = self.frame_tokenizer(video)  # [B, L, H]
         return self.trunk.video_cache(tokens, video_mask, batch)
 
-    def step(
-        self, cache: TensorDict, observation: torch.Tensor, mask: torch.Tensor, action: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(loc, scale)`` ``[B, repr_dim]`` of ``h_v`` at the newest step of the window only.
+    def tokenize(self, observation: torch.Tensor, action: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Observation tokens ``[*B, hidden]`` (and action tokens for trunks that use actions, else ``None``).
 
-        Equals ``forward(observation, mask, video, video_mask, action)`` at position ``-1``,
-        with ``cache = encode_video(video, video_mask, B)``, at a fraction of the cost: the
-        video is not recomputed and the last block computes one query.
+        Tokens do not depend on their position, so an executing policy tokenizes each
+        step once and keeps a window of tokens for :meth:`step`.
         """
         act_tokens = None
         if self.action_tokenizer is not None:
             if action is None:
                 raise ValueError(f"the {self.backbone} trunk needs the window's actions")
             act_tokens = self.action_tokenizer(action)
-        return self.head(self.trunk.step(cache, self.obs_tokenizer(observation), mask, act_tokens))
+        return self.obs_tokenizer(observation), act_tokens
+
+    def step(
+        self, cache: TensorDict, obs_tokens: torch.Tensor, mask: torch.Tensor, action_tokens: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(loc, scale)`` ``[B, repr_dim]`` of ``h_v`` at the newest step of the window only.
+
+        With ``cache = encode_video(video, video_mask, B)`` and ``obs_tokens, action_tokens =
+        tokenize(observation, action)`` (``[B, W, hidden]``) this equals
+        ``forward(observation, mask, video, video_mask, action)`` at position ``-1``, at a
+        fraction of the cost: the video is not recomputed and the last block computes one query.
+        """
+        if self.action_tokenizer is not None and action_tokens is None:
+            raise ValueError(f"the {self.backbone} trunk needs the window's action tokens")
+        return self.head(self.trunk.step(cache, obs_tokens, mask, action_tokens))
 
     def video_embedding(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, hidden]`` embedding of a whole video (the ``vip`` trunk only)."""

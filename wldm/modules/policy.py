@@ -169,10 +169,11 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         self._obs: torch.Tensor | None = None  # [N, W, obs_dim]
         self._act: torch.Tensor | None = None  # [N, W, act_dim]
         self._mask: torch.Tensor | None = None  # [N, W]
+        self._tokens: tuple[torch.Tensor, torch.Tensor | None] | None = None  # [N, W, H] obs (and action) tokens
 
     def reset(self) -> None:
         """Forget every rolling window."""
-        self._obs = self._act = self._mask = self._video = None
+        self._obs = self._act = self._mask = self._video = self._tokens = None
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -187,7 +188,7 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._act = obs.new_zeros(N, self.window, act_dim)
             self._mask = torch.zeros(N, self.window, dtype=torch.bool, device=device)
             is_init = torch.ones_like(is_init)
-            self._video = None
+            self._video = self._tokens = None
         self._obs[is_init] = 0
         self._act[is_init] = 0
         self._mask[is_init] = False
@@ -205,13 +206,33 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             video_mask = video_mask.reshape(N, -1)
         if self.cache_video:
             self._update_video_cache(video, video_mask, is_init, N)
-            loc, _ = self.encoder.step(self._video, self._obs, self._mask, self._act)  # [N, D]
+            obs_tok, act_tok = self._roll_tokens(obs)
+            loc, _ = self.encoder.step(self._video, obs_tok, self._mask, act_tok)  # [N, D]
         else:
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
         action = self.action_head.act(loc, sample=self.sample)  # [N, A]
         self._act[:, -1] = action
+        if self.cache_video and self._tokens[1] is not None:
+            self._tokens[1][:, -1] = self.encoder.tokenize(obs, action)[1]
         tensordict.set("action", action.reshape(*batch, act_dim).clamp(-1.0, 1.0))
         return tensordict
+
+    def _roll_tokens(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Token windows ``[N, W, H]``: shifted left, the newest observation tokenized alone.
+
+        Steps before an episode's start hold stale tokens; the mask hides them, as it
+        hides the zeros of the raw windows. The newest action token is a placeholder
+        until the action is taken (the newest observation's query does not see it)."""
+        obs_tok, act_tok = self.encoder.tokenize(obs, torch.zeros_like(self._act[:, -1]))  # [N, H]
+        if self._tokens is None:
+            W = self.window
+            self._tokens = (obs_tok[:, None].repeat(1, W, 1), None if act_tok is None else act_tok[:, None].repeat(1, W, 1))
+        window = tuple(None if t is None else torch.roll(t, -1, dims=1) for t in self._tokens)
+        window[0][:, -1] = obs_tok
+        if window[1] is not None:
+            window[1][:, -1] = act_tok
+        self._tokens = window
+        return window
 
     def _update_video_cache(self, video, video_mask, is_init: torch.Tensor, N: int) -> None:
         """Encode the videos of the rows that start an episode (all rows on the first call)."""
