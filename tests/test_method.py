@@ -297,7 +297,7 @@ def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans
                          "demo": {"video": videos.clone(), "mask": torch.ones(3, 16, dtype=torch.bool)}}, [3])
         a, b = cached(td.clone())["action"], full(td.clone())["action"]
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
-    assert torch.equal(cached._obs, full._obs)
+    assert torch.equal(cached._mask, full._mask)
 
 
 def test_overfits_a_handful_of_windows(kmeans):

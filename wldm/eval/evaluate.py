@@ -135,13 +135,17 @@ def make_collector(policy, slots: list[dict], shared: dict, backend: str, worker
     from torchrl.collectors import Collector, MultiSyncCollector
 
     shares = split_slots(len(slots), workers)
+    # one device for policy, envs and storage: the collector then copies nothing between steps
+    device = next((p.device for p in policy.parameters()), None)
+    # a policy without parameters (the expert, a constant) runs wherever its inputs are
+    placement = {"device": device or torch.device("cpu"), "trust_policy": device is None}
     if len(shares) == 1:
         env = make_eval_env(slots, shared, backend)
-        return Collector(env, policy, frames_per_batch=frames_per_batch * len(slots), total_frames=-1)
+        return Collector(env, policy, frames_per_batch=frames_per_batch * len(slots), total_frames=-1, **placement)
     fns = [partial(make_eval_env, [slots[i] for i in share], shared, backend) for share in shares]
     return MultiSyncCollector(
         fns, policy, frames_per_batch=[frames_per_batch * len(share) for share in shares], total_frames=-1,
-        cat_results=0,
+        cat_results=0, **placement,
     )
 
 

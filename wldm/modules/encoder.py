@@ -109,15 +109,14 @@ class VideoStateEncoder(nn.Module):
         return self.trunk.video_cache(tokens, video_mask, batch)
 
     def tokenize(self, observation: torch.Tensor, action: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Observation tokens ``[*B, hidden]`` (and action tokens for trunks that use actions, else ``None``).
+        """Observation tokens ``[*B, hidden]``, and action tokens where the trunk uses actions and
+        ``action`` is given (else ``None``).
 
         Tokens do not depend on their position, so an executing policy tokenizes each
         step once and keeps a window of tokens for :meth:`step`.
         """
         act_tokens = None
-        if self.action_tokenizer is not None:
-            if action is None:
-                raise ValueError(f"the {self.backbone} trunk needs the window's actions")
+        if self.action_tokenizer is not None and action is not None:
             act_tokens = self.action_tokenizer(action)
         return self.obs_tokenizer(observation), act_tokens
 

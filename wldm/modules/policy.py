@@ -166,14 +166,15 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         self.encoder, self.action_head = encoder, action_head
         self.window, self.sample, self.cache_video = window, sample, cache_video
         self._video: TensorDict | None = None  # batch [N]: encoder.encode_video of each row's episode
-        self._obs: torch.Tensor | None = None  # [N, W, obs_dim]
-        self._act: torch.Tensor | None = None  # [N, W, act_dim]
-        self._mask: torch.Tensor | None = None  # [N, W]
-        self._tokens: tuple[torch.Tensor, torch.Tensor | None] | None = None  # [N, W, H] obs (and action) tokens
+        # rolling windows: observations [N, W, obs_dim] and actions [N, W, act_dim], or with
+        # cache_video their tokens [N, W, hidden] (each step is tokenized once); valid steps [N, W]
+        self._obs: torch.Tensor | None = None
+        self._act: torch.Tensor | None = None
+        self._mask: torch.Tensor | None = None
 
     def reset(self) -> None:
         """Forget every rolling window."""
-        self._obs = self._act = self._mask = self._video = self._tokens = None
+        self._obs = self._act = self._mask = self._video = None
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -182,57 +183,46 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         N, device = obs.shape[0], obs.device
         is_init = tensordict.get("is_init", None)
         is_init = torch.ones(N, dtype=torch.bool, device=device) if is_init is None else is_init.reshape(N)
-        act_dim = self.action_head.act_dim
-        if self._obs is None or self._obs.shape[0] != N:
-            self._obs = obs.new_zeros(N, self.window, obs.shape[-1])
-            self._act = obs.new_zeros(N, self.window, act_dim)
-            self._mask = torch.zeros(N, self.window, dtype=torch.bool, device=device)
+        if self._mask is None or self._mask.shape[0] != N:
+            self.reset()
             is_init = torch.ones_like(is_init)
-            self._video = self._tokens = None
-        self._obs[is_init] = 0
-        self._act[is_init] = 0
-        self._mask[is_init] = False
+        starts = is_init if bool(is_init.any()) else None  # rows whose windows restart
         # shift left, the newest step at the end (as the training windows)
-        self._obs = torch.roll(self._obs, -1, dims=1)
-        self._act = torch.roll(self._act, -1, dims=1)
-        self._mask = torch.roll(self._mask, -1, dims=1)
-        self._obs[:, -1] = obs
-        self._act[:, -1] = 0
-        self._mask[:, -1] = True
+        self._mask = self._push(self._mask, torch.ones(N, dtype=torch.bool, device=device), starts)
         video = tensordict.get(("demo", "video"), None)
         video_mask = tensordict.get(("demo", "mask"), None)
         if video is not None:
             video = video.reshape(N, *video.shape[len(batch) :])
             video_mask = video_mask.reshape(N, -1)
+        uses_actions = self.encoder.uses_actions
         if self.cache_video:
-            self._update_video_cache(video, video_mask, is_init, N)
-            obs_tok, act_tok = self._roll_tokens(obs)
-            loc, _ = self.encoder.step(self._video, obs_tok, self._mask, act_tok)  # [N, D]
+            if starts is not None or self._video is None:
+                self._update_video_cache(video, video_mask, is_init, N)
+            obs_tok = self.encoder.obs_tokenizer(obs)  # [N, H]
+            self._obs = self._push(self._obs, obs_tok, starts)  # token windows [N, W, H]
+            if uses_actions:
+                self._act = self._push(self._act, torch.zeros_like(obs_tok), starts)  # a_t: unseen by o_t
+            loc, _ = self.encoder.step(self._video, self._obs, self._mask, self._act)  # [N, D]
         else:
+            self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
+            self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
         action = self.action_head.act(loc, sample=self.sample)  # [N, A]
-        self._act[:, -1] = action
-        if self.cache_video and self._tokens[1] is not None:
-            self._tokens[1][:, -1] = self.encoder.tokenize(obs, action)[1]
-        tensordict.set("action", action.reshape(*batch, act_dim).clamp(-1.0, 1.0))
+        if not self.cache_video:
+            self._act[:, -1] = action
+        elif uses_actions:
+            self._act[:, -1] = self.encoder.action_tokenizer(action)
+        tensordict.set("action", action.reshape(*batch, -1).clamp(-1.0, 1.0))
         return tensordict
 
-    def _roll_tokens(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Token windows ``[N, W, H]``: shifted left, the newest observation tokenized alone.
-
-        Steps before an episode's start hold stale tokens; the mask hides them, as it
-        hides the zeros of the raw windows. The newest action token is a placeholder
-        until the action is taken (the newest observation's query does not see it)."""
-        obs_tok, act_tok = self.encoder.tokenize(obs, torch.zeros_like(self._act[:, -1]))  # [N, H]
-        if self._tokens is None:
-            W = self.window
-            self._tokens = (obs_tok[:, None].repeat(1, W, 1), None if act_tok is None else act_tok[:, None].repeat(1, W, 1))
-        window = tuple(None if t is None else torch.roll(t, -1, dims=1) for t in self._tokens)
-        window[0][:, -1] = obs_tok
-        if window[1] is not None:
-            window[1][:, -1] = act_tok
-        self._tokens = window
-        return window
+    def _push(self, window: torch.Tensor | None, new: torch.Tensor, starts: torch.Tensor | None) -> torch.Tensor:
+        """``window`` ``[N, W, *]`` shifted left by one with ``new`` ``[N, *]`` at the end; the rows in
+        ``starts`` (bool ``[N]``) are cleared first (zeros, ``False``), so their earlier steps are padding."""
+        if window is None:
+            window = new.new_zeros(new.shape[0], self.window, *new.shape[1:])
+        elif starts is not None:
+            window = window.masked_fill(starts.view(-1, *[1] * (window.dim() - 1)), 0)
+        return torch.cat([window[:, 1:], new[:, None]], 1)
 
     def _update_video_cache(self, video, video_mask, is_init: torch.Tensor, N: int) -> None:
         """Encode the videos of the rows that start an episode (all rows on the first call)."""
