@@ -12,7 +12,9 @@ one collector batch of ``N x steps`` frames; the table keeps the best of ``--rep
 (the machine is shared), and ``fraction`` is policy / constant steps/s. The last two
 columns split a batch step: the constant-action stack's time (envs, transforms,
 collector) and one call of the policy alone on a batch of ``N`` (no env), so
-``fraction`` ~ env / (env + policy).
+``fraction`` ~ env / (env + policy); the policy caches the video per episode
+(``cache_video=True``, the default), and the last column times the full forward of
+every call (``cache_video=False``) for comparison.
 """
 
 from __future__ import annotations
@@ -90,8 +92,8 @@ def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) ->
     parts = make_policy("gpt", data, hidden=64, layers=2, heads=4, video_frames=32)
     lines = [
         "| backend | workers | envs | constant action steps/s | policy (gpt 2x64) steps/s | fraction "
-        "| ms / batch step, constant | ms / policy call alone |",
-        "|---|---|---|---|---|---|---|---|",
+        "| ms / batch step, constant | ms / policy call alone | ms / policy call alone, full forward |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for backend in backends:
         for workers in workers_list:
@@ -99,14 +101,15 @@ def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) ->
                 if workers > n:
                     continue
                 combos = combos_for(n)
-                const, pol, alone = [], [], []
+                const, pol, alone, alone_full = [], [], [], []
                 for _ in range(repeats):  # interleaved, so both see the same machine load
                     const.append(steps_per_s(ConstantPolicy(), data, combos, steps, backend, workers))
                     pol.append(steps_per_s(parts.policy(), data, combos, steps, backend, workers))
                     alone.append(policy_ms(parts.policy(), len(combos) // workers))
+                    alone_full.append(policy_ms(parts.policy(cache_video=False), len(combos) // workers))
                 c, p = max(const), max(pol)
                 line = (f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} | {1e3 * n / c:.2f} "
-                        f"| {min(alone):.2f} |")
+                        f"| {min(alone):.2f} | {min(alone_full):.2f} |")
                 print(line, flush=True)
                 lines.append(line)
     return lines
@@ -142,8 +145,10 @@ def main() -> None:
             "Full `evaluate()` (collector, envs, transforms, success counts) with the policy vs the same",
             "stack with a constant zero action and no policy. `batched`: one `MultiTaskBatchEnv` (default);",
             "`serial`: `SerialEnv` of per-scene `GymWrapper` envs (the previous stack).",
-            "The last two columns split one batch step: the constant-action stack's time, and one policy",
-            "call alone on a batch of N (no env): fraction ~ env / (env + policy).",
+            "The last columns split one batch step: the constant-action stack's time, and one policy",
+            "call alone on a batch of N (no env): fraction ~ env / (env + policy). The policy encodes the",
+            "video once per episode (`cache_video=True`, the default); the last column is the full forward",
+            "of window and video at every call (`cache_video=False`), for comparison.",
             "",
             *lines,
         ]

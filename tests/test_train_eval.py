@@ -222,7 +222,7 @@ def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     assert row_config("metaworld", "vbet", [], ["epochs=3"]).method.name == "vbet"
 
 
-def test_reproduce_tables_share_runs_of_the_same_config(tiny, tmp_path):
+def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel(tiny, tmp_path):
     from omegaconf import OmegaConf
 
     from wldm.reproduce import reproduce
@@ -235,7 +235,8 @@ def test_reproduce_tables_share_runs_of_the_same_config(tiny, tmp_path):
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.first = ["wldm", "vbet"]
     cfg.tables.second = ["wldm"]
-    reproduce("first", cfg, quick=True)
+    first = reproduce("first", cfg, quick=True, jobs=2).read_text()  # two rows at once, in worker processes
+    assert "| wldm (ordered) |" in first and "| vbet (ordered) |" in first and "with 2 job(s)" in first
     ckpt = tmp_path / "runs" / "mw-quick" / "wldm" / "last.pt"
     stamp = ckpt.stat().st_mtime_ns
     text = reproduce("second", cfg, quick=True).read_text()

@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
+
+import torch
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -48,16 +54,43 @@ def row_config(suite: str, method: str, overrides: list[str], quick_train: list[
     return cfg
 
 
-def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None) -> Path:
+def run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
+            quick_train: list[str], ev: dict, threads: int | None = None):
+    """Train (or resume) one table row and evaluate it; ``(report, seconds)``. Runs in a worker with ``jobs > 1``."""
     from wldm.data import load_dataset
-    from wldm.data.collect import CollectConfig, collect
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
+
+    t = time.perf_counter()
+    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={runs / label.replace(' ', '_')}",
+                                         f"seed={seed}", "resume=true", *overrides,
+                                         *([f"threads={threads}"] if threads else [])], quick_train)
+    run_dir = train(run_cfg)
+    parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
+    if threads:
+        torch.set_num_threads(int(threads))
+    report = evaluate(parts.policy(), load_dataset(data_dir), suite=suite, video_frames=parts.config.video_frames,
+                      seed=seed, label=label, **ev)
+    report.save(run_dir / "eval")
+    return report, time.perf_counter() - t
+
+
+def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
+    """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
+
+    ``jobs > 1`` runs that many rows at once in worker processes, each with
+    ``threads`` (default: the CPU count / ``jobs``) torch threads: on a few cores,
+    small models train faster as parallel single-thread jobs than as one multi-thread job.
+    """
+    from wldm.data import load_dataset
+    from wldm.data.collect import CollectConfig, collect
 
     if table not in cfg.tables:
         raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
     if cfg.suite not in EXPERIMENTS:
         raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
+    if jobs < 1:
+        raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
     t0 = time.perf_counter()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
@@ -71,36 +104,38 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
+    entries = _entries(cfg.tables[table])
+    jobs = min(jobs, len(entries))
     extra = list(cfg.quick.train) if quick else []
+    if jobs > 1:
+        threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+        extra.append("log.progress=false")  # parallel bars would interleave
     # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
     # resuming refuses a run directory that was trained with another config
     runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + ("-quick" if quick else ""))
-    rows, timings = [], {}
-    for label, method, overrides in _entries(cfg.tables[table]):
-        run_name = label.replace(" ", "_")
-        t = time.perf_counter()
-        run_cfg = row_config(cfg.suite, method, [f"dataset={data_dir}", f"out_dir={runs / run_name}",
-                                                 f"seed={cfg.seed}", "resume=true", *overrides,
-                                                 *([f"threads={threads}"] if threads else [])], extra)
-        run_dir = train(run_cfg)
-        parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
-        report = evaluate(parts.policy(), data, suite=cfg.suite, video_frames=parts.config.video_frames,
-                          seed=int(cfg.seed), label=label, **ev)
-        report.save(run_dir / "eval")
-        timings[label] = time.perf_counter() - t
-        rows.append(report)
+    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), quick_train=extra,
+                  ev=ev, threads=threads)
+    if jobs == 1:
+        results = [row(*entry) for entry in entries]
+    else:
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            results = list(pool.map(row, *zip(*entries)))
+    rows = [report for report, _ in results]
+    timings = {label: seconds for (label, _, _), (_, seconds) in zip(entries, results)}
     header = rows[0].markdown().splitlines()[:2]
     lines = header + [r.markdown().splitlines()[2] for r in rows]
     lines.append("")
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
-                 f"wall time {time.perf_counter() - t0:.0f} s ("
+                 f"wall time {time.perf_counter() - t0:.0f} s with {jobs} job(s) ("
                  + ", ".join(f"{k}: {v:.0f} s" for k, v in timings.items()) + ")")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text("\n".join(lines) + "\n")
+    tmp = out / ".table.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(out / "table.md")
     print("\n".join(lines))
     return out / "table.md"
 
 
-def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None) -> Path:
+def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1) -> Path:
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
-    return reproduce(table, cfg, quick=quick, threads=threads)
+    return reproduce(table, cfg, quick=quick, threads=threads, jobs=jobs)
