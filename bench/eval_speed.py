@@ -51,20 +51,31 @@ class ConstantPolicy(TensorDictModuleBase):
 
 
 def combos_for(n: int) -> list[str]:
+    """The first ``n`` combinations (held-out ones first); more than 24 envs repeat them (see :func:`slots`)."""
     from wldm.envs.tasks import METAWORLD
 
     pool = list(METAWORLD.test_combos) + [c for c in METAWORLD.train_combos() if c not in METAWORLD.test_combos]
-    return pool[:n]
+    return pool[: min(n, len(pool))]
 
 
-def steps_per_s(policy, data, combos: list[str], steps: int, backend: str, workers: int) -> float:
+def slots(n: int) -> tuple[list[str], int]:
+    """``(combos, envs_per_combo)`` giving ``n`` envs: one per combination, several per combination past 24."""
+    combos = combos_for(n)
+    if n % len(combos):
+        raise SystemExit(f"--envs {n}: more than {len(combos)} envs must be a multiple of {len(combos)}")
+    return combos, n // len(combos)
+
+
+def steps_per_s(policy, data, n: int, steps: int, backend: str, workers: int) -> float:
     from wldm.eval import evaluate
 
+    combos, per_combo = slots(n)
     report = evaluate(
-        policy, data, combos=combos, videos_per_combo=1, runs_per_video=1, video_frames=32,
-        max_episode_steps=steps, frames_per_batch=steps, backend=backend, workers=workers, progress=False,
+        policy, data, combos=combos, videos_per_combo=1, runs_per_video=per_combo, envs_per_combo=per_combo,
+        video_frames=32, max_episode_steps=steps, frames_per_batch=steps, backend=backend, workers=workers,
+        progress=False,
     )
-    return len(combos) * steps / report.seconds
+    return n * steps / report.seconds
 
 
 def policy_ms(policy, n: int, calls: int = 200) -> float:
@@ -100,13 +111,12 @@ def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) ->
             for n in env_counts:
                 if workers > n:
                     continue
-                combos = combos_for(n)
                 const, pol, alone, alone_full = [], [], [], []
                 for _ in range(repeats):  # interleaved, so both see the same machine load
-                    const.append(steps_per_s(ConstantPolicy(), data, combos, steps, backend, workers))
-                    pol.append(steps_per_s(parts.policy(), data, combos, steps, backend, workers))
-                    alone.append(policy_ms(parts.policy(), len(combos) // workers))
-                    alone_full.append(policy_ms(parts.policy(cache_video=False), len(combos) // workers))
+                    const.append(steps_per_s(ConstantPolicy(), data, n, steps, backend, workers))
+                    pol.append(steps_per_s(parts.policy(), data, n, steps, backend, workers))
+                    alone.append(policy_ms(parts.policy(), n // workers))
+                    alone_full.append(policy_ms(parts.policy(cache_video=False), n // workers))
                 c, p = max(const), max(pol)
                 line = (f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} | {1e3 * n / c:.2f} "
                         f"| {min(alone):.2f} | {min(alone_full):.2f} |")

@@ -9,6 +9,7 @@ seed: 0
 backend: batched         # batched (one in-process MultiTaskBatchEnv) | serial (SerialEnv) | parallel (ParallelEnv)
 parallel: false          # true: shorthand for backend=parallel (one process per combination)
 workers: 1               # >1: a MultiSyncCollector of this many processes shares the combinations
+envs_per_combo: null     # env slots per combination sharing its episodes (null: one per video, 21 envs for 7 x 3)
 sample: false            # sample action bins instead of argmax
 threads: null
 out_dir: null            # default: <checkpoint dir>/eval

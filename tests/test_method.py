@@ -274,8 +274,13 @@ def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmea
     video_mask[2, 10:] = False
     with torch.no_grad():
         full_loc, full_scale = enc(obs, mask, video, video_mask, act)
-        loc, scale = enc.step(enc.encode_video(video, video_mask, 4), *enc.tokenize(obs, act)[:1], mask,
-                              enc.tokenize(obs, act)[1])
+        obs_tokens, act_tokens = enc.tokenize(obs, act)
+        loc, scale = enc.step(enc.encode_video(video, video_mask, 4), obs_tokens, mask, act_tokens)
+        # with room reserved for the window's keys/values, reused by consecutive steps
+        cache = enc.encode_video(video, video_mask, 4, window=obs.shape[1])
+        for _ in range(2):
+            loc2, _ = enc.step(cache, obs_tokens, mask, act_tokens)
+            torch.testing.assert_close(loc2, full_loc[:, -1], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(loc, full_loc[:, -1], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(scale, full_scale[:, -1], rtol=1e-5, atol=1e-5)
 

@@ -121,6 +121,11 @@ def test_evaluation_of_the_expert_scores_full_success_and_is_repeatable(tiny):
     assert report.per_combo()["ODWB"]["ordered"] == 4.0 and report.summary()["ordered_mean"] == 4.0
     again = evaluate(MetaWorldExpertPolicy(seed=0), suite="metaworld", dataset=str(tiny), **kwargs)
     assert again.episodes == report.episodes
+    # each episode is fixed by its seed and video: sharing a combination's plan over 2 env slots changes nothing
+    shared = evaluate(MetaWorldExpertPolicy(seed=0), data, envs_per_combo=2, **kwargs)
+    assert shared.episodes == report.episodes
+    with pytest.raises(ValueError, match=r"envs_per_combo must be in \[1, videos x runs = 2\]"):
+        evaluate(MetaWorldExpertPolicy(seed=0), data, envs_per_combo=3, **kwargs)
     assert "| expert (ordered) | 4.00 | 4.00 | 4.00 ± 0.00 |" in report.markdown()
 
 

@@ -120,7 +120,7 @@ def make_eval_env(slots: list[dict], shared: dict, backend: str = "batched"):
 
 
 def split_slots(n: int, workers: int) -> list[range]:
-    """Contiguous shares of ``n`` slots over ``workers`` processes (sizes differ by at most one)."""
+    """Contiguous shares of ``n`` items over ``workers`` parts (processes, env slots); sizes differ by at most one."""
     if workers <= 0:
         raise ValueError(f"workers must be positive, got {workers}")
     workers = min(workers, n)
@@ -164,6 +164,7 @@ def evaluate(
     parallel: bool = False,
     backend: str | None = None,
     workers: int = 1,
+    envs_per_combo: int | None = None,
     frames_per_batch: int | None = None,
     progress: bool = True,
     label: str = "policy",
@@ -180,6 +181,10 @@ def evaluate(
         parallel: shorthand for ``backend="parallel"``.
         backend: ``"batched"`` (default), ``"serial"`` or ``"parallel"`` (see the module doc).
         workers: processes of a ``MultiSyncCollector`` sharing the slots (``1``: this process).
+        envs_per_combo: env slots sharing each combination's episodes (contiguous shares of
+            its video x run plan), so the policy runs on a larger batch; ``None``: one slot
+            per video. Each episode is fixed by its seed and video, so the layout changes
+            only float rounding inside the batched policy.
         frames_per_batch: collector steps per env between result checks (default 100,
             10 for pixel videos: the collector stores the conditioning video at every step).
     """
@@ -200,18 +205,25 @@ def evaluate(
     backend = backend or ("parallel" if parallel else "batched")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    slots, plans = [], []
+    per_combo = videos_per_combo if envs_per_combo is None else int(envs_per_combo)
+    if not 1 <= per_combo <= videos_per_combo * runs_per_video:
+        raise ValueError(f"envs_per_combo must be in [1, videos x runs = {videos_per_combo * runs_per_video}], "
+                         f"got {envs_per_combo}")
+    slots, plans, slot_combo = [], [], []
     for ci, c in enumerate(combos):
         split = dataset.test if c in spec.test_combos else dataset.train
         videos = split.demo_videos(frames=frames, combo=c)
         if len(videos) < videos_per_combo:
             raise ValueError(f"{c}: the dataset has {len(videos)} demonstrations, {videos_per_combo} requested")
         plan = [(v, r) for v in range(videos_per_combo) for r in range(runs_per_video)]
-        plans.append(plan)
-        slots.append(
-            dict(tasks=c, episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in plan],
-                 demos=[videos[v] for v, _ in plan])
-        )
+        for share in split_slots(len(plan), per_combo):
+            part = [plan[i] for i in share]
+            plans.append(part)
+            slot_combo.append(c)
+            slots.append(
+                dict(tasks=c, episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in part],
+                     demos=[videos[v] for v, _ in part])
+            )
     shared = dict(suite=suite, max_episode_steps=max_episode_steps, demo_frames=video_frames, demo_sequential=True)
     if hasattr(policy, "reset"):
         policy.reset()
@@ -240,7 +252,7 @@ def evaluate(
                         if finished[w] < len(plans[w]):
                             v, r = plans[w][finished[w]]
                             report.episodes.append(
-                                {"combo": combos[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
+                                {"combo": slot_combo[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
                                  "set": int(sets[w, t]), "steps": steps_in_episode[w]}
                             )
                             bar.update(1)

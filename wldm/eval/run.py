@@ -37,6 +37,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         parallel=bool(cfg.parallel),
         backend=cfg.get("backend") or None,
         workers=int(cfg.get("workers") or 1),
+        envs_per_combo=cfg.get("envs_per_combo"),
         progress=bool(cfg.progress),
         label=state["method"],
     )

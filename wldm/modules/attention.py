@@ -119,15 +119,24 @@ class Block(nn.Module):
         return kv_p, prefix + self.drop(self.mlp(self.norm2(prefix)))
 
     def forward_after(
-        self, x: torch.Tensor, kv_prefix: torch.Tensor, mask: torch.Tensor, queries: slice | None = None
+        self, x: torch.Tensor, kv_prefix: torch.Tensor, mask: torch.Tensor, queries: slice | None = None,
+        scratch: bool = False,
     ) -> torch.Tensor:
         """The tokens ``x`` ``[B, S, H]`` after a prefix whose keys/values are ``kv_prefix`` ``[B, P, 2H]``.
 
         ``mask`` ``[B, 1, S, P + S]``; ``queries`` (e.g. ``slice(-1, None)``) computes only
         those positions' outputs (all of ``x`` still gives keys and values): ``[B, S', H]``.
+        With ``scratch`` (inference only), ``kv_prefix`` is ``[B, P + S, 2H]`` and ``x``'s keys
+        and values are written into its last ``S`` rows instead of a fresh concatenation.
         """
         hx = self.norm1(x)
-        kv = torch.cat([kv_prefix, self.attn.kv(hx)], 1)  # [B, P+S, 2H]
+        if scratch:
+            kv = kv_prefix  # [B, P+S, 2H]
+            kv[:, kv.shape[1] - x.shape[1] :] = self.attn.kv(hx)
+        elif kv_prefix.shape[1] == 0:
+            kv = self.attn.kv(hx)
+        else:
+            kv = torch.cat([kv_prefix, self.attn.kv(hx)], 1)  # [B, P+S, 2H]
         if queries is not None:
             x, hx, mask = x[:, queries], hx[:, queries], mask[:, :, queries]
         x = x + self.drop(self.attn.attend(hx, kv, mask))
@@ -171,4 +180,5 @@ def attention_bias(mask: torch.Tensor, dtype: torch.dtype = torch.float32) -> to
 
     Built once per trunk call and shared by its blocks; every row must allow a key.
     """
-    return torch.zeros(mask.shape, dtype=dtype, device=mask.device).masked_fill_(~mask, float("-inf"))
+    bias = torch.where(mask, 0.0, float("-inf"))  # float32
+    return bias if dtype == bias.dtype else bias.to(dtype)

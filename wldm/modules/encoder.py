@@ -95,18 +95,22 @@ class VideoStateEncoder(nn.Module):
         """``(loc, scale)`` ``[B, W, repr_dim]`` of ``h_v`` at each window step (``video_index``: see :meth:`features`)."""
         return self.head(self.features(observation, mask, video, video_mask, action, video_index))
 
-    def encode_video(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int) -> TensorDict:
+    def encode_video(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int,
+                     window: int = 0) -> TensorDict:
         """The per-episode part of execution: the trunk's cache of ``video`` ``[batch, L, *frame]``.
 
         For ``gpt``/``dt`` (causal video prefix) and ``vip`` the keys/values every block
         gives the window, for ``vima`` those of its cross-attention context; see :meth:`step`.
+        ``window`` (the steps of each :meth:`step` call) reserves room in the cache for the
+        window's own keys and values, which each step then overwrites: the cache is the
+        executing policy's scratch space, not to be shared by two windows.
         """
         tokens = None
         if self.sees_video:
             if video is None:
                 raise ValueError("this encoder conditions on a video but got none")
             tokens = self.frame_tokenizer(video)  # [B, L, H]
-        return self.trunk.video_cache(tokens, video_mask, batch)
+        return self.trunk.video_cache(tokens, video_mask, batch, window)
 
     def tokenize(self, observation: torch.Tensor, action: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Observation tokens ``[*B, hidden]``, and action tokens where the trunk uses actions and
@@ -130,9 +134,15 @@ class VideoStateEncoder(nn.Module):
         ``forward(observation, mask, video, video_mask, action)`` at position ``-1``, at a
         fraction of the cost: the video is not recomputed and the last block computes one query.
         """
+        return self.head(self.step_features(cache, obs_tokens, mask, action_tokens))
+
+    def step_features(
+        self, cache: TensorDict, obs_tokens: torch.Tensor, mask: torch.Tensor, action_tokens: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Trunk features ``[B, hidden]`` at the newest step (:meth:`step` before the Gaussian head)."""
         if self.action_tokenizer is not None and action_tokens is None:
             raise ValueError(f"the {self.backbone} trunk needs the window's action tokens")
-        return self.head(self.trunk.step(cache, obs_tokens, mask, action_tokens))
+        return self.trunk.step(cache, obs_tokens, mask, action_tokens)
 
     def video_embedding(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, hidden]`` embedding of a whole video (the ``vip`` trunk only)."""

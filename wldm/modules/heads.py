@@ -21,6 +21,10 @@ class GaussianHead(nn.Module):
         self.loc = nn.Linear(hidden, repr_dim)
         self.scale = None if deterministic else nn.Linear(hidden, repr_dim)
 
+    def mean(self, features: torch.Tensor) -> torch.Tensor:
+        """``loc`` alone (what a policy executes)."""
+        return self.loc(features)
+
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = self.loc(features)
         if self.scale is None:

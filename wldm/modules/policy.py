@@ -202,7 +202,8 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._obs = self._push(self._obs, obs_tok, starts)  # token windows [N, W, H]
             if uses_actions:
                 self._act = self._push(self._act, torch.zeros_like(obs_tok), starts)  # a_t: unseen by o_t
-            loc, _ = self.encoder.step(self._video, self._obs, self._mask, self._act)  # [N, D]
+            features = self.encoder.step_features(self._video, self._obs, self._mask, self._act)  # [N, H]
+            loc = self.encoder.head.mean(features)  # [N, D]
         else:
             self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
             self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
@@ -227,9 +228,10 @@ class VideoConditionedPolicy(TensorDictModuleBase):
     def _update_video_cache(self, video, video_mask, is_init: torch.Tensor, N: int) -> None:
         """Encode the videos of the rows that start an episode (all rows on the first call)."""
         if self._video is None or bool(is_init.all()):
-            self._video = self.encoder.encode_video(video, video_mask, N)
+            self._video = self.encoder.encode_video(video, video_mask, N, self.window)
         elif bool(is_init.any()):
             rows = is_init.nonzero().squeeze(-1)
             self._video[rows] = self.encoder.encode_video(
-                None if video is None else video[rows], None if video_mask is None else video_mask[rows], len(rows)
+                None if video is None else video[rows], None if video_mask is None else video_mask[rows], len(rows),
+                self.window,
             )

@@ -100,10 +100,13 @@ class Trunk(nn.Module):
         raise NotImplementedError
 
     # -- execution: one new step at a time, the video encoded once per episode -----------------
-    def video_cache(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int) -> TensorDict:
+    def video_cache(self, video: torch.Tensor | None, video_mask: torch.Tensor | None, batch: int,
+                    window: int = 0) -> TensorDict:
         """What :meth:`step` needs of a video, computed once per episode: ``TensorDict`` of batch ``[batch]``.
 
-        ``video`` ``[batch, Lv, H]`` tokens (``None``: no video). This default keeps the
+        ``video`` ``[batch, Lv, H]`` tokens (``None``: no video); ``window``: the steps per
+        :meth:`step` call, for trunks that reserve room for the window's keys and values
+        in the cache (``0``: none; each step then concatenates). This default keeps the
         tokens and :meth:`step` runs :meth:`forward`; trunks whose video part does not
         depend on the window cache its keys/values instead.
         """
@@ -152,13 +155,21 @@ def after_prefix(blocks: nn.ModuleList, kv: torch.Tensor, prefix_valid: torch.Te
     """Causal ``blocks`` over ``[prefix, x]`` given the prefix's :func:`prefix_kv` ``[B, blocks, P, 2H]``.
 
     ``prefix_valid`` ``[B, P]``, ``x`` ``[B, S, H]``, ``valid`` ``[B, S]``; returns the ``x``
-    part ``[B, S, H]``, or only the positions ``queries`` of the last block.
+    part ``[B, S, H]``, or only the positions ``queries`` of the last block. A ``kv`` of
+    ``P + S`` rows (:func:`with_scratch`) takes ``x``'s keys and values in its last ``S``.
     """
     mask = attention_bias(prefixed_causal_mask(prefix_valid, valid), x.dtype)  # [B, 1, S, P+S]
+    scratch = kv.shape[2] == prefix_valid.shape[1] + x.shape[1]
     last = len(blocks) - 1
     for i, block in enumerate(blocks):
-        x = block.forward_after(x, kv[:, i], mask, queries if i == last else None)
+        x = block.forward_after(x, kv[:, i], mask, queries if i == last else None, scratch=scratch)
     return x
+
+
+def with_scratch(kv: torch.Tensor, tokens: int) -> torch.Tensor:
+    """``[B, blocks, P, 2H]`` -> ``[B, blocks, P + tokens, 2H]``: room for the keys and values of the
+    ``tokens`` after the prefix, overwritten by every :func:`after_prefix` call (execution only)."""
+    return torch.cat([kv, kv.new_zeros(*kv.shape[:2], tokens, kv.shape[-1])], 2)
 
 
 def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
@@ -203,11 +214,15 @@ class GPTTrunk(Trunk):
         x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, obs_mask, video_index)
         return self.norm(x)
 
-    def video_cache(self, video, video_mask, batch):
+    tokens_per_step = 1  # window tokens per observation
+
+    def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
-            return Trunk.video_cache(self, video, video_mask, batch)
+            return Trunk.video_cache(self, video, video_mask, batch, window)
         video, video_mask = _prefix(video, video_mask, video)
         kv = prefix_kv(self.blocks, self._embed_video(video), video_mask)  # [B, layers, Lv, 2H]
+        if window:
+            kv = with_scratch(kv, self.tokens_per_step * window)  # [B, layers, Lv + window tokens, 2H]
         return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
 
     def step(self, cache, obs, obs_mask, actions=None):
@@ -244,6 +259,7 @@ class DTTrunk(Trunk):
         return self.norm(x[:, ::2])
 
     video_cache = GPTTrunk.video_cache
+    tokens_per_step = 2  # o_t, a_t
 
     def step(self, cache, obs, obs_mask, actions=None):
         if "kv" not in cache.keys():
@@ -280,9 +296,9 @@ class VIMATrunk(Trunk):
             x = self.selfs[i](x, self_mask)
         return self.norm(x)
 
-    def video_cache(self, video, video_mask, batch):
+    def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
-            return Trunk.video_cache(self, video, video_mask, batch)
+            return Trunk.video_cache(self, video, video_mask, batch, window)
         video, video_mask = _prefix(video, video_mask, video)
         ctx = self._embed_video(video)
         kv = torch.stack([block.context_kv(ctx) for block in self.cross], 1)  # [B, layers, Lv, 2H]
@@ -340,11 +356,12 @@ class ViPTrunk(Trunk):
             x = block(x, mask)
         return self.norm(x[:, prefix.shape[1] :])
 
-    def video_cache(self, video, video_mask, batch):
+    def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
-            return Trunk.video_cache(self, video, video_mask, batch)
+            return Trunk.video_cache(self, video, video_mask, batch, window)
         prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]: the embedding is a 1-token prefix
         valid = torch.ones(batch, 1, dtype=torch.bool, device=video.device)
-        return TensorDict({"kv": prefix_kv(self.blocks, prefix, valid), "valid": valid}, batch_size=[batch])
+        kv = prefix_kv(self.blocks, prefix, valid)
+        return TensorDict({"kv": with_scratch(kv, window) if window else kv, "valid": valid}, batch_size=[batch])
 
     step = GPTTrunk.step
