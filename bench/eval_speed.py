@@ -133,9 +133,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--backends", nargs="*", default=["batched", "serial"])
     parser.add_argument("--workers", type=int, nargs="*", default=[1])
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (the policy's)")
     parser.add_argument("--out", default="bench/RESULTS-eval.md")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     from wldm.data import load_dataset
 
     data = load_dataset(args.dataset)
