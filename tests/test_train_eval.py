@@ -217,6 +217,16 @@ def test_split_slots_shares_contiguously():
         split_slots(3, 0)
 
 
+def test_run_names_of_table_rows_are_valid_override_values():
+    from wldm.config import load_config
+    from wldm.reproduce import run_name
+
+    assert run_name("wldm a1=1e-3 a2=10") == "wldm_a1_1e-3_a2_10" and run_name("no MI+") == "no_MI+"
+    for spec in load_config("reproduce", []).tables.table8:
+        cfg = load_config("train", ["experiment=mw/wldm", f"out_dir=runs/{run_name(spec.label)}", *spec.overrides])
+        assert cfg.out_dir == f"runs/{run_name(spec.label)}"
+
+
 def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     from wldm.reproduce import row_config
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import re
 import time
+import traceback
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from pathlib import Path
@@ -54,15 +56,31 @@ def row_config(suite: str, method: str, overrides: list[str], quick_train: list[
     return cfg
 
 
-def run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
-            quick_train: list[str], ev: dict, threads: int | None = None):
-    """Train (or resume) one table row and evaluate it; ``(report, seconds)``. Runs in a worker with ``jobs > 1``."""
+def run_name(label: str) -> str:
+    """A row's run directory name: its label with anything but letters, digits and ``._+-`` as ``_``
+    (``"wldm a1=1e-3 a2=10"`` -> ``"wldm_a1_1e-3_a2_10"``; ``=`` would break the override)."""
+    return re.sub(r"[^\w.+-]", "_", label)
+
+
+def run_row(label: str, method: str, overrides: list[str], **kwargs):
+    """Train (or resume) one table row and evaluate it; ``(report, seconds)``. Runs in a worker with ``jobs > 1``,
+    where an error comes back as a ``RuntimeError`` with the worker's traceback (some errors do not pickle)."""
+    try:
+        return _run_row(label, method, overrides, **kwargs)
+    except Exception:
+        if mp.parent_process() is None:  # in this process: the original error
+            raise
+        raise RuntimeError(f"table row {label!r} failed:\n{traceback.format_exc()}") from None
+
+
+def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
+             quick_train: list[str], ev: dict, threads: int | None = None):
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
     t = time.perf_counter()
-    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={runs / label.replace(' ', '_')}",
+    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={runs / run_name(label)}",
                                          f"seed={seed}", "resume=true", *overrides,
                                          *([f"threads={threads}"] if threads else [])], quick_train)
     run_dir = train(run_cfg)
