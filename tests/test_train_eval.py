@@ -256,5 +256,6 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     stamp = ckpt.stat().st_mtime_ns
     text = reproduce("second", cfg, quick=True).read_text()
     assert ckpt.stat().st_mtime_ns == stamp  # finished run reused, not retrained
+    assert "wldm: " in text and "(run reused, eval only)" in text
     assert "| wldm (ordered) |" in text and "vbet" not in text
     assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()

@@ -63,7 +63,7 @@ def run_name(label: str) -> str:
 
 
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
-    """Train (or resume) one table row and evaluate it; ``(report, seconds)``. Runs in a worker with ``jobs > 1``,
+    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained)``. Runs in a worker with ``jobs > 1``,
     where an error comes back as a ``RuntimeError`` with the worker's traceback (some errors do not pickle)."""
     try:
         return _run_row(label, method, overrides, **kwargs)
@@ -80,17 +80,21 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
     t = time.perf_counter()
+    ckpt = runs / run_name(label) / "last.pt"
+    steps_before = load_checkpoint(ckpt)["step"] if ckpt.exists() else None
     run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={runs / run_name(label)}",
                                          f"seed={seed}", "resume=true", *overrides,
                                          *([f"threads={threads}"] if threads else [])], quick_train)
     run_dir = train(run_cfg)
-    parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
+    state = load_checkpoint(run_dir / "last.pt")
+    parts = parts_from_checkpoint(state)
+    trained = state["step"] != steps_before  # False: a finished run reused as it was
     if threads:
         torch.set_num_threads(int(threads))
     report = evaluate(parts.policy(), load_dataset(data_dir), suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(run_dir / "eval")
-    return report, time.perf_counter() - t
+    return report, time.perf_counter() - t, trained
 
 
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
@@ -138,14 +142,15 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     else:
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
             results = list(pool.map(row, *zip(*entries)))
-    rows = [report for report, _ in results]
-    timings = {label: seconds for (label, _, _), (_, seconds) in zip(entries, results)}
+    rows = [report for report, _, _ in results]
+    timings = {label: f"{seconds:.0f} s" + ("" if trained else " (run reused, eval only)")
+               for (label, _, _), (_, seconds, trained) in zip(entries, results)}
     header = rows[0].markdown().splitlines()[:2]
     lines = header + [r.markdown().splitlines()[2] for r in rows]
     lines.append("")
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
                  f"wall time {time.perf_counter() - t0:.0f} s with {jobs} job(s) ("
-                 + ", ".join(f"{k}: {v:.0f} s" for k, v in timings.items()) + ")")
+                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")")
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".table.md.tmp"
     tmp.write_text("\n".join(lines) + "\n")
