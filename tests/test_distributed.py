@@ -1,6 +1,7 @@
 """Data-parallel training (torchrun + DDP over gloo on CPU) follows single-process training."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -58,8 +59,16 @@ def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
            "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # own process group: on a timeout the ranks go too, not only torchrun
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail("torchrun did not finish in 300 s:\n" + out[-3000:] + err[-3000:])
+    assert proc.returncode == 0, out[-3000:] + err[-3000:]
     a, b = load_checkpoint(Path(single) / "last.pt"), load_checkpoint(tmp_path / "ddp" / "last.pt")
     assert a["step"] == b["step"] == 3
     for key, value in a["model"].items():
