@@ -143,6 +143,23 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert {p.name for p in out.iterdir()} >= {"results.json", "episodes.csv", "table.md"}
 
 
+def test_evaluation_logs_scalars_to_csv_and_table_and_videos_to_offline_wandb(tiny, tmp_path):
+    from wldm.eval.run import evaluate_checkpoint
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
+    out = tmp_path / "eval"
+    cfg = load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=1",
+                               "max_episode_steps=30", "progress=false", "record_videos=1", "video_size=48",
+                               "log.wandb=true", f"out_dir={out}"])
+    report = evaluate_checkpoint(cfg)
+    csv = next(out.glob("logs/*/scalars/eval/ordered_mean.csv")).read_text().strip()
+    assert float(csv.split(",")[1]) == report.summary()["ordered_mean"]
+    assert next(out.glob("logs/*/scalars/eval/ODWB/set.csv"))
+    assert (out / "videos" / "ODWB.gif").exists()
+    media = [p.name for p in out.rglob("*.gif") if "wandb" in p.parts]
+    assert media and any(p.name.endswith(".table.json") for p in out.rglob("*.json") if "wandb" in p.parts)
+
+
 def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
     from wldm.reproduce import reproduce
 

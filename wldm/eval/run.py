@@ -56,6 +56,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
                                 frames=parts.config.frames)
             demo = demo_frames(split, index, size=int(cfg.video_size))
             side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
+    probes = None
     if cfg.get("diagnostics"):
         from wldm.eval.diagnostics import hv_diagnostics
 
@@ -63,7 +64,50 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         print("h_v linear probes (held-out demos): " + ", ".join(
             f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f})"
             for k, v in probes.items()))
+    log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
+
+
+def log_results(cfg: DictConfig, report: EvalReport, probes: dict | None, out: Path, exp_name: str) -> None:
+    """The evaluation's scalars through TorchRL loggers (CSV in ``out/logs``; an offline wandb run in ``out``),
+    and to wandb also the per-combination table, the rollout videos and the ``h_v`` plot as files."""
+    import os
+
+    log = cfg.get("log") or {}
+    scalars = {f"eval/{k}": v for k, v in report.summary().items()}
+    for combo, row in report.per_combo().items():
+        scalars[f"eval/{combo}/ordered"], scalars[f"eval/{combo}/set"] = row["ordered"], row["set"]
+    for name, probe in (probes or {}).items():
+        scalars[f"eval/probe_{name}_task"] = probe["accuracy"]
+    loggers = []
+    if log.get("csv", True):
+        from torchrl.record.loggers import CSVLogger
+
+        loggers.append(CSVLogger(exp_name, log_dir=str(out / "logs")))
+    wandb_logger = None
+    if log.get("wandb", False):
+        os.environ.setdefault("WANDB_MODE", "offline")
+        os.environ.setdefault("WANDB_SILENT", "true")
+        from torchrl.record.loggers import WandbLogger
+
+        wandb_logger = WandbLogger(exp_name, offline=os.environ["WANDB_MODE"] == "offline", save_dir=str(out),
+                                   project="wldm", log_env_packages=False)
+        loggers.append(wandb_logger)
+    for lg in loggers:
+        for k, v in scalars.items():
+            lg.log_scalar(k, float(v), step=0)
+    if wandb_logger is not None:
+        import wandb
+
+        run = wandb_logger.experiment
+        rows = [[c, v["ordered"], v["set"], v["episodes"]] for c, v in report.per_combo().items()]
+        media = {"eval/table": wandb.Table(columns=["combination", "ordered", "set", "episodes"], data=rows)}
+        for video in sorted((out / "videos").glob("*")) if (out / "videos").is_dir() else []:
+            media[f"videos/{video.stem}"] = wandb.Video(str(video), format=video.suffix[1:])
+        if (out / "hv_pca.png").exists():
+            media["diagnostics/hv_pca"] = wandb.Image(str(out / "hv_pca.png"))
+        run.log(media)
+        run.finish()
 
 
 def dataset_combo(split, index: int) -> str:
