@@ -89,11 +89,21 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(hidden, 4 * hidden), nn.GELU(), nn.Linear(4 * hidden, hidden))
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None, context: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None, context: torch.Tensor | None = None,
+                queries: slice | None = None) -> torch.Tensor:
+        """``x`` ``[B, S, H]`` -> ``[B, S, H]``; ``queries`` (self-attention, e.g. ``slice(-1, None)``)
+        computes only those positions' outputs, all of ``x`` still giving keys and values."""
         if self.cross:
             return self.forward_kv(x, self.context_kv(context), mask)
         h = self.norm1(x)
-        x = x + self.drop(self.attn(h, h, mask))
+        return self._attend_mlp(x, h, self.attn.kv(h), mask, queries)
+
+    def _attend_mlp(self, x: torch.Tensor, h: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None,
+                    queries: slice | None = None) -> torch.Tensor:
+        """The residual attention over ``kv`` and the MLP, for the positions ``queries`` of ``x`` (all if ``None``)."""
+        if queries is not None:
+            x, h, mask = x[:, queries], h[:, queries], None if mask is None else mask[:, :, queries]
+        x = x + self.drop(self.attn.attend(h, kv, mask))
         return x + self.drop(self.mlp(self.norm2(x)))
 
     def context_kv(self, context: torch.Tensor) -> torch.Tensor:
@@ -102,8 +112,7 @@ class Block(nn.Module):
 
     def forward_kv(self, x: torch.Tensor, kv: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         """:meth:`forward` of a cross block given its context's :meth:`context_kv`."""
-        x = x + self.drop(self.attn.attend(self.norm1(x), kv, mask))
-        return x + self.drop(self.mlp(self.norm2(x)))
+        return self._attend_mlp(x, self.norm1(x), kv, mask)
 
     def prefix_step(
         self, prefix: torch.Tensor, packing: Packing, prefix_mask: torch.Tensor | None, update: bool = True
@@ -133,14 +142,9 @@ class Block(nn.Module):
         if scratch:
             kv = kv_prefix  # [B, P+S, 2H]
             kv[:, kv.shape[1] - x.shape[1] :] = self.attn.kv(hx)
-        elif kv_prefix.shape[1] == 0:
-            kv = self.attn.kv(hx)
         else:
             kv = torch.cat([kv_prefix, self.attn.kv(hx)], 1)  # [B, P+S, 2H]
-        if queries is not None:
-            x, hx, mask = x[:, queries], hx[:, queries], mask[:, :, queries]
-        x = x + self.drop(self.attn.attend(hx, kv, mask))
-        return x + self.drop(self.mlp(self.norm2(x)))
+        return self._attend_mlp(x, hx, kv, mask, queries)
 
 
 def causal_mask(valid: torch.Tensor) -> torch.Tensor:

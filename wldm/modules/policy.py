@@ -196,8 +196,8 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             video_mask = video_mask.reshape(N, -1)
         uses_actions = self.encoder.uses_actions
         if self.cache_video:
-            if starts is not None or self._video is None:
-                self._update_video_cache(video, video_mask, is_init, N)
+            if starts is not None:  # (every row starts on the first call)
+                self._update_video_cache(video, video_mask, starts, N)
             obs_tok = self.encoder.obs_tokenizer(obs)  # [N, H]
             self._obs = self._push(self._obs, obs_tok, starts)  # token windows [N, W, H]
             if uses_actions:
@@ -225,12 +225,12 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             window = window.masked_fill(starts.view(-1, *[1] * (window.dim() - 1)), 0)
         return torch.cat([window[:, 1:], new[:, None]], 1)
 
-    def _update_video_cache(self, video, video_mask, is_init: torch.Tensor, N: int) -> None:
-        """Encode the videos of the rows that start an episode (all rows on the first call)."""
-        if self._video is None or bool(is_init.all()):
+    def _update_video_cache(self, video, video_mask, starts: torch.Tensor, N: int) -> None:
+        """Encode the videos of the rows that start an episode (``starts`` ``[N]`` bool; all rows at first)."""
+        if self._video is None or bool(starts.all()):
             self._video = self.encoder.encode_video(video, video_mask, N, self.window)
-        elif bool(is_init.any()):
-            rows = is_init.nonzero().squeeze(-1)
+        else:
+            rows = starts.nonzero().squeeze(-1)
             self._video[rows] = self.encoder.encode_video(
                 None if video is None else video[rows], None if video_mask is None else video_mask[rows], len(rows),
                 self.window,

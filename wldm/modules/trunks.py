@@ -133,8 +133,8 @@ def _expand(video, video_mask, video_index):
     return video[video_index], None if video_mask is None else video_mask[video_index]
 
 
-def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor) -> torch.Tensor:
-    """Keys/values ``[U, blocks, P, 2H]`` that causal ``blocks`` give the tokens after ``prefix``.
+def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor) -> list[torch.Tensor]:
+    """Per block, the keys/values ``[U, P, 2H]`` that causal ``blocks`` give the tokens after ``prefix``.
 
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``; the prefix attends causally among
     its valid tokens only, and padding tokens (a future segment past ``L``) skip the
@@ -147,29 +147,34 @@ def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.T
     for i, block in enumerate(blocks):
         kv, tokens = block.prefix_step(tokens, packing, prefix_mask, update=i < last)
         kvs.append(kv)
-    return torch.stack(kvs, 1)
+    return kvs
 
 
-def after_prefix(blocks: nn.ModuleList, kv: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
+def after_prefix(blocks: nn.ModuleList, kvs, prefix_valid: torch.Tensor, x: torch.Tensor,
                  valid: torch.Tensor, queries: slice | None = None) -> torch.Tensor:
-    """Causal ``blocks`` over ``[prefix, x]`` given the prefix's :func:`prefix_kv` ``[B, blocks, P, 2H]``.
+    """Causal ``blocks`` over ``[prefix, x]`` given the prefix's per-block :func:`prefix_kv` ``[B, P, 2H]``.
 
     ``prefix_valid`` ``[B, P]``, ``x`` ``[B, S, H]``, ``valid`` ``[B, S]``; returns the ``x``
-    part ``[B, S, H]``, or only the positions ``queries`` of the last block. A ``kv`` of
-    ``P + S`` rows (:func:`with_scratch`) takes ``x``'s keys and values in its last ``S``.
+    part ``[B, S, H]``, or only the positions ``queries`` of the last block. Keys/values of
+    ``P + S`` rows (a :func:`stack_kv` cache with scratch rows) take ``x``'s in their last ``S``.
     """
     mask = attention_bias(prefixed_causal_mask(prefix_valid, valid), x.dtype)  # [B, 1, S, P+S]
-    scratch = kv.shape[2] == prefix_valid.shape[1] + x.shape[1]
+    scratch = kvs[0].shape[1] == prefix_valid.shape[1] + x.shape[1]
     last = len(blocks) - 1
     for i, block in enumerate(blocks):
-        x = block.forward_after(x, kv[:, i], mask, queries if i == last else None, scratch=scratch)
+        x = block.forward_after(x, kvs[i], mask, queries if i == last else None, scratch=scratch)
     return x
 
 
-def with_scratch(kv: torch.Tensor, tokens: int) -> torch.Tensor:
-    """``[B, blocks, P, 2H]`` -> ``[B, blocks, P + tokens, 2H]``: room for the keys and values of the
-    ``tokens`` after the prefix, overwritten by every :func:`after_prefix` call (execution only)."""
-    return torch.cat([kv, kv.new_zeros(*kv.shape[:2], tokens, kv.shape[-1])], 2)
+def stack_kv(kvs: list[torch.Tensor], scratch_tokens: int = 0) -> torch.Tensor:
+    """Per-block ``[B, P, 2H]`` -> one cache tensor ``[B, blocks, P + scratch_tokens, 2H]``; the scratch
+    rows take the keys and values of the tokens after the prefix at every :func:`after_prefix` call
+    (execution only). Read back per block with ``.unbind(1)`` (views)."""
+    B, P, C = kvs[0].shape
+    out = kvs[0].new_zeros(B, len(kvs), P + scratch_tokens, C)
+    for i, kv in enumerate(kvs):
+        out[:, i, :P] = kv
+    return out
 
 
 def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
@@ -179,10 +184,10 @@ def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.T
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
     ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
     """
-    kv = prefix_kv(blocks, prefix, prefix_valid)  # [U, blocks, P, 2H]
+    kvs = prefix_kv(blocks, prefix, prefix_valid)  # per block [U, P, 2H]
     if index is not None:
-        kv, prefix_valid = kv.index_select(0, index), prefix_valid.index_select(0, index)
-    return after_prefix(blocks, kv, prefix_valid, x, valid)
+        kvs, prefix_valid = [kv.index_select(0, index) for kv in kvs], prefix_valid.index_select(0, index)
+    return after_prefix(blocks, kvs, prefix_valid, x, valid)
 
 
 def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
@@ -220,15 +225,15 @@ class GPTTrunk(Trunk):
         if video is None:
             return Trunk.video_cache(self, video, video_mask, batch, window)
         video, video_mask = _prefix(video, video_mask, video)
-        kv = prefix_kv(self.blocks, self._embed_video(video), video_mask)  # [B, layers, Lv, 2H]
-        if window:
-            kv = with_scratch(kv, self.tokens_per_step * window)  # [B, layers, Lv + window tokens, 2H]
+        kvs = prefix_kv(self.blocks, self._embed_video(video), video_mask)
+        kv = stack_kv(kvs, self.tokens_per_step * window)  # [B, layers, Lv + window tokens, 2H]
         return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
 
     def step(self, cache, obs, obs_mask, actions=None):
         if "kv" not in cache.keys():
             return Trunk.step(self, cache, obs, obs_mask, actions)
-        x = after_prefix(self.blocks, cache["kv"], cache["valid"], self._embed_window(obs, 1), obs_mask, slice(-1, None))
+        x = after_prefix(self.blocks, cache["kv"].unbind(1), cache["valid"], self._embed_window(obs, 1), obs_mask,
+                         slice(-1, None))
         return self.norm(x[:, 0])
 
 
@@ -268,8 +273,8 @@ class DTTrunk(Trunk):
             raise ValueError("the dt trunk needs action tokens")
         B, W, H = obs.shape
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
-        x = after_prefix(self.blocks, cache["kv"], cache["valid"], traj, obs_mask.repeat_interleave(2, dim=1),
-                         slice(-2, -1))  # o_t: the last action token is not seen by it
+        x = after_prefix(self.blocks, cache["kv"].unbind(1), cache["valid"], traj,
+                         obs_mask.repeat_interleave(2, dim=1), slice(-2, -1))  # o_t: the last action token is not seen by it
         return self.norm(x[:, 0])
 
 
@@ -301,7 +306,7 @@ class VIMATrunk(Trunk):
             return Trunk.video_cache(self, video, video_mask, batch, window)
         video, video_mask = _prefix(video, video_mask, video)
         ctx = self._embed_video(video)
-        kv = torch.stack([block.context_kv(ctx) for block in self.cross], 1)  # [B, layers, Lv, 2H]
+        kv = stack_kv([block.context_kv(ctx) for block in self.cross])  # [B, layers, Lv, 2H]
         return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
 
     def step(self, cache, obs, obs_mask, actions=None):
@@ -311,10 +316,9 @@ class VIMATrunk(Trunk):
         W, last = x.shape[1], self.layers - 1
         self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
         cross_mask = attention_bias(key_mask(cache["valid"], W), x.dtype)
-        no_prefix = x.new_zeros(x.shape[0], 0, 2 * x.shape[-1])
-        for i in range(self.layers):
-            x = self.cross[i].forward_kv(x, cache["kv"][:, i], cross_mask)
-            x = self.selfs[i].forward_after(x, no_prefix, self_mask, slice(-1, None) if i == last else None)
+        for i, kv in enumerate(cache["kv"].unbind(1)):
+            x = self.cross[i].forward_kv(x, kv, cross_mask)
+            x = self.selfs[i](x, self_mask, queries=slice(-1, None) if i == last else None)
         return self.norm(x[:, 0])
 
 
@@ -361,7 +365,7 @@ class ViPTrunk(Trunk):
             return Trunk.video_cache(self, video, video_mask, batch, window)
         prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]: the embedding is a 1-token prefix
         valid = torch.ones(batch, 1, dtype=torch.bool, device=video.device)
-        kv = prefix_kv(self.blocks, prefix, valid)
-        return TensorDict({"kv": with_scratch(kv, window) if window else kv, "valid": valid}, batch_size=[batch])
+        kv = stack_kv(prefix_kv(self.blocks, prefix, valid), window)  # [B, layers, 1 + window, 2H]
+        return TensorDict({"kv": kv, "valid": valid}, batch_size=[batch])
 
     step = GPTTrunk.step
