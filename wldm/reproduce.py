@@ -80,15 +80,14 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
     t = time.perf_counter()
-    ckpt = runs / run_name(label) / "last.pt"
-    steps_before = load_checkpoint(ckpt)["step"] if ckpt.exists() else None
-    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={runs / run_name(label)}",
-                                         f"seed={seed}", "resume=true", *overrides,
-                                         *([f"threads={threads}"] if threads else [])], quick_train)
-    run_dir = train(run_cfg)
-    state = load_checkpoint(run_dir / "last.pt")
-    parts = parts_from_checkpoint(state)
-    trained = state["step"] != steps_before  # False: a finished run reused as it was
+    run_dir = runs / run_name(label)
+    ckpt = run_dir / "last.pt"
+    written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={run_dir}", f"seed={seed}", "resume=true",
+                                         *overrides, *([f"threads={threads}"] if threads else [])], quick_train)
+    train(run_cfg)
+    trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
+    parts = parts_from_checkpoint(load_checkpoint(ckpt))
     if threads:
         torch.set_num_threads(int(threads))
     report = evaluate(parts.policy(), load_dataset(data_dir), suite=suite, video_frames=parts.config.video_frames,
