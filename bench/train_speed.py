@@ -69,9 +69,9 @@ CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
 CLOCK = time.perf_counter
 
 
-def matmul_peak(n: int = 2048, reps: int = 8) -> float:
-    """Best-of fp32 ``n x n`` matmul FLOP/s (timed by ``CLOCK``, as the steps)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak(n: int = 2048, reps: int = 8, dtype: torch.dtype = torch.float32) -> float:
+    """Best-of ``n x n`` matmul FLOP/s in ``dtype`` (timed by ``CLOCK``, as the steps)."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     a @ b
     best = 0.0
     for _ in range(reps):
@@ -123,11 +123,13 @@ def build(method: str, kmeans: ActionKMeans, obs_dim: int = 20):
     return (ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)), p
 
 
-def loss_step(fn, params, batch, fused: bool = False):
+def loss_step(fn, params, batch, fused: bool = False, bf16: bool = False):
+    """One optimizer step of ``fn``; ``bf16``: its forward under bfloat16 autocast (as ``wldm train precision=bf16``)."""
     opt = torch.optim.AdamW(params, lr=3e-4, fused=fused)
 
     def step():
-        out = fn(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = fn(batch)
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         opt.zero_grad(set_to_none=True)
         total.backward()
@@ -197,6 +199,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2, help="steps per round")
     parser.add_argument("--compile", action="store_true", help="also torch.compile (slow to compile on CPU)")
+    parser.add_argument("--bf16", action="store_true", help="also bfloat16 autocast (`wldm train precision=bf16`)")
     parser.add_argument("--methods", nargs="*", default=list(METHODS), help=f"subset of {list(METHODS)}")
     parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")
     parser.add_argument("--out", default=None, help="write the report (markdown) here too")
@@ -218,7 +221,8 @@ def main() -> None:
     peak = matmul_peak()
     say("# Training speed (`bench/train_speed.py`)")
     say()
-    say(f"Machine: {machine()}. fp32 matmul peak (2048^3, best of 8): **{peak / 1e9:.0f} GFLOP/s**.")
+    peak_bf16 = f"; bf16: {matmul_peak(dtype=torch.bfloat16) / 1e9:.0f} GFLOP/s" if args.bf16 else ""
+    say(f"Machine: {machine()}. fp32 matmul peak (2048^3, best of 8): **{peak / 1e9:.0f} GFLOP/s**{peak_bf16}.")
     cmd = "python bench/train_speed.py " + " ".join(sys.argv[1:])
     say(f"Command: `{cmd.strip()}`; batch {args.batch}, {args.rounds} rounds x {args.steps} steps, interleaved; "
         f"times are {'process CPU' if args.clock == 'cpu' else 'wall-clock'} seconds.")
@@ -243,10 +247,10 @@ def main() -> None:
     for method in args.methods:
         batch = plain_batch.exclude(("demo", "id"))
         steps, flops = {}, None
-        for mode in ["eager"] + (["compile"] if args.compile else []):
+        for mode in ["eager"] + (["compile"] if args.compile else []) + (["bf16 autocast"] if args.bf16 else []):
             loss, _ = build(method, kmeans, obs_dim)
             fn = torch.compile(loss) if mode == "compile" else loss
-            steps[mode] = loss_step(fn, loss.parameters(), batch)
+            steps[mode] = loss_step(fn, loss.parameters(), batch, bf16=mode == "bf16 autocast")
             if flops is None:
                 flops = count_flops(steps[mode])
         times = race(steps, args.rounds, args.steps)
@@ -278,6 +282,9 @@ def main() -> None:
     for k, batch in fast_batches.items():
         variants[f"WLDMLoss eager, per_video={k}, fused AdamW (as `wldm train`)"] = loss_step(
             loss, loss.parameters(), batch, fused=True)
+    if args.bf16:
+        variants[f"WLDMLoss eager, per_video={K0}, fused AdamW, bf16 autocast (`precision=bf16`)"] = loss_step(
+            loss, loss.parameters(), fast_batch, fused=True, bf16=True)
     if args.compile:
         compiled = torch.compile(loss)
         variants[f"WLDMLoss compiled, per_video={K0}, fused AdamW"] = loss_step(

@@ -321,3 +321,38 @@ def test_overfits_a_handful_of_windows(kmeans):
         opt.step()
         first = first if first is not None else out["loss_bc"].item()
     assert out["loss_bc"].item() < first / 10, (first, out["loss_bc"].item())
+
+
+def test_matmul_attention_equals_sdpa_and_runs_low_precision():
+    from wldm.modules.attention import attention_bias, causal_mask, matmul_attention
+
+    g = torch.Generator().manual_seed(0)
+    q, k, v = (torch.randn(3, 2, 7, 8, generator=g) for _ in range(3))
+    valid = torch.ones(3, 7, dtype=torch.bool)
+    valid[0, :2] = False
+    mask = causal_mask(valid)  # [3, 1, 7, 7]
+    want = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+    torch.testing.assert_close(matmul_attention(q, k, v, mask), want)
+    torch.testing.assert_close(matmul_attention(q, k, v, attention_bias(mask)), want)
+    low = matmul_attention(q.bfloat16(), k.bfloat16(), v.bfloat16(), attention_bias(mask))
+    assert low.dtype == torch.bfloat16
+    torch.testing.assert_close(low.float(), want, rtol=0.05, atol=0.05)
+
+
+def test_wldm_loss_under_bf16_autocast_matches_float32_and_trains_every_part(kmeans):
+    torch.manual_seed(0)
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts)
+    batch = synthetic_batch()
+    torch.manual_seed(1)
+    want = loss(batch)
+    torch.manual_seed(1)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        got = loss(batch)
+    for key in ("loss_bc", "loss_prior_bc", "loss_mi_minus", "loss_mi_plus", "kl"):
+        assert got[key].dtype == torch.float32, key  # KL and heads' losses in float32
+        torch.testing.assert_close(got[key], want[key], rtol=0.05, atol=0.02, msg=key)
+    sum(v for k, v in got.items() if k.startswith("loss_")).backward()
+    for name, p in loss.named_parameters():
+        assert p.dtype == torch.float32 and p.grad is not None and p.grad.dtype == torch.float32, name
+    assert _reaches({n: p.grad.abs().sum().item() > 0 for n, p in loss.named_parameters()}, "prior.")

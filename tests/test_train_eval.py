@@ -66,6 +66,8 @@ def test_resume_refuses_a_run_trained_with_another_config(tiny, tmp_path):
         train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "lr=1e-3", "resume=true"))
     with pytest.raises(ValueError, match=r"model: checkpoint"):
         train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "model.hidden=16", "resume=true"))
+    with pytest.raises(ValueError, match=r"precision: checkpoint 'fp32', now 'bf16'"):
+        train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "precision=bf16", "resume=true"))
     assert (tmp_path / "a" / "last.pt").read_bytes() == before
     # how long it runs may change
     run = train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "threads=1", "resume=true"))
@@ -92,6 +94,30 @@ def test_checkpoint_holds_state_dicts_config_seed_hash_and_version(tiny, tmp_pat
     assert not list(Path(run).glob(".*.tmp"))
     parts = parts_from_checkpoint(state)
     assert parts.config.hidden == 32
+
+
+def test_bf16_mixed_precision_trains_float32_weights_close_to_float32_training(tiny, tmp_path):
+    with pytest.raises(ValueError, match=r"precision must be one of \['bf16', 'fp32'\], got 'fp16'"):
+        train(small_cfg(tiny, tmp_path / "bad", "max_steps=1", "precision=fp16"))
+    assert not (tmp_path / "bad").exists()
+    full = load_checkpoint(train(small_cfg(tiny, tmp_path / "a", "max_steps=3")) / "last.pt")
+    mixed = load_checkpoint(train(small_cfg(tiny, tmp_path / "b", "max_steps=3", "precision=bf16")) / "last.pt")
+    assert mixed["config"]["precision"] == "bf16"
+    differs = 0
+    for key, value in full["model"].items():
+        assert mixed["model"][key].dtype == value.dtype, key
+        torch.testing.assert_close(mixed["model"][key], value, rtol=0.05, atol=0.01, msg=key)
+        differs += not torch.equal(mixed["model"][key], value)
+    assert differs  # bf16 really ran
+
+
+def test_a_checkpoint_from_before_precision_existed_resumes_as_fp32(tiny, tmp_path):
+    train(small_cfg(tiny, tmp_path / "a", "max_steps=2"))
+    state = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
+    del state["config"]["precision"]
+    torch.save(state, tmp_path / "a" / "last.pt")
+    run = train(small_cfg(tiny, tmp_path / "a", "max_steps=3", "resume=true"))
+    assert load_checkpoint(run / "last.pt")["step"] == 3
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -276,3 +302,12 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     assert "wldm: " in text and "(run reused, eval only)" in text
     assert "| wldm (ordered) |" in text and "vbet" not in text
     assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()
+    # bf16 rows train in their own run directories (a bf16 run never resumes an fp32 one)
+    cfg.precision = "bf16"
+    reproduce("second", cfg, quick=True)
+    assert ckpt.stat().st_mtime_ns == stamp
+    assert load_checkpoint(tmp_path / "runs" / "mw-quick-bf16" / "wldm" / "last.pt")["config"]["precision"] == "bf16"
+    assert (tmp_path / "second-quick-bf16" / "table.md").exists()
+    cfg.precision = "fp16"
+    with pytest.raises(ValueError, match=r"precision must be one of \['bf16', 'fp32'\], got 'fp16'"):
+        reproduce("second", cfg, quick=True)

@@ -112,6 +112,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
+    from wldm.train import PRECISIONS
+
+    if str(cfg.get("precision", "fp32")) not in PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {cfg.precision!r}")
     t0 = time.perf_counter()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
@@ -120,20 +124,22 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     data = load_dataset(data_dir)
     if data.suite != cfg.suite:
         raise ValueError(f"{data_dir} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
-    out = Path(cfg.out_dir) / (table + ("-quick" if quick else ""))
+    precision = str(cfg.get("precision", "fp32"))
+    tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
+    out = Path(cfg.out_dir) / (table + tag)
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
     ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     entries = _entries(cfg.tables[table])
     jobs = min(jobs, len(entries))
-    extra = list(cfg.quick.train) if quick else []
+    extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
     # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
     # resuming refuses a run directory that was trained with another config
-    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + ("-quick" if quick else ""))
+    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), quick_train=extra,
                   ev=ev, threads=threads)
     if jobs == 1:

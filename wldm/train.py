@@ -164,11 +164,14 @@ def parts_from_checkpoint(state: dict) -> PolicyParts:
 # keys a resumed run may change: how long and where it runs, not what it learns
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
+ADDED_KEYS = {"precision": "fp32"}  # config keys newer than some checkpoints: their value before they existed
+PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
 def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
     """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job)."""
     now = OmegaConf.to_container(cfg, resolve=True)
+    saved = ADDED_KEYS | saved
     differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
     if differ:
         detail = "; ".join(f"{k}: checkpoint {saved.get(k)!r}, now {now.get(k)!r}" for k in differ)
@@ -206,6 +209,9 @@ def train(cfg: DictConfig) -> Path:
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     device = torch.device(cfg.device)
+    precision = str(cfg.get("precision", "fp32"))
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
     rank, world, started = 0, 1, False
     if _distributed(cfg):
         rank, world, device, started = init_distributed(device)
@@ -269,7 +275,9 @@ def train(cfg: DictConfig) -> Path:
             if world > 1:  # this process holds rows offset.. of the global batch
                 n_global = min(int(cfg.batch_size), sampler.n_anchors - batch_in_epoch * int(cfg.batch_size))
                 loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
-            losses = step_fn(batch.to(device))
+            # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
+            with torch.autocast(device.type, dtype=PRECISIONS[precision], enabled=PRECISIONS[precision] is not None):
+                losses = step_fn(batch.to(device))
             total = sum(v for k, v in losses.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)
             total.backward()

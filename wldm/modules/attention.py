@@ -46,8 +46,30 @@ class Attention(nn.Module):
         q = q.view(B, Sq, self.heads, -1).transpose(1, 2)  # [B, h, Sq, d]
         k, v = kv.view(B, kv.shape[1], 2, self.heads, -1).permute(2, 0, 3, 1, 4)  # 2 x [B, h, Sk, d]
         p = self.dropout if self.training else 0.0
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)  # [B, h, Sq, d]
+        if q.device.type == "cpu" and q.dtype in LOW_PRECISION:
+            y = matmul_attention(q, k, v, mask, p)  # [B, h, Sq, d]
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)  # [B, h, Sq, d]
         return y.transpose(1, 2).reshape(B, Sq, H)
+
+
+LOW_PRECISION = (torch.bfloat16, torch.float16)
+
+
+def matmul_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None,
+                     dropout_p: float = 0.0) -> torch.Tensor:
+    """Attention as two matmuls and a float32 softmax: ``q`` ``[B, h, Sq, d]``, ``k``/``v`` ``[B, h, Sk, d]``.
+
+    What :class:`Attention` runs for bfloat16/float16 on CPU (e.g. under ``torch.autocast``):
+    there SDPA's fused CPU kernel is several times slower than its float32 path at these
+    sizes (head size 10-20, under 100 keys), while the two matmuls run on the CPU's
+    low-precision units. ``mask``: bool (True = may attend) or an additive bias.
+    """
+    scores = torch.matmul(q, k.transpose(-1, -2)) * q.shape[-1] ** -0.5  # [B, h, Sq, Sk]
+    if mask is not None:
+        scores = scores.masked_fill(~mask, float("-inf")) if mask.dtype == torch.bool else scores + mask
+    weights = F.dropout(scores.float().softmax(-1), dropout_p, training=dropout_p > 0).to(v.dtype)
+    return torch.matmul(weights, v)
 
 
 class Packing:
