@@ -302,6 +302,15 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     assert "wldm: " in text and "(run reused, eval only)" in text
     assert "| wldm (ordered) |" in text and "vbet" not in text
     assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()
+    # a row of the same training config under another label shares the run (table8's default-alpha row)
+    cfg.tables.third = [{"label": "wldm default alphas", "method": "wldm", "overrides": ["method.alpha2=10.0"]},
+                        {"label": "wldm a2=1", "method": "wldm", "overrides": ["method.alpha2=1.0"]}]
+    text = reproduce("third", cfg, quick=True).read_text()
+    assert ckpt.stat().st_mtime_ns == stamp and "wldm default alphas: " in text
+    assert "(run of wldm reused, eval only)" in text
+    assert not (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "last.pt").exists()
+    assert (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "eval").is_dir()
+    assert (tmp_path / "runs" / "mw-quick" / "wldm_a2_1" / "last.pt").exists()  # another config trains its own
     # bf16 rows train in their own run directories (a bf16 run never resumes an fp32 one)
     cfg.precision = "bf16"
     reproduce("second", cfg, quick=True)

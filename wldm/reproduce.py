@@ -62,9 +62,25 @@ def run_name(label: str) -> str:
     return re.sub(r"[^\w.+-]", "_", label)
 
 
+def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
+    """A run directory in ``runs`` whose checkpoint trained what ``cfg`` trains, on the same data (another
+    table's row under another label, e.g. table8's default-alpha row and table1's ``wldm``), if any."""
+    from wldm.train import config_differences, load_checkpoint
+
+    for ckpt in sorted(runs.glob("*/last.pt")):
+        state = load_checkpoint(ckpt)
+        if state["dataset_hash"] == dataset_hash and not config_differences(state["config"], cfg):
+            return ckpt.parent
+    return None
+
+
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
-    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained)``. Runs in a worker with ``jobs > 1``,
-    where an error comes back as a ``RuntimeError`` with the worker's traceback (some errors do not pickle)."""
+    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name)``.
+
+    The run directory is the row's label (:func:`run_name`), or a finished run of the same
+    training config under another label (:func:`equal_run`). Runs in a worker with
+    ``jobs > 1``, where an error comes back as a ``RuntimeError`` with the worker's
+    traceback (some errors do not pickle)."""
     try:
         return _run_row(label, method, overrides, **kwargs)
     except Exception:
@@ -80,20 +96,29 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
     t = time.perf_counter()
-    run_dir = runs / run_name(label)
+    run_dir = own_dir = runs / run_name(label)
+
+    def config(out: Path) -> DictConfig:
+        return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
+                                          *overrides, *([f"threads={threads}"] if threads else [])], quick_train)
+
+    run_cfg = config(run_dir)
+    data = load_dataset(data_dir)
+    if not (run_dir / "last.pt").exists() and runs.is_dir():
+        same = equal_run(runs, run_cfg, data.hash)
+        if same is not None:  # the same training under another row's name: share it
+            run_dir, run_cfg = same, config(same)
     ckpt = run_dir / "last.pt"
     written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
-    run_cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={run_dir}", f"seed={seed}", "resume=true",
-                                         *overrides, *([f"threads={threads}"] if threads else [])], quick_train)
     train(run_cfg)
     trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
     parts = parts_from_checkpoint(load_checkpoint(ckpt))
     if threads:
         torch.set_num_threads(int(threads))
-    report = evaluate(parts.policy(), load_dataset(data_dir), suite=suite, video_frames=parts.config.video_frames,
+    report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
-    report.save(run_dir / "eval")
-    return report, time.perf_counter() - t, trained
+    report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
+    return report, time.perf_counter() - t, trained, run_dir.name
 
 
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
@@ -147,9 +172,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     else:
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
             results = list(pool.map(row, *zip(*entries)))
-    rows = [report for report, _, _ in results]
-    timings = {label: f"{seconds:.0f} s" + ("" if trained else " (run reused, eval only)")
-               for (label, _, _), (_, seconds, trained) in zip(entries, results)}
+    rows = [report for report, *_ in results]
+    timings = {}
+    for (label, _, _), (_, seconds, trained, used) in zip(entries, results):
+        shared = "" if used == run_name(label) else f" of {used}"
+        timings[label] = f"{seconds:.0f} s" + ("" if trained else f" (run{shared} reused, eval only)")
     header = rows[0].markdown().splitlines()[:2]
     lines = header + [r.markdown().splitlines()[2] for r in rows]
     lines.append("")

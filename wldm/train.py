@@ -168,13 +168,20 @@ ADDED_KEYS = {"precision": "fp32"}  # config keys newer than some checkpoints: t
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
-def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
-    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job)."""
+def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
+    """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
+    else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change is left out)."""
     now = OmegaConf.to_container(cfg, resolve=True)
     saved = ADDED_KEYS | saved
-    differ = sorted(k for k in set(saved) | set(now) if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k))
+    return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
+            if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k)}
+
+
+def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
+    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job)."""
+    differ = config_differences(saved, cfg)
     if differ:
-        detail = "; ".join(f"{k}: checkpoint {saved.get(k)!r}, now {now.get(k)!r}" for k in differ)
+        detail = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in differ.items())
         raise ValueError(f"cannot resume {path}: it was trained with a different config ({detail}); "
                          f"use another out_dir or resume=false")
 
