@@ -240,7 +240,8 @@ def main() -> None:
     obs_dim = plain_batch["observation"].shape[-1]
 
     # -- 1. methods ---------------------------------------------------------------
-    say("## Methods (TorchRL loss modules, random batches: one window per demonstration)")
+    source = f"windows drawn from {args.dataset}" if args.dataset else "synthetic windows"
+    say(f"## Methods (TorchRL loss modules; {source}, one window per demonstration)")
     say()
     say("| method | mode | ms/step (best) | ms/step (median) | samples/s | GFLOP/step | GFLOP/s | % of peak |")
     say("|---|---|---|---|---|---|---|---|")

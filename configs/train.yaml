@@ -19,7 +19,7 @@ grad_clip: 1.0
 threads: null            # torch intra-op threads (null: torch's default)
 compile: false           # torch.compile the loss module
 precision: fp32          # fp32 | bf16: torch.autocast mixed precision (weights and optimizer stay float32);
-                         # ~1.4x faster steps at the paper's sizes on CPUs with AMX/AVX512-BF16 (see bench/RESULTS-train.md)
+                         # ~1.3x faster training at the paper's sizes on CPUs with AMX/AVX512-BF16 (bench/RESULTS-train-bf16.md)
 distributed: null        # data parallel (DDP) under torchrun: null = auto (WORLD_SIZE > 1) | true | false
 windows:                 # paper: window 20, future L in [20, 40]
   window: 20
