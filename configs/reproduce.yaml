@@ -10,16 +10,17 @@ tables:
   table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")
   table5: [wldm, vip]                                              # ViP baseline (Table 5)
   table7: [vdt, wldm_vdt, vima, wldm_vima]                         # IB on other backbones (Table 7)
-  table8:                                                          # alpha grid (Table 8): alpha1 x alpha2 in {0.1, 0.01, 0.001} x {0.1, 1, 10}
-    - {label: "wldm a1=0.1 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=0.1"]}
-    - {label: "wldm a1=0.1 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=1.0"]}
-    - {label: "wldm a1=0.1 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=10.0"]}
-    - {label: "wldm a1=0.01 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=0.1"]}
-    - {label: "wldm a1=0.01 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=1.0"]}
-    - {label: "wldm a1=0.01 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=10.0"]}
-    - {label: "wldm a1=0.001 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=0.1"]}
-    - {label: "wldm a1=0.001 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=1.0"]}
-    - {label: "wldm a1=0.001 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"]}
+  table8:                                                          # alpha grid (Table 8): alpha1 x alpha2 in {0.1, 0.01, 0.001} x {0.1, 1, 10};
+                                                                   # rows with `grid` also get the paper's grid layout (ordered Avg +- std)
+    - {label: "wldm a1=0.1 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=0.1"], grid: {row: "alpha1=0.1", col: "alpha2=0.1"}}
+    - {label: "wldm a1=0.1 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=1.0"], grid: {row: "alpha1=0.1", col: "alpha2=1"}}
+    - {label: "wldm a1=0.1 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-1, start: 10}", "method.alpha2=10.0"], grid: {row: "alpha1=0.1", col: "alpha2=10"}}
+    - {label: "wldm a1=0.01 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=0.1"], grid: {row: "alpha1=0.01", col: "alpha2=0.1"}}
+    - {label: "wldm a1=0.01 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=1.0"], grid: {row: "alpha1=0.01", col: "alpha2=1"}}
+    - {label: "wldm a1=0.01 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-2, start: 10}", "method.alpha2=10.0"], grid: {row: "alpha1=0.01", col: "alpha2=10"}}
+    - {label: "wldm a1=0.001 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=0.1"], grid: {row: "alpha1=0.001", col: "alpha2=0.1"}}
+    - {label: "wldm a1=0.001 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=1.0"], grid: {row: "alpha1=0.001", col: "alpha2=1"}}
+    - {label: "wldm a1=0.001 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"], grid: {row: "alpha1=0.001", col: "alpha2=10"}}
 eval:                       # the paper's protocol
   combos: test
   videos_per_combo: 3

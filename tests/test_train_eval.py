@@ -1,5 +1,6 @@
 """Training loop, checkpoints, resume, method configs, evaluation."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -303,9 +304,12 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     assert "| wldm (ordered) |" in text and "vbet" not in text
     assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()
     # a row of the same training config under another label shares the run (table8's default-alpha row)
-    cfg.tables.third = [{"label": "wldm default alphas", "method": "wldm", "overrides": ["method.alpha2=10.0"]},
-                        {"label": "wldm a2=1", "method": "wldm", "overrides": ["method.alpha2=1.0"]}]
+    cfg.tables.third = [{"label": "wldm default alphas", "method": "wldm", "overrides": ["method.alpha2=10.0"],
+                         "grid": {"row": "a1=1e-3", "col": "a2=10"}},
+                        {"label": "wldm a2=1", "method": "wldm", "overrides": ["method.alpha2=1.0"],
+                         "grid": {"row": "a1=1e-3", "col": "a2=1"}}]
     text = reproduce("third", cfg, quick=True).read_text()
+    assert "| | a2=10 | a2=1 |" in text and re.search(r"\| a1=1e-3 \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d ± \d\.\d\d \|", text)
     assert ckpt.stat().st_mtime_ns == stamp and "wldm default alphas: " in text
     assert "(run of wldm reused, eval only)" in text
     assert not (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "last.pt").exists()

@@ -31,6 +31,24 @@ def _entries(spec) -> list[tuple[str, str, list[str]]]:
     return rows
 
 
+def grid_lines(spec, reports) -> list[str]:
+    """The ordered-count Avg +- std of each row in a grid, as the paper's Table 8 (alpha1 rows x
+    alpha2 columns), for table specs whose every row names its ``grid: {row, col}`` cell; else ``[]``."""
+    cells = [None if isinstance(item, str) else item.get("grid") for item in spec]
+    if not cells or any(c is None for c in cells):
+        return []
+    rows = list(dict.fromkeys(str(c["row"]) for c in cells))
+    cols = list(dict.fromkeys(str(c["col"]) for c in cells))
+    value = {}
+    for c, report in zip(cells, reports):
+        s = report.summary()
+        value[str(c["row"]), str(c["col"])] = f"{s['ordered_mean']:.2f} ± {s['ordered_std']:.2f}"
+    lines = ["Ordered success count (Avg ± std over the held-out combinations):", "",
+             "| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    lines += [f"| {r} | " + " | ".join(value.get((r, c), "") for c in cols) + " |" for r in rows]
+    return lines
+
+
 SCHEDULE_EPOCH_FIELDS = {"delayed": "start", "linear": "epochs"}
 
 
@@ -180,6 +198,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     header = rows[0].markdown().splitlines()[:2]
     lines = header + [r.markdown().splitlines()[2] for r in rows]
     lines.append("")
+    grid = grid_lines(cfg.tables[table], rows)
+    if grid:
+        lines += grid + [""]
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
                  f"wall time {time.perf_counter() - t0:.0f} s with {jobs} job(s) ("
                  + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")")
