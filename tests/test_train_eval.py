@@ -302,7 +302,7 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     assert ckpt.stat().st_mtime_ns == stamp  # finished run reused, not retrained
     assert "wldm: " in text and "(run reused, eval only)" in text
     assert "| wldm (ordered) |" in text and "vbet" not in text
-    assert (tmp_path / "first-quick" / "table.md").exists() and (tmp_path / "second-quick" / "table.md").exists()
+    assert (tmp_path / "first-mw-quick" / "table.md").exists() and (tmp_path / "second-mw-quick" / "table.md").exists()
     # a row of the same training config under another label shares the run (table8's default-alpha row)
     cfg.tables.third = [{"label": "wldm default alphas", "method": "wldm", "overrides": ["method.alpha2=10.0"],
                          "grid": {"row": "a1=1e-3", "col": "a2=10"}},
@@ -320,7 +320,7 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     reproduce("second", cfg, quick=True)
     assert ckpt.stat().st_mtime_ns == stamp
     assert load_checkpoint(tmp_path / "runs" / "mw-quick-bf16" / "wldm" / "last.pt")["config"]["precision"] == "bf16"
-    assert (tmp_path / "second-quick-bf16" / "table.md").exists()
+    assert (tmp_path / "second-mw-quick-bf16" / "table.md").exists()
     cfg.precision = "fp16"
     with pytest.raises(ValueError, match=r"precision must be one of \['bf16', 'fp32'\], got 'fp16'"):
         reproduce("second", cfg, quick=True)

@@ -169,7 +169,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"{data_dir} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
     precision = str(cfg.get("precision", "fp32"))
     tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
-    out = Path(cfg.out_dir) / (table + tag)
+    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
     ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
     if not isinstance(ev.get("combos", "test"), str):
