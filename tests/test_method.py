@@ -356,3 +356,11 @@ def test_wldm_loss_under_bf16_autocast_matches_float32_and_trains_every_part(kme
     for name, p in loss.named_parameters():
         assert p.dtype == torch.float32 and p.grad is not None and p.grad.dtype == torch.float32, name
     assert _reaches({n: p.grad.abs().sum().item() > 0 for n, p in loss.named_parameters()}, "prior.")
+
+
+def test_a_policy_cast_to_bfloat16_as_a_whole_runs_in_bfloat16(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts).to(torch.bfloat16)
+    batch = synthetic_batch().apply(lambda t: t.bfloat16() if t.is_floating_point() else t)
+    out = loss(batch)
+    assert torch.isfinite(out["loss_bc"].float()) and torch.isfinite(out["kl"].float())

@@ -13,8 +13,8 @@ class GaussianHead(nn.Module):
     """Features ``[*B, H]`` -> diagonal Gaussian over ``h_v``: ``loc, scale`` ``[*B, D]``.
 
     With ``deterministic=True`` (baselines) the scale is zero and ``h_v`` is ``loc``.
-    ``loc`` and ``scale`` are float32 even under ``torch.autocast`` (the KL and the
-    noise of ``h_v`` need the precision; a no-op in float32).
+    ``loc`` and ``scale`` have the dtype of the head's weights, so float32 under
+    ``torch.autocast`` (the KL and the noise of ``h_v`` need the precision).
     """
 
     def __init__(self, hidden: int, repr_dim: int, deterministic: bool = False, min_scale: float = 1e-4) -> None:
@@ -28,10 +28,11 @@ class GaussianHead(nn.Module):
         return self.loc(features)
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = self.loc(features).float()
+        dtype = self.loc.weight.dtype  # float32 under autocast; a model cast as a whole keeps its dtype
+        loc = self.loc(features).to(dtype)
         if self.scale is None:
             return loc, torch.zeros_like(loc)
-        return loc, F.softplus(self.scale(features).float()) + self.min_scale
+        return loc, F.softplus(self.scale(features).to(dtype)) + self.min_scale
 
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, gamma: float = 2.0) -> torch.Tensor:
