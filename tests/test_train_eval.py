@@ -175,10 +175,12 @@ def test_evaluation_logs_scalars_to_csv_and_table_and_videos_to_offline_wandb(ti
 
     run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
     out = tmp_path / "eval"
-    cfg = load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=1",
-                               "max_episode_steps=30", "progress=false", "record_videos=1", "video_size=48",
-                               "log.wandb=true", f"out_dir={out}"])
+    # ODWB is held out, DOWB a training combination: both get rollout videos
+    cfg = load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB, DOWB]", "videos_per_combo=1",
+                               "runs_per_video=1", "max_episode_steps=30", "progress=false", "record_videos=2",
+                               "video_size=48", "log.wandb=true", f"out_dir={out}"])
     report = evaluate_checkpoint(cfg)
+    assert (out / "videos" / "DOWB.gif").exists()
     csv = next(out.glob("logs/*/scalars/eval/ordered_mean.csv")).read_text().strip()
     assert float(csv.split(",")[1]) == report.summary()["ordered_mean"]
     assert next(out.glob("logs/*/scalars/eval/ODWB/set.csv"))

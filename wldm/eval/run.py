@@ -46,10 +46,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     if cfg.get("record_videos"):
         from wldm.eval.video import demo_frames, record_rollout, side_by_side
 
-        split = dataset.test
-        suite_combos = [split_combo for split_combo in report.combos][: int(cfg.record_videos)]
-        for combo in suite_combos:
-            index = next(i for i in range(len(split)) if dataset_combo(split, i) == combo)
+        for combo in report.combos[: int(cfg.record_videos)]:
+            split, index = first_demo(dataset, combo)
             policy = parts.policy(sample=bool(cfg.sample))
             ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
                                 size=int(cfg.video_size), video_frames=parts.config.video_frames,
@@ -108,6 +106,16 @@ def log_results(cfg: DictConfig, report: EvalReport, probes: dict | None, out: P
             media["diagnostics/hv_pca"] = wandb.Image(str(out / "hv_pca.png"))
         run.log(media)
         run.finish()
+
+
+def first_demo(dataset, combo: str):
+    """``(split, index)`` of the first demonstration of ``combo``: in the test split (held-out
+    combinations), else in the train split."""
+    for split in (dataset.test, dataset.train):
+        for i in range(len(split)):
+            if dataset_combo(split, i) == combo:
+                return split, i
+    raise ValueError(f"no demonstration of combination {combo!r} in {dataset.path}")
 
 
 def dataset_combo(split, index: int) -> str:
