@@ -28,6 +28,10 @@ eval:                       # the paper's protocol
   max_episode_steps: null    # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)
   workers: 1                 # >1: evaluate each row with a MultiSyncCollector of that many processes
   envs_per_combo: null       # env slots per combination (null: one per video)
+validation:                 # test-free model selection: each row also evaluated on the *training* combinations
+  enabled: false            # (e.g. to choose Table 8's alphas without looking at the held-out ones)
+  videos_per_combo: 1
+  runs_per_video: 2
 quick:                      # --quick: same protocol shape, fewer epochs and runs
   train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]
   eval: {videos_per_combo: 3, runs_per_video: 2}

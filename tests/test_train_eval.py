@@ -201,10 +201,18 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
                        "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.tiny = ["wldm", {"label": "no MI+", "method": "wldm_no_mi_plus", "overrides": ["method.alpha2=0.0"]}]
+    cfg.validation.enabled = True
     table = reproduce("tiny", cfg, quick=True)
     text = table.read_text()
     assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
     assert (tmp_path / "runs" / "mw-quick" / "no_MI+" / "eval" / "results.json").exists()
+    # test-free model selection: the same policies on the training combinations (DOWB, BODW)
+    assert "Training combinations (test-free model selection; 1 videos x 2 runs" in text
+    assert re.search(r"\| no MI\+ \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d ± \d\.\d\d \|", text)
+    import json
+
+    check = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "eval-train" / "results.json").read_text())
+    assert sorted(check["combos"]) == ["BODW", "DOWB"]
 
 
 def test_rollout_video_shows_demo_beside_policy(tiny, tmp_path):

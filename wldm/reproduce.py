@@ -49,6 +49,18 @@ def grid_lines(spec, reports) -> list[str]:
     return lines
 
 
+def validation_lines(results, validation: dict) -> list[str]:
+    """Each row's Avg on the training combinations (``validation``: its protocol), for model selection."""
+    lines = [f"Training combinations (test-free model selection; {validation['videos_per_combo']} videos x "
+             f"{validation['runs_per_video']} runs per combination):", "",
+             "| row | ordered Avg | set Avg |", "|---|---|---|"]
+    for report, *_, check in results:
+        s = check.summary()
+        lines.append(f"| {report.label} | {s['ordered_mean']:.2f} ± {s['ordered_std']:.2f} | "
+                     f"{s['set_mean']:.2f} ± {s['set_std']:.2f} |")
+    return lines
+
+
 SCHEDULE_EPOCH_FIELDS = {"delayed": "start", "linear": "epochs"}
 
 
@@ -93,7 +105,8 @@ def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
 
 
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
-    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name)``.
+    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name,
+    validation report or None)``.
 
     The run directory is the row's label (:func:`run_name`), or a finished run of the same
     training config under another label (:func:`equal_run`). Runs in a worker with
@@ -108,7 +121,7 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs):
 
 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
-             quick_train: list[str], ev: dict, threads: int | None = None):
+             quick_train: list[str], ev: dict, threads: int | None = None, validation: dict | None = None):
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
@@ -136,7 +149,12 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
-    return report, time.perf_counter() - t, trained, run_dir.name
+    check = None
+    if validation:  # the same policy on the dataset's training combinations
+        check = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames, seed=seed,
+                         label=label, **(ev | validation | {"combos": list(data.meta["split"]["train"])}))
+        check.save(own_dir / "eval-train")
+    return report, time.perf_counter() - t, trained, run_dir.name, check
 
 
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
@@ -183,8 +201,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
     # resuming refuses a run directory that was trained with another config
     runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
+    val = cfg.get("validation") or {}
+    validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
+                  if val.get("enabled") else None)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), quick_train=extra,
-                  ev=ev, threads=threads)
+                  ev=ev, threads=threads, validation=validation)
     if jobs == 1:
         results = [row(*entry) for entry in entries]
     else:
@@ -192,7 +213,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             results = list(pool.map(row, *zip(*entries)))
     rows = [report for report, *_ in results]
     timings = {}
-    for (label, _, _), (_, seconds, trained, used) in zip(entries, results):
+    for (label, _, _), (_, seconds, trained, used, _) in zip(entries, results):
         shared = "" if used == run_name(label) else f" of {used}"
         timings[label] = f"{seconds:.0f} s" + ("" if trained else f" (run{shared} reused, eval only)")
     header = rows[0].markdown().splitlines()[:2]
@@ -201,6 +222,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     grid = grid_lines(cfg.tables[table], rows)
     if grid:
         lines += grid + [""]
+    if validation:
+        lines += validation_lines(results, validation) + [""]
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
                  f"wall time {time.perf_counter() - t0:.0f} s with {jobs} job(s) ("
                  + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")")
