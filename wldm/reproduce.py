@@ -76,12 +76,13 @@ def scale_schedules(cfg: DictConfig, factor: float) -> None:
             spec[field] = float(spec[field]) * factor
 
 
-def row_config(suite: str, method: str, overrides: list[str], quick_train: list[str]) -> DictConfig:
-    """The training config of one table row; a quick profile keeps the schedules' share of the epochs."""
+def row_config(suite: str, method: str, overrides: list[str], extra_train: list[str]) -> DictConfig:
+    """The training config of one table row, ``extra_train`` (the profile's overrides: quick epochs, precision)
+    last; where they change the epochs, the alpha schedules keep their share of them."""
     base = [f"experiment={EXPERIMENTS[suite]}/{method}", *overrides]
-    cfg = load_config("train", base + quick_train)
-    if quick_train:
-        paper_epochs = int(load_config("train", base).epochs)
+    cfg = load_config("train", base + extra_train)
+    paper_epochs = int(load_config("train", base).epochs)
+    if int(cfg.epochs) != paper_epochs:
         scale_schedules(cfg, int(cfg.epochs) / paper_epochs)
     return cfg
 
@@ -121,7 +122,7 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs):
 
 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
-             quick_train: list[str], ev: dict, threads: int | None = None, validation: dict | None = None):
+             extra_train: list[str], ev: dict, threads: int | None = None, validation: dict | None = None):
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
@@ -131,7 +132,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
 
     def config(out: Path) -> DictConfig:
         return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
-                                          *overrides, *([f"threads={threads}"] if threads else [])], quick_train)
+                                          *overrides, *([f"threads={threads}"] if threads else [])], extra_train)
 
     run_cfg = config(run_dir)
     data = load_dataset(data_dir)
@@ -152,7 +153,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     check = None
     if validation:  # the same policy on the dataset's training combinations
         check = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames, seed=seed,
-                         label=label, **(ev | validation | {"combos": list(data.meta["split"]["train"])}))
+                         label=label, **(ev | validation | {"combos": list(data.train.combos)}))
         check.save(own_dir / "eval-train")
     return report, time.perf_counter() - t, trained, run_dir.name, check
 
@@ -175,8 +176,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
     from wldm.train import PRECISIONS
 
-    if str(cfg.get("precision", "fp32")) not in PRECISIONS:
-        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {cfg.precision!r}")
+    precision = str(cfg.get("precision", "fp32"))
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
     t0 = time.perf_counter()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
@@ -185,7 +187,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     data = load_dataset(data_dir)
     if data.suite != cfg.suite:
         raise ValueError(f"{data_dir} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
-    precision = str(cfg.get("precision", "fp32"))
     tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
     out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
@@ -204,7 +205,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     val = cfg.get("validation") or {}
     validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
                   if val.get("enabled") else None)
-    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), quick_train=extra,
+    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), extra_train=extra,
                   ev=ev, threads=threads, validation=validation)
     if jobs == 1:
         results = [row(*entry) for entry in entries]

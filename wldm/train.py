@@ -219,6 +219,7 @@ def train(cfg: DictConfig) -> Path:
     precision = str(cfg.get("precision", "fp32"))
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    autocast_dtype = PRECISIONS[precision]
     rank, world, started = 0, 1, False
     if _distributed(cfg):
         rank, world, device, started = init_distributed(device)
@@ -283,7 +284,7 @@ def train(cfg: DictConfig) -> Path:
                 n_global = min(int(cfg.batch_size), sampler.n_anchors - batch_in_epoch * int(cfg.batch_size))
                 loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
             # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
-            with torch.autocast(device.type, dtype=PRECISIONS[precision], enabled=PRECISIONS[precision] is not None):
+            with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
                 losses = step_fn(batch.to(device))
             total = sum(v for k, v in losses.items() if k.startswith("loss_"))
             optim.zero_grad(set_to_none=True)

@@ -111,11 +111,11 @@ def log_results(cfg: DictConfig, report: EvalReport, probes: dict | None, out: P
 def first_demo(dataset, combo: str):
     """``(split, index)`` of the first demonstration of ``combo``: in the test split (held-out
     combinations), else in the train split."""
-    for split in (dataset.test, dataset.train):
-        for i in range(len(split)):
-            if dataset_combo(split, i) == combo:
-                return split, i
-    raise ValueError(f"no demonstration of combination {combo!r} in {dataset.path}")
+    split = dataset.test if combo in dataset.test.combos else dataset.train
+    index = next((i for i in range(len(split)) if dataset_combo(split, i) == combo), None)
+    if index is None:
+        raise ValueError(f"no demonstration of combination {combo!r} in {dataset.path}")
+    return split, index
 
 
 def dataset_combo(split, index: int) -> str:

@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+LOW_PRECISION = (torch.bfloat16, torch.float16)  # dtypes that Attention runs as matmul_attention on CPU
+
 
 class Attention(nn.Module):
     """Multi-head attention on ``F.scaled_dot_product_attention`` (fused kernels).
@@ -51,9 +53,6 @@ class Attention(nn.Module):
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=p)  # [B, h, Sq, d]
         return y.transpose(1, 2).reshape(B, Sq, H)
-
-
-LOW_PRECISION = (torch.bfloat16, torch.float16)
 
 
 def matmul_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None,
