@@ -8,13 +8,20 @@ training ones), each env backend of :func:`wldm.eval.evaluate` and each worker c
 runs ``evaluate()`` twice per repeat, side by side: once with the small policy
 (gpt 2 layers x 64, 32-frame videos, the ``check-wldm`` size) and once with a constant
 zero action and no policy, through the same collector, envs and transforms. Each run is
-one collector batch of ``N x steps`` frames; the table keeps the best of ``--repeats``
-(the machine is shared), and ``fraction`` is policy / constant steps/s. The last two
-columns split a batch step: the constant-action stack's time (envs, transforms,
-collector) and one call of the policy alone on a batch of ``N`` (no env), so
-``fraction`` ~ env / (env + policy); the policy caches the video per episode
-(``cache_video=True``, the default), and the last column times the full forward of
-every call (``cache_video=False``) for comparison.
+``--batches`` collector batches of ``N x steps / batches`` frames; the table keeps the
+best of ``--repeats`` (the machine is shared).
+
+Two throughputs per run: *steady*, the env steps of batches 2..K over the time from the
+first batch's arrival to the last one's (no process start-up, env construction, first
+batch or shut-down: what a long evaluation runs at), and *total*, all steps over the
+whole ``evaluate()`` call. With ``workers > 1`` the start-up (spawning the processes,
+building their envs) is about a second, which lifts the total fraction of short runs
+(both runs pay it), so the steady fraction is the figure to quote. The last columns split
+a batch step: the constant-action stack's time (envs, transforms, collector) and one
+call of the policy alone on a batch of ``N / workers`` (no env), so ``fraction`` ~
+env / (env + policy); the policy caches the video per episode (``cache_video=True``,
+the default), and the last column times the full forward of every call
+(``cache_video=False``) for comparison.
 """
 
 from __future__ import annotations
@@ -66,16 +73,24 @@ def slots(n: int) -> tuple[list[str], int]:
     return combos, n // len(combos)
 
 
-def steps_per_s(policy, data, n: int, steps: int, backend: str, workers: int) -> float:
+def steps_per_s(policy, data, n: int, steps: int, backend: str, workers: int, batches: int) -> tuple[float, float]:
+    """``(steady, total)`` env steps/s of one ``evaluate()`` of ``steps`` steps per slot (see the module doc)."""
     from wldm.eval import evaluate
 
+    if batches < 2 or steps % batches:
+        raise SystemExit(f"--steps {steps} must be a multiple of --batches {batches} (at least 2)")
     combos, per_combo = slots(n)
+    per_batch = steps // batches
     report = evaluate(
         policy, data, combos=combos, videos_per_combo=1, runs_per_video=per_combo, envs_per_combo=per_combo,
-        video_frames=32, max_episode_steps=steps, frames_per_batch=steps, backend=backend, workers=workers,
+        video_frames=32, max_episode_steps=steps, frames_per_batch=per_batch, backend=backend, workers=workers,
         progress=False,
     )
-    return n * steps / report.seconds
+    arrivals = report.batch_seconds  # [batches]: one episode of `steps` per slot
+    if len(arrivals) != batches:
+        raise RuntimeError(f"expected {batches} collector batches, got {len(arrivals)}")
+    steady = n * per_batch * (batches - 1) / (arrivals[-1] - arrivals[0])
+    return steady, n * steps / report.seconds
 
 
 def policy_ms(policy, n: int, calls: int = 200) -> float:
@@ -96,15 +111,16 @@ def policy_ms(policy, n: int, calls: int = 200) -> float:
     return (time.perf_counter() - t) / calls * 1e3
 
 
-def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) -> list[str]:
+def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int, batches: int) -> list[str]:
     from wldm.modules import make_policy
 
     torch.manual_seed(0)
     parts = make_policy("gpt", data, hidden=64, layers=2, heads=4, video_frames=32)
     lines = [
-        "| backend | workers | envs | constant action steps/s | policy (gpt 2x64) steps/s | fraction "
-        "| ms / batch step, constant | ms / policy call alone | ms / policy call alone, full forward |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| backend | workers | envs | constant action steps/s, steady | policy (gpt 2x64) steps/s, steady "
+        "| fraction, steady | fraction, total | ms / batch step, constant | ms / policy call alone "
+        "| ms / policy call alone, full forward |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for backend in backends:
         for workers in workers_list:
@@ -113,13 +129,14 @@ def sweep(data, env_counts, backends, workers_list, steps: int, repeats: int) ->
                     continue
                 const, pol, alone, alone_full = [], [], [], []
                 for _ in range(repeats):  # interleaved, so both see the same machine load
-                    const.append(steps_per_s(ConstantPolicy(), data, n, steps, backend, workers))
-                    pol.append(steps_per_s(parts.policy(), data, n, steps, backend, workers))
+                    const.append(steps_per_s(ConstantPolicy(), data, n, steps, backend, workers, batches))
+                    pol.append(steps_per_s(parts.policy(), data, n, steps, backend, workers, batches))
                     alone.append(policy_ms(parts.policy(), n // workers))
                     alone_full.append(policy_ms(parts.policy(cache_video=False), n // workers))
-                c, p = max(const), max(pol)
-                line = (f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} | {1e3 * n / c:.2f} "
-                        f"| {min(alone):.2f} | {min(alone_full):.2f} |")
+                (c, c_total), (p, p_total) = (max(r[0] for r in const), max(r[1] for r in const)), (
+                    max(r[0] for r in pol), max(r[1] for r in pol))
+                line = (f"| {backend} | {workers} | {n} | {c:.0f} | {p:.0f} | {p / c:.2f} | {p_total / c_total:.2f} "
+                        f"| {1e3 * n / c:.2f} | {min(alone):.2f} | {min(alone_full):.2f} |")
                 print(line, flush=True)
                 lines.append(line)
     return lines
@@ -129,7 +146,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="data/mw")
     parser.add_argument("--envs", type=int, nargs="*", default=[1, 2, 4, 8])
-    parser.add_argument("--steps", type=int, default=300, help="env steps per slot and run")
+    parser.add_argument("--steps", type=int, default=1000, help="env steps per slot and run (one episode)")
+    parser.add_argument("--batches", type=int, default=5, help="collector batches per run (steady: batches 2..K)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--backends", nargs="*", default=["batched", "serial"])
     parser.add_argument("--workers", type=int, nargs="*", default=[1])
@@ -142,7 +160,7 @@ def main() -> None:
     data = load_dataset(args.dataset)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    lines = sweep(data, args.envs, args.backends, args.workers, args.steps, args.repeats)
+    lines = sweep(data, args.envs, args.backends, args.workers, args.steps, args.repeats, args.batches)
     command = "python bench/eval_speed.py " + " ".join(sys.argv[1:])
     text = "\n".join(
         [
@@ -156,8 +174,10 @@ def main() -> None:
             "Full `evaluate()` (collector, envs, transforms, success counts) with the policy vs the same",
             "stack with a constant zero action and no policy. `batched`: one `MultiTaskBatchEnv` (default);",
             "`serial`: `SerialEnv` of per-scene `GymWrapper` envs (the previous stack).",
-            "The last columns split one batch step: the constant-action stack's time, and one policy",
-            "call alone on a batch of N (no env): fraction ~ env / (env + policy). The policy encodes the",
+            "Steady: batches 2..K of each run (no start-up, first batch, shut-down); total: the whole",
+            "`evaluate()` call. The last columns split one batch step of a worker (N / workers envs): the",
+            "constant-action stack's time, and one policy call alone on that batch (no env):",
+            "fraction ~ env / (env + policy). The policy encodes the",
             "video once per episode (`cache_video=True`, the default); the last column is the full forward",
             "of window and video at every call (`cache_video=False`), for comparison.",
             "",

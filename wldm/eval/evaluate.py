@@ -42,6 +42,7 @@ class EvalReport:
     episodes: list[dict] = field(default_factory=list)
     seconds: float = 0.0
     label: str = "policy"
+    batch_seconds: list[float] = field(default_factory=list)  # arrival of each collector batch, from the start
 
     def per_combo(self) -> dict[str, dict[str, float]]:
         out = {}
@@ -89,7 +90,8 @@ class EvalReport:
         write_json_atomic(
             out / "results.json",
             {"label": self.label, "suite": self.suite, "combos": self.combos, "per_combo": self.per_combo(),
-             "summary": self.summary(), "seconds": self.seconds, "episodes": self.episodes},
+             "summary": self.summary(), "seconds": self.seconds, "batch_seconds": self.batch_seconds,
+             "episodes": self.episodes},
         )
         tmp = out / ".episodes.csv.tmp"
         with open(tmp, "w", newline="") as f:
@@ -241,6 +243,7 @@ def evaluate(
         # inference mode: no autograd bookkeeping in the policy nor in the collector's buffers
         with torch.inference_mode():
             for batch in collector:
+                report.batch_seconds.append(time.perf_counter() - t0)
                 done = batch["next", "done"].reshape(n_slots, -1)  # [slots, T]
                 ordered = batch["next", "success_count"].reshape(n_slots, -1)
                 sets = batch["next", "set_count"].reshape(n_slots, -1)
