@@ -1,5 +1,6 @@
 """Training loop, checkpoints, resume, method configs, evaluation."""
 
+import json
 import re
 from pathlib import Path
 
@@ -166,8 +167,12 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     again = evaluate_checkpoint(cfg)
     assert report.episodes == again.episodes and len(report.episodes) == 2
     assert all(e["steps"] == 40 for e in report.episodes)
+    # each collector batch's arrival time, in order, within the whole evaluation's time
+    arrivals = report.batch_seconds
+    assert len(arrivals) >= 1 and arrivals == sorted(arrivals) and 0 < arrivals[-1] <= report.seconds
     out = Path(run) / "eval"
     assert {p.name for p in out.iterdir()} >= {"results.json", "episodes.csv", "table.md"}
+    assert len(json.loads((out / "results.json").read_text())["batch_seconds"]) == len(arrivals)
 
 
 def test_evaluation_logs_scalars_to_csv_and_table_and_videos_to_offline_wandb(tiny, tmp_path):
