@@ -170,3 +170,24 @@ def test_reproduce_rejects_a_dataset_of_the_other_suite(tiny_kitchen):
 
     with pytest.raises(ValueError, match="expected suite 'metaworld'"):
         reproduce("table1", load_config("reproduce", [f"dataset={tiny_kitchen}"]))
+
+
+def test_reproduce_refuses_rows_whose_alpha_never_switches_on_before_collecting(tmp_path):
+    """table8's alpha1 is delayed to epoch 10 of Meta-World's 30; a 10-epoch Kitchen run would never use it."""
+    from omegaconf import OmegaConf
+
+    from wldm.config import load_config
+    from wldm.reproduce import reproduce
+
+    data = tmp_path / "kitchen-data"
+    cfg = load_config("reproduce", ["suite=kitchen", f"dataset={data}", f"out_dir={tmp_path / 'out'}"])
+    with pytest.raises(ValueError, match=r"row 'wldm a1=0.1 a2=0.1': alpha1 \(delayed, on from epoch 10\) never "
+                                         r"switches on in a 10-epoch kitchen run"):
+        reproduce("table8", cfg)
+    with pytest.raises(ValueError, match="never switches on in a 3-epoch"):  # --quick keeps the schedule's share
+        reproduce("table8", cfg, quick=True)
+    OmegaConf.set_struct(cfg, False)
+    cfg.tables.typo = ["wldm", "wldmm"]
+    with pytest.raises(ValueError, match=r"row 'wldmm': unknown method 'wldmm' for suite 'kitchen'; expected one of"):
+        reproduce("typo", cfg)
+    assert not data.exists() and not (tmp_path / "out").exists()  # refused before collecting or writing

@@ -87,6 +87,39 @@ def row_config(suite: str, method: str, overrides: list[str], extra_train: list[
     return cfg
 
 
+def schedules_never_on(cfg: DictConfig) -> list[str]:
+    """The alpha schedules of ``cfg.method`` that are delayed past the run's last epoch (never switched on)."""
+    out = []
+    for name in ("alpha1", "alpha2"):
+        spec = cfg.method.get(name)
+        if (isinstance(spec, DictConfig) and spec.get("kind") == "delayed" and float(spec.value) != 0.0
+                and float(spec.start) >= int(cfg.epochs)):
+            out.append(f"{name} (delayed, on from epoch {float(spec.start):g})")
+    return out
+
+
+def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]], extra_train: list[str]) -> None:
+    """Every row's training config composes (known method, valid overrides) and switches its alphas on
+    within its epochs; raises ``ValueError`` naming the row, before anything is collected or trained."""
+    from wldm.config import CONFIG_DIR
+
+    methods = sorted(p.stem for p in (CONFIG_DIR / "experiment" / EXPERIMENTS[suite]).glob("*.yaml"))
+    for label, method, overrides in entries:
+        if method not in methods:
+            raise ValueError(f"table {table!r}, row {label!r}: unknown method {method!r} for suite {suite!r}; "
+                             f"expected one of {methods}")
+        try:
+            cfg = row_config(suite, method, overrides, extra_train)
+        except Exception as e:
+            raise ValueError(f"table {table!r}, row {label!r} (method {method!r}): {e}") from None
+        never = schedules_never_on(cfg)
+        if never:
+            raise ValueError(
+                f"table {table!r}, row {label!r}: {', '.join(never)} never switches on in a {int(cfg.epochs)}-epoch "
+                f"{suite} run; expected a start before the last epoch (the alpha grid of table8 is the paper's "
+                f"Meta-World one, 30 epochs)")
+
+
 def run_name(label: str) -> str:
     """A row's run directory name: its label with anything but letters, digits and ``._+-`` as ``_``
     (``"wldm a1=1e-3 a2=10"`` -> ``"wldm_a1_1e-3_a2_10"``; ``=`` would break the override)."""
@@ -179,6 +212,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     precision = str(cfg.get("precision", "fp32"))
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    entries = _entries(cfg.tables[table])
+    extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
+    check_rows(table, cfg.suite, entries, extra)
     t0 = time.perf_counter()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
@@ -193,9 +229,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
-    entries = _entries(cfg.tables[table])
     jobs = min(jobs, len(entries))
-    extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
