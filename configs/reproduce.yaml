@@ -3,6 +3,7 @@ suite: metaworld
 dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
 out_dir: outputs/reproduce
 seed: 0
+status_every: 300          # seconds between status lines (each row's step or phase) with --jobs > 1; 0: none
 precision: fp32            # training precision of every row: fp32 | bf16 (autocast; ~1.3x faster at the paper's sizes
                            # on CPUs with AMX/AVX512-BF16); bf16 runs and tables get their own directories ("-bf16")
 tables:

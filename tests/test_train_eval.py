@@ -296,7 +296,7 @@ def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     assert row_config("metaworld", "vbet", [], ["epochs=3"]).method.name == "vbet"
 
 
-def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel(tiny, tmp_path):
+def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel(tiny, tmp_path, capsys):
     from omegaconf import OmegaConf
 
     from wldm.reproduce import reproduce
@@ -309,8 +309,16 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.first = ["wldm", "vbet"]
     cfg.tables.second = ["wldm"]
+    cfg.status_every = 0.2
     first = reproduce("first", cfg, quick=True, jobs=2).read_text()  # two rows at once, in worker processes
     assert "| wldm (ordered) |" in first and "| vbet (ordered) |" in first and "with 2 job(s)" in first
+    # while the workers run (their bars off), a status line of every row's phase from its progress.json
+    status = re.findall(r"^\[\d\d:\d\d:\d\d\] wldm: (.+) \| vbet: (.+)$", capsys.readouterr().out, re.M)
+    phases = {p for line in status for p in line}
+    assert status and phases - {"queued"} and phases <= {"queued", "starting", "trained", "evaluating", "done"} | {
+        p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s\)", p)}
+    progress = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "progress.json").read_text())
+    assert progress["phase"] == "done" and progress["step"] == progress["steps"] == 2
     ckpt = tmp_path / "runs" / "mw-quick" / "wldm" / "last.pt"
     stamp = ckpt.stat().st_mtime_ns
     text = reproduce("second", cfg, quick=True).read_text()

@@ -7,7 +7,7 @@ import os
 import re
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from functools import partial
 from pathlib import Path
 
@@ -138,6 +138,37 @@ def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
     return None
 
 
+def set_phase(run_dir: Path, phase: str) -> None:
+    """Record a table row's phase in its ``progress.json`` (keeping the training's step counts)."""
+    import json
+
+    from wldm.data.storage import write_json_atomic
+    from wldm.train import PROGRESS_FILE
+
+    path = run_dir / PROGRESS_FILE
+    state = json.loads(path.read_text()) if path.exists() else {}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, state | {"phase": phase})
+
+
+def status_line(labels: list[str], runs: Path, since: float) -> str:
+    """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s) | vbet: evaluating | ...``: each row's phase, from the
+    ``progress.json`` of its run directory (``queued`` until this invocation has touched it)."""
+    import json
+
+    from wldm.train import PROGRESS_FILE
+
+    parts = []
+    for label in labels:
+        path = runs / run_name(label) / PROGRESS_FILE
+        state = json.loads(path.read_text()) if path.exists() and path.stat().st_mtime >= since else {}
+        phase = state.get("phase", "queued")
+        if phase == "train":
+            phase = f"step {state['step']}/{state['steps']} ({state['steps_per_s']:.1f}/s)"
+        parts.append(f"{label}: {phase}")
+    return time.strftime("[%H:%M:%S] ") + " | ".join(parts)
+
+
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
     """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name,
     validation report or None)``.
@@ -162,6 +193,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
 
     t = time.perf_counter()
     run_dir = own_dir = runs / run_name(label)
+    set_phase(own_dir, "starting")
 
     def config(out: Path) -> DictConfig:
         return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
@@ -180,14 +212,17 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     parts = parts_from_checkpoint(load_checkpoint(ckpt))
     if threads:
         torch.set_num_threads(int(threads))
+    set_phase(own_dir, "evaluating")
     report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
     check = None
     if validation:  # the same policy on the dataset's training combinations
+        set_phase(own_dir, "validating")
         check = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames, seed=seed,
                          label=label, **(ev | validation | {"combos": list(data.train.combos)}))
         check.save(own_dir / "eval-train")
+    set_phase(own_dir, "done")
     return report, time.perf_counter() - t, trained, run_dir.name, check
 
 
@@ -215,7 +250,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     entries = _entries(cfg.tables[table])
     extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
     check_rows(table, cfg.suite, entries, extra)
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     if not (data_dir / "meta.json").exists():
         print(f"collecting the {cfg.suite} dataset with the paper's defaults -> {data_dir}")
@@ -244,8 +279,17 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if jobs == 1:
         results = [row(*entry) for entry in entries]
     else:
+        status_every = float(cfg.get("status_every") or 0)  # the workers' bars are off: a status line instead
         with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-            results = list(pool.map(row, *zip(*entries)))
+            futures = [pool.submit(row, *entry) for entry in entries]
+            while True:
+                finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
+                if not pending or any(f.exception() is not None for f in finished):
+                    break
+                print(status_line([label for label, *_ in entries], runs, started), flush=True)
+            for f in pending:
+                f.cancel()  # a row failed: the rows not started yet are not run
+            results = [f.result() for f in futures]
     rows = [report for report, *_ in results]
     timings = {}
     for (label, _, _), (_, seconds, trained, used, _) in zip(entries, results):

@@ -27,6 +27,7 @@ from tqdm.auto import tqdm
 
 import wldm
 from wldm.data import WindowSpec, load_dataset
+from wldm.data.storage import write_json_atomic
 from wldm.data.kmeans import ActionKMeans
 from wldm.data.windows import shard_rows
 from wldm.modules import PolicyParts, make_policy
@@ -211,6 +212,9 @@ def init_distributed(device: torch.device) -> tuple[int, int, torch.device, bool
     return dist.get_rank(), dist.get_world_size(), device, started
 
 
+PROGRESS_FILE = "progress.json"  # a run's phase and step, rewritten at every scalar log (atomic)
+
+
 def train(cfg: DictConfig) -> Path:
     """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside)."""
     if cfg.threads:
@@ -271,9 +275,20 @@ def train(cfg: DictConfig) -> Path:
     max_steps = cfg.max_steps
     every_ckpt = cfg.get("checkpoint_every")
     planned = cfg.epochs * len(sampler)
-    bar = tqdm(total=min(max_steps or planned, planned), initial=step,
-               desc=cfg.method.name, unit="step", disable=not (cfg.log.progress and main))
-    t0, seen = time.perf_counter(), 0
+    total_steps = min(max_steps or planned, planned)
+    bar = tqdm(total=total_steps, initial=step, desc=cfg.method.name, unit="step",
+               disable=not (cfg.log.progress and main))
+    t0, seen, first_step = time.perf_counter(), 0, step
+
+    def report_progress(phase: str) -> None:
+        """``progress.json``: where the run is, for whoever watches it (``wldm reproduce --jobs N`` status lines)."""
+        if main:
+            elapsed = time.perf_counter() - t0
+            write_json_atomic(run_dir / PROGRESS_FILE, {
+                "phase": phase, "step": step, "steps": total_steps, "epoch": epoch,
+                "steps_per_s": (step - first_step) / elapsed if elapsed > 0 else 0.0})
+
+    report_progress("train")
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
         if hasattr(loss, "set_epoch"):
             loss.set_epoch(epoch)
@@ -305,6 +320,7 @@ def train(cfg: DictConfig) -> Path:
                         losses[k] = v
                     total = sum(v for k, v in losses.items() if k.startswith("loss_"))
                 rate = seen / (time.perf_counter() - t0)
+                report_progress("train")
                 bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
                 for lg in loggers:
                     lg.log_scalar("train/loss", total.item(), step=step)
@@ -321,6 +337,7 @@ def train(cfg: DictConfig) -> Path:
         else:
             epoch, batch_in_epoch = epoch + 1, 0
         checkpoint()
+    report_progress("trained")
     bar.close()
     for lg in loggers:
         if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
