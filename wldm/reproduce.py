@@ -89,12 +89,16 @@ def row_config(suite: str, method: str, overrides: list[str], extra_train: list[
 
 def schedules_never_on(cfg: DictConfig) -> list[str]:
     """The alpha schedules of ``cfg.method`` that are delayed past the run's last epoch (never switched on)."""
+    from wldm.objectives.schedules import Delayed, as_schedule
+
     out = []
     for name in ("alpha1", "alpha2"):
         spec = cfg.method.get(name)
-        if (isinstance(spec, DictConfig) and spec.get("kind") == "delayed" and float(spec.value) != 0.0
-                and float(spec.start) >= int(cfg.epochs)):
-            out.append(f"{name} (delayed, on from epoch {float(spec.start):g})")
+        if spec is None:  # a method without this term
+            continue
+        schedule = as_schedule(OmegaConf.to_container(spec) if isinstance(spec, DictConfig) else spec)
+        if isinstance(schedule, Delayed) and schedule.value != 0 and schedule.start >= int(cfg.epochs):
+            out.append(f"{name} (delayed, on from epoch {float(schedule.start):g})")
     return out
 
 
@@ -138,30 +142,34 @@ def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
     return None
 
 
-def set_phase(run_dir: Path, phase: str) -> None:
-    """Record a table row's phase in its ``progress.json`` (keeping the training's step counts)."""
+def read_progress(run_dir: Path, since: float | None = None) -> dict:
+    """A run's ``progress.json`` (see :func:`wldm.train.train`), or ``{}`` if it is missing or older than ``since``."""
     import json
 
-    from wldm.data.storage import write_json_atomic
     from wldm.train import PROGRESS_FILE
 
     path = run_dir / PROGRESS_FILE
-    state = json.loads(path.read_text()) if path.exists() else {}
+    if not path.exists() or (since is not None and path.stat().st_mtime < since):
+        return {}
+    return json.loads(path.read_text())
+
+
+def set_phase(run_dir: Path, phase: str) -> None:
+    """Record a table row's phase in its ``progress.json`` (keeping the training's step counts)."""
+    from wldm.data.storage import write_json_atomic
+    from wldm.train import PROGRESS_FILE
+
+    state = read_progress(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(path, state | {"phase": phase})
+    write_json_atomic(run_dir / PROGRESS_FILE, state | {"phase": phase})
 
 
 def status_line(labels: list[str], runs: Path, since: float) -> str:
     """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s) | vbet: evaluating | ...``: each row's phase, from the
     ``progress.json`` of its run directory (``queued`` until this invocation has touched it)."""
-    import json
-
-    from wldm.train import PROGRESS_FILE
-
     parts = []
     for label in labels:
-        path = runs / run_name(label) / PROGRESS_FILE
-        state = json.loads(path.read_text()) if path.exists() and path.stat().st_mtime >= since else {}
+        state = read_progress(runs / run_name(label), since)
         phase = state.get("phase", "queued")
         if phase == "train":
             phase = f"step {state['step']}/{state['steps']} ({state['steps_per_s']:.1f}/s)"

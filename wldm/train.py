@@ -27,8 +27,8 @@ from tqdm.auto import tqdm
 
 import wldm
 from wldm.data import WindowSpec, load_dataset
-from wldm.data.storage import write_json_atomic
 from wldm.data.kmeans import ActionKMeans
+from wldm.data.storage import write_json_atomic
 from wldm.data.windows import shard_rows
 from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
