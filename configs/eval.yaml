@@ -2,6 +2,7 @@
 checkpoint: ???
 dataset: null            # default: the checkpoint's training dataset
 combos: test             # test (held-out) | train | [ODWB, ...]
+split: null              # null: the held-out set the checkpoint trained against (its `split`); or another
 videos_per_combo: 3      # paper protocol: 3 demo videos x 10 runs per combination
 runs_per_video: 10
 max_episode_steps: null  # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)

@@ -9,6 +9,31 @@ precision: fp32            # training precision of every row: fp32 | bf16 (autoc
 tables:
   table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
   table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")
+  table3:                     # training combinations (Table 3, Meta-World): 15, 17 (Table 1's rows, reused) and 20;
+                              # each column is held out on its own combinations (train15: 9, train20: 4; Suite.splits),
+                              # the same demonstrations re-split (k-means refitted on each training split)
+    - {label: "wldm train15", method: wldm, overrides: [split=train15], grid: {row: WL-DM, col: "15 combos"}}
+    - {label: "vbet train15", method: vbet, overrides: [split=train15], grid: {row: V-BET, col: "15 combos"}}
+    - {label: "vdt train15", method: vdt, overrides: [split=train15], grid: {row: V-DT, col: "15 combos"}}
+    - {label: "vima train15", method: vima, overrides: [split=train15], grid: {row: VIMA, col: "15 combos"}}
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: "17 combos"}}
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: "17 combos"}}
+    - {label: vdt, method: vdt, grid: {row: V-DT, col: "17 combos"}}
+    - {label: vima, method: vima, grid: {row: VIMA, col: "17 combos"}}
+    - {label: "wldm train20", method: wldm, overrides: [split=train20], grid: {row: WL-DM, col: "20 combos"}}
+    - {label: "vbet train20", method: vbet, overrides: [split=train20], grid: {row: V-BET, col: "20 combos"}}
+    - {label: "vdt train20", method: vdt, overrides: [split=train20], grid: {row: V-DT, col: "20 combos"}}
+    - {label: "vima train20", method: vima, overrides: [split=train20], grid: {row: VIMA, col: "20 combos"}}
+  table4:                     # demonstrations per combination (Table 4, Meta-World): 20 (Table 1's rows, reused) and 40,
+                              # collected with the same seeds (its first 20 per combination are Table 1's)
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: "20 videos"}}
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: "20 videos"}}
+    - {label: vdt, method: vdt, grid: {row: V-DT, col: "20 videos"}}
+    - {label: vima, method: vima, grid: {row: VIMA, col: "20 videos"}}
+    - {label: "wldm 40 demos", method: wldm, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: WL-DM, col: "40 videos"}}
+    - {label: "vbet 40 demos", method: vbet, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: V-BET, col: "40 videos"}}
+    - {label: "vdt 40 demos", method: vdt, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: V-DT, col: "40 videos"}}
+    - {label: "vima 40 demos", method: vima, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: VIMA, col: "40 videos"}}
   table5: [wldm, vip]                                              # ViP baseline (Table 5)
   table7: [vdt, wldm_vdt, vima, wldm_vima]                         # IB on other backbones (Table 7)
   table8:                                                          # alpha grid (Table 8): alpha1 x alpha2 in {0.1, 0.01, 0.001} x {0.1, 1, 10};

@@ -7,6 +7,8 @@ defaults:
   - experiment: null     # e.g. experiment=mw/wldm (paper settings of a method)
 
 dataset: data/mw
+split: null              # null: the dataset's held-out combinations (the paper's); or another of the suite's
+                         # (Meta-World: train15 = 9 held out, train20 = 4; the paper's Table 3)
 frames: state            # video frames: state | pixels (the dataset must have them)
 seed: 0
 device: cpu

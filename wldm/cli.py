@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     info = data_sub.add_parser("info", help="combinations, demos, steps, split and hash of a dataset")
     info.add_argument("path")
     info.add_argument("--no-verify", action="store_true", help="skip the file hash check")
+    info.add_argument("--split", default=None, help="one of the suite's other held-out sets (e.g. train15)")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
     # overrides may also follow the options (`wldm reproduce table1 --quick seed=1`)
@@ -81,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "data":
         from wldm.data.dataset import load_dataset
 
-        print(load_dataset(args.path, verify=not args.no_verify).summary())
+        print(load_dataset(args.path, verify=not args.no_verify, split=args.split).summary())
         return 0
     if args.command == "check":
         from wldm.envs.check import main as check_main

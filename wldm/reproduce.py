@@ -21,14 +21,44 @@ EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/expe
 
 
 def _entries(spec) -> list[tuple[str, str, list[str]]]:
-    """``(label, method, overrides)`` for each row of a table spec."""
+    """``(label, method, overrides)`` for each row of a table spec (a row's ``data`` becomes ``dataset=``)."""
     rows = []
     for item in spec:
         if isinstance(item, str):
             rows.append((item, item, []))
         else:
-            rows.append((str(item["label"]), str(item["method"]), [str(o) for o in item.get("overrides", [])]))
+            data = [f"dataset={item['data']['path']}"] if item.get("data") else []
+            rows.append((str(item["label"]), str(item["method"]), data + [str(o) for o in item.get("overrides", [])]))
     return rows
+
+
+def row_datasets(spec, default: Path) -> dict[Path, dict]:
+    """The datasets a table's rows train on, each with its collection settings beyond the paper's defaults
+    (``{}`` for the default dataset; a row's ``data: {path: ..., demos_per_combo: 40}`` for its own)."""
+    out: dict[Path, dict] = {}
+    for item in spec:
+        data = None if isinstance(item, str) else item.get("data")
+        if not data:
+            out.setdefault(default, {})
+            continue
+        settings = {k: v for k, v in OmegaConf.to_container(data).items() if k != "path"}
+        path = Path(str(data["path"]))
+        if out.setdefault(path, settings) != settings:
+            raise ValueError(f"rows collect {path} with different settings: {out[path]} and {settings}")
+    return out
+
+
+def per_combo_lines(reports) -> list[str]:
+    """The rows' ordered counts per held-out combination (Table 1 layout), one table per distinct
+    set of combinations (rows on another split, e.g. Table 3's, are held out on others)."""
+    groups: dict[tuple[str, ...], list] = {}
+    for report in reports:
+        groups.setdefault(tuple(report.combos), []).append(report)
+    lines: list[str] = []
+    for group in groups.values():
+        lines += ([""] if lines else []) + group[0].markdown().splitlines()[:2]
+        lines += [r.markdown().splitlines()[2] for r in group]
+    return lines
 
 
 def grid_lines(spec, reports) -> list[str]:
@@ -116,6 +146,13 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
             cfg = row_config(suite, method, overrides, extra_train)
         except Exception as e:
             raise ValueError(f"table {table!r}, row {label!r} (method {method!r}): {e}") from None
+        if cfg.get("split"):
+            from wldm.envs.tasks import get_suite
+
+            try:
+                get_suite(suite).split_test_combos(str(cfg.split))
+            except ValueError as e:
+                raise ValueError(f"table {table!r}, row {label!r}: {e}") from None
         never = schedules_never_on(cfg)
         if never:
             raise ValueError(
@@ -208,7 +245,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
                                           *overrides, *([f"threads={threads}"] if threads else [])], extra_train)
 
     run_cfg = config(run_dir)
-    data = load_dataset(data_dir)
+    data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
     if not (run_dir / "last.pt").exists() and runs.is_dir():
         same = equal_run(runs, run_cfg, data.hash)
         if same is not None:  # the same training under another row's name: share it
@@ -221,6 +258,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     if threads:
         torch.set_num_threads(int(threads))
     set_phase(own_dir, "evaluating")
+    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])}
     report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
@@ -260,16 +298,24 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     check_rows(table, cfg.suite, entries, extra)
     t0, started = time.perf_counter(), time.time()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
-    if not (data_dir / "meta.json").exists():
-        print(f"collecting the {cfg.suite} dataset with the paper's defaults -> {data_dir}")
-        collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed)), data_dir)
-    data = load_dataset(data_dir)
-    if data.suite != cfg.suite:
-        raise ValueError(f"{data_dir} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
+    datasets = row_datasets(cfg.tables[table], data_dir)
+    for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
+        try:
+            CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings).validate()
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
+    for path, settings in datasets.items():
+        if not (path / "meta.json").exists():
+            print(f"collecting the {cfg.suite} dataset with the paper's defaults"
+                  + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
+            collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings), path)
+        data = load_dataset(path)
+        if data.suite != cfg.suite:
+            raise ValueError(f"{path} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
     tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
     out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
-    ev["max_episode_steps"] = int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
+    # (a row's episode budget, if not set: its dataset's collection budget)
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     jobs = min(jobs, len(entries))
@@ -303,9 +349,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     for (label, _, _), (_, seconds, trained, used, _) in zip(entries, results):
         shared = "" if used == run_name(label) else f" of {used}"
         timings[label] = f"{seconds:.0f} s" + ("" if trained else f" (run{shared} reused, eval only)")
-    header = rows[0].markdown().splitlines()[:2]
-    lines = header + [r.markdown().splitlines()[2] for r in rows]
-    lines.append("")
+    lines = per_combo_lines(rows) + [""]
     grid = grid_lines(cfg.tables[table], rows)
     if grid:
         lines += grid + [""]

@@ -165,7 +165,7 @@ def parts_from_checkpoint(state: dict) -> PolicyParts:
 # keys a resumed run may change: how long and where it runs, not what it learns
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
-ADDED_KEYS = {"precision": "fp32"}  # config keys newer than some checkpoints: their value before they existed
+ADDED_KEYS = {"precision": "fp32", "split": None}  # config keys newer than some checkpoints: their value before they existed
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
@@ -238,7 +238,7 @@ def train(cfg: DictConfig) -> Path:
         OmegaConf.save(cfg, run_dir / "config.yaml")
     seed_everything(int(cfg.seed))
 
-    data = load_dataset(cfg.dataset)
+    data = load_dataset(cfg.dataset, split=cfg.get("split"))
     parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
     loss = build_loss(cfg.method, parts).to(device)
     # fused: one kernel per step for all parameters (CPU and CUDA), instead of a loop over them

@@ -117,7 +117,13 @@ class DemoDataset:
 
     @property
     def hash(self) -> str:
+        """Content hash of the files, or of files and split for a re-split dataset (what checkpoints record)."""
         return self.meta["hash"]
+
+    @property
+    def split_name(self) -> str | None:
+        """The suite's named split this dataset was re-split to (:func:`resplit`), or ``None``: as collected."""
+        return self.meta.get("split_name")
 
     @property
     def obs_dim(self) -> int:
@@ -133,7 +139,8 @@ class DemoDataset:
         lines = [
             f"dataset   {self.path}",
             f"suite     {m['suite']}   frames: {', '.join(m['frames'])}   wldm {m['wldm_version']}",
-            f"hash      {m['hash']}",
+            f"hash      {m['hash']}" + (f"   (split {m['split_name']} of {m['base_hash'][:12]})"
+                                           if "split_name" in m else ""),
             f"episodes  {m['n_episodes']}   steps {m['n_steps']}   "
             f"(mean {m['n_steps'] / max(m['n_episodes'], 1):.0f} per demo)",
             f"k-means   {self.kmeans.n_clusters} action clusters (fitted on train actions)",
@@ -155,16 +162,20 @@ class DemoDataset:
         return "\n".join(lines)
 
 
-def load_dataset(path: str | Path, verify: bool | str = True) -> DemoDataset:
+def load_dataset(path: str | Path, verify: bool | str = True, split: str | None = None) -> DemoDataset:
     """Open a dataset written by ``wldm collect`` (lazily: steps stay memory-mapped).
 
     Args:
         path: the dataset directory.
         verify: ``True`` checks every file's size and SHA-256 against the manifest,
             ``"size"`` only sizes, ``False`` nothing.
+        split: ``None``: the split it was collected with (the paper's held-out
+            combinations); or one of the suite's named alternatives (``Suite.splits``,
+            e.g. ``"train15"``: 9 held out, the paper's Table 3), see :func:`resplit`.
 
     Raises:
         DatasetIntegrityError: the dataset is incomplete, truncated or was modified.
+        ValueError: an unknown ``split``, or one whose held-out combinations the dataset lacks.
     """
     path = Path(path)
     meta = read_meta(path)
@@ -188,10 +199,56 @@ def load_dataset(path: str | Path, verify: bool | str = True) -> DemoDataset:
         raise DatasetIntegrityError(f"{path}: train and test share combinations {sorted(train_set & test_set)}")
     if not test_set <= set(suite.test_combos) or train_set & set(suite.test_combos):
         raise DatasetIntegrityError(f"{path}: its split disagrees with the suite's held-out combinations")
+    if split is not None:
+        meta, steps, episodes, kmeans = resplit(path, meta, steps, episodes, split)
     is_test = episodes["is_test"].clone()
     frames = tuple(meta["frames"])
 
-    def split(name: str, mask: torch.Tensor) -> DemoSplit:
+    def side(name: str, mask: torch.Tensor) -> DemoSplit:
         return DemoSplit(name, meta["split"][name], steps, episodes[mask].clone(), kmeans, frames, meta["suite"])
 
-    return DemoDataset(path, meta, steps, episodes, kmeans, split("train", ~is_test), split("test", is_test))
+    return DemoDataset(path, meta, steps, episodes, kmeans, side("train", ~is_test), side("test", is_test))
+
+
+_SPLIT_KMEANS: dict[tuple[str, str], torch.Tensor] = {}  # (dataset hash, split) -> refitted centres, per process
+
+
+def resplit(path: Path, meta: dict, steps: TensorDict, episodes: TensorDict, split: str):
+    """The dataset's ``(meta, steps, episodes, kmeans)`` with the suite's named held-out set ``split``.
+
+    The held-out combinations become the test split and every other combination of the
+    dataset the training one. The action k-means is refitted on the new training actions
+    (as ``wldm collect`` fits it: the skill labels are training data) and the steps'
+    ``("skill", "cluster")`` relabelled, in memory: nothing on disk changes. The new
+    ``meta["hash"]`` names data and split together (``meta["base_hash"]``: the files'), so
+    a checkpoint records which split it trained on.
+    """
+    import hashlib
+
+    suite = get_suite(meta["suite"])
+    test = suite.split_test_combos(split)
+    combos = list(meta["combos"])
+    missing = [c for c in test if c not in combos]
+    if missing:
+        raise ValueError(f"{path}: split {split!r} holds out {list(test)}, but the dataset has no demonstrations "
+                         f"of {missing}; expected a dataset of every combination (`wldm collect` defaults)")
+    train = [c for c in combos if c not in test]
+    episodes = episodes.clone()  # [E], in memory
+    episodes["is_test"] = torch.tensor([combos[i] in test for i in episodes["combo"].tolist()], dtype=torch.bool)
+    key = (meta["hash"], split)
+    if key not in _SPLIT_KMEANS:
+        train_steps = ~episodes["is_test"][steps["episode"]]  # [N]
+        fitted = ActionKMeans.fit(steps["action"][train_steps], n_clusters=int(meta["config"]["n_clusters"]),
+                                  seed=int(meta["seed"]))
+        _SPLIT_KMEANS[key] = fitted.centers
+    kmeans = ActionKMeans(_SPLIT_KMEANS[key])
+    steps = steps.clone(False)  # the same memory-mapped leaves, but for the relabelled clusters
+    steps.set(("skill", "cluster"), torch.cat([kmeans.assign(steps["action"][s : s + 65536])
+                                              for s in range(0, steps.shape[0], 65536)]))
+    meta = meta | {
+        "split": {"train": train, "test": [c for c in combos if c in test]},
+        "split_name": split,
+        "base_hash": meta["hash"],
+        "hash": hashlib.sha256(f"{meta['hash']}:split={split}".encode()).hexdigest(),
+    }
+    return meta, steps, episodes, kmeans

@@ -25,6 +25,9 @@ class Suite:
     ordered: bool  # True: every permutation is a combination; False: canonical order only
     test_combos: tuple[str, ...]
     fixed_train_combos: tuple[str, ...] | None = None  # None: every valid combination not in test
+    # other held-out sets, by name (the paper's Table 3: fewer or more training combinations);
+    # a dataset of every combination can be re-split to any of them (``load_dataset(split=...)``)
+    splits: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     @property
     def n_tasks(self) -> int:
@@ -43,6 +46,14 @@ class Suite:
         if self.fixed_train_combos is not None:
             return self.fixed_train_combos
         return tuple(c for c in self.all_combos() if c not in self.test_combos)
+
+    def split_test_combos(self, split: str) -> tuple[str, ...]:
+        """The held-out combinations of the named alternative ``split`` (see :attr:`splits`)."""
+        named = dict(self.splits)
+        if split not in named:
+            raise ValueError(f"{self.name} has no split {split!r}; expected one of {sorted(named)} "
+                             f"(or none: the paper's {len(self.test_combos)} held-out combinations)")
+        return named[split]
 
     def dataset_combos(self) -> tuple[str, ...]:
         """The combinations a dataset of this suite holds: train then test, in canonical order."""
@@ -99,6 +110,13 @@ METAWORLD = Suite(
     combo_length=4,
     ordered=True,
     test_combos=("ODWB", "DOBW", "DBWO", "WBOD", "BDOW", "BDWO", "BWDO"),
+    # Table 3's other splits: 15 training combinations (9 held out) and 20 (4 held out). The paper
+    # does not list its combinations; ours are nested: the first 4 of the 7 above, and the 7 plus
+    # one order starting with each of the two tasks that start only one of them (O, W).
+    splits=(
+        ("train15", ("ODWB", "DOBW", "DBWO", "WBOD", "BDOW", "BDWO", "BWDO", "OBWD", "WDOB")),
+        ("train20", ("ODWB", "DOBW", "DBWO", "WBOD")),
+    ),
 )
 
 KITCHEN = Suite(

@@ -178,7 +178,8 @@ def evaluate(
         dataset: a :class:`~wldm.data.DemoDataset` or its path (default ``data/mw`` for
             Meta-World); videos come from its test split (held-out combinations), or its
             train split for training combinations.
-        combos: ``"test"`` (the suite's held-out set), ``"train"``, or a list.
+        combos: ``"test"`` (the dataset's held-out combinations: the suite's, or those of
+            its named re-split), ``"train"``, or a list.
         videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
         parallel: shorthand for ``backend="parallel"``.
         backend: ``"batched"`` (default), ``"serial"`` or ``"parallel"`` (see the module doc).
@@ -197,10 +198,15 @@ def evaluate(
         dataset = load_dataset(dataset or DEFAULT_DATASETS[suite])
     if dataset.suite != suite:
         raise ValueError(f"the dataset is of suite {dataset.suite!r}, not {suite!r}")
-    if combos == "test":
-        combos = list(spec.test_combos)
-    elif combos == "train":
-        combos = list(spec.train_combos())
+    if combos in ("test", "train"):  # the dataset's split: the suite's, or a named re-split (``load_dataset(split=)``)
+        side = combos
+        combos = list(getattr(dataset, side).combos)
+        if side == "test":  # in the order the suite lists them (the columns of the paper's tables)
+            listed = spec.split_test_combos(dataset.split_name) if dataset.split_name else spec.test_combos
+            combos.sort(key=lambda c: listed.index(c) if c in listed else len(listed))
+        if not combos:
+            raise ValueError(f"{dataset.path} has no {side} combinations to evaluate; expected a dataset with "
+                             f"demonstrations of its {side} split (held out: {list(dataset.meta['split']['test'])})")
     combos = [spec.format(spec.parse(c)) for c in combos]
     if videos_per_combo <= 0 or runs_per_video <= 0:
         raise ValueError("videos_per_combo and runs_per_video must be positive")
@@ -213,7 +219,7 @@ def evaluate(
                          f"got {envs_per_combo}")
     slots, plans, slot_combo = [], [], []
     for ci, c in enumerate(combos):
-        split = dataset.test if c in spec.test_combos else dataset.train
+        split = dataset.test if c in dataset.test.combos else dataset.train
         videos = split.demo_videos(frames=frames, combo=c)
         if len(videos) < videos_per_combo:
             raise ValueError(f"{c}: the dataset has {len(videos)} demonstrations, {videos_per_combo} requested")

@@ -18,7 +18,9 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         torch.set_num_threads(int(cfg.threads))
     state = load_checkpoint(cfg.checkpoint)
     parts = parts_from_checkpoint(state)
-    dataset = load_dataset(cfg.dataset or state["config"]["dataset"])
+    # the held-out set the checkpoint was trained against, unless the eval names another
+    split = cfg.get("split") or state["config"].get("split")
+    dataset = load_dataset(cfg.dataset or state["config"]["dataset"], split=split)
     if dataset.hash != state["dataset_hash"]:
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
