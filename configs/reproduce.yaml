@@ -35,6 +35,12 @@ tables:
     - {label: "vdt 40 demos", method: vdt, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: V-DT, col: "40 videos"}}
     - {label: "vima 40 demos", method: vima, data: {path: "data/${suite}-40demos", demos_per_combo: 40}, grid: {row: VIMA, col: "40 videos"}}
   table5: [wldm, vip]                                              # ViP baseline (Table 5)
+  table6:                     # pixel videos (Table 6, Kitchen): each demonstration's 64x64 frames, collected with the
+                              # state data (same seeds); WL-DM's alpha1 rises linearly from 0 to 1e-4, alpha2 = 0.1
+    - {label: "wldm pixels", method: wldm, data: {path: "data/${suite}-pixels", pixels: true}, overrides: [frames=pixels, "method.alpha1={kind: linear, start_value: 0.0, end_value: 1.0e-4, epochs: 10}", method.alpha2=0.1]}
+    - {label: "vbet pixels", method: vbet, data: {path: "data/${suite}-pixels", pixels: true}, overrides: [frames=pixels]}
+    - {label: "vdt pixels", method: vdt, data: {path: "data/${suite}-pixels", pixels: true}, overrides: [frames=pixels]}
+    - {label: "vima pixels", method: vima, data: {path: "data/${suite}-pixels", pixels: true}, overrides: [frames=pixels]}
   table7: [vdt, wldm_vdt, vima, wldm_vima]                         # IB on other backbones (Table 7)
   table8:                                                          # alpha grid (Table 8): alpha1 x alpha2 in {0.1, 0.01, 0.001} x {0.1, 1, 10};
                                                                    # rows with `grid` also get the paper's grid layout (ordered Avg +- std)

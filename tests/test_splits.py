@@ -156,3 +156,39 @@ def test_paper_tables_3_and_4_compose_for_meta_world():
     kitchen = load_config("reproduce", ["suite=kitchen"])
     with pytest.raises(ValueError, match=r"row 'wldm train15': kitchen has no split 'train15'"):
         check_rows("table3", "kitchen", _entries(kitchen.tables.table3), [])
+
+
+def test_reproduce_a_pixel_row_collects_pixel_videos_trains_and_evaluates_on_them(tmp_path):
+    from wldm.reproduce import reproduce
+    from wldm.train import load_checkpoint
+
+    cfg = load_config("reproduce", [f"out_dir={tmp_path}", "eval.max_episode_steps=10", "eval.combos=[ODWB]"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=8",
+                       "batch_size=8", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    px = {"path": str(tmp_path / "px"), "pixels": True, "image_size": 32, "combos": ["DOWB", "ODWB"],
+          "demos_per_combo": 1, "workers": 1, "n_clusters": 8}
+    cfg.tables.px = [{"label": "vbet pixels", "method": "vbet", "data": px, "overrides": ["frames=pixels"]}]
+    text = reproduce("px", cfg, quick=True).read_text()
+    assert "| vbet pixels (ordered) |" in text
+    assert load_dataset(tmp_path / "px").meta["frames"] == ["state", "pixels"]
+    state = load_checkpoint(tmp_path / "runs" / "mw-quick" / "vbet_pixels" / "last.pt")
+    assert state["config"]["frames"] == "pixels" and state["policy_config"]["frames"] == "pixels"
+    import json
+
+    results = json.loads((tmp_path / "runs" / "mw-quick" / "vbet_pixels" / "eval" / "results.json").read_text())
+    assert results["combos"] == ["ODWB"] and len(results["episodes"]) == 1
+
+
+def test_paper_table_6_composes_for_kitchen_with_pixel_frames_and_a_linear_alpha1():
+    from wldm.reproduce import _entries, check_rows, row_config, row_datasets
+
+    cfg = load_config("reproduce", ["suite=kitchen"])
+    entries = _entries(cfg.tables.table6)
+    check_rows("table6", "kitchen", entries, list(cfg.quick.train))
+    assert row_datasets(cfg.tables.table6, Path("data/kitchen")) == {Path("data/kitchen-pixels"): {"pixels": True}}
+    label, method, overrides = entries[0]
+    row = row_config("kitchen", method, overrides, list(cfg.quick.train))  # 3 quick epochs of Kitchen's 10
+    assert row.frames == "pixels" and row.dataset == "data/kitchen-pixels" and row.method.alpha2 == 0.1
+    assert row.method.alpha1.kind == "linear" and row.method.alpha1.end_value == 1e-4 and row.method.alpha1.epochs == 3

@@ -259,6 +259,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
         torch.set_num_threads(int(threads))
     set_phase(own_dir, "evaluating")
     ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])}
+    ev = ev | {"frames": parts.config.frames}  # the videos it was trained on: state vectors or pixels (table6)
     report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
