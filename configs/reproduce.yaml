@@ -25,7 +25,7 @@ tables:
     - {label: "vdt train20", method: vdt, overrides: [split=train20], grid: {row: V-DT, col: "20 combos"}}
     - {label: "vima train20", method: vima, overrides: [split=train20], grid: {row: VIMA, col: "20 combos"}}
   table4:                     # demonstrations per combination (Table 4, Meta-World): 20 (Table 1's rows, reused) and 40,
-                              # collected with the same seeds (its first 20 per combination are Table 1's)
+                              # collected with the same seeds (its first 20 per combination are Table 1's but for replaced rejections)
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: "20 videos"}}
     - {label: vbet, method: vbet, grid: {row: V-BET, col: "20 videos"}}
     - {label: vdt, method: vdt, grid: {row: V-DT, col: "20 videos"}}
