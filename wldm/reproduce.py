@@ -16,6 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
+from wldm.envs.tasks import get_suite
 
 EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
 
@@ -147,8 +148,6 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
         except Exception as e:
             raise ValueError(f"table {table!r}, row {label!r} (method {method!r}): {e}") from None
         if cfg.get("split"):
-            from wldm.envs.tasks import get_suite
-
             try:
                 get_suite(suite).split_test_combos(str(cfg.split))
             except ValueError as e:
@@ -258,8 +257,9 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     if threads:
         torch.set_num_threads(int(threads))
     set_phase(own_dir, "evaluating")
-    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])}
-    ev = ev | {"frames": parts.config.frames}  # the videos it was trained on: state vectors or pixels (table6)
+    # the row's budget (default: its dataset's collection budget) and the videos it trained on (state or pixels)
+    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
+               "frames": parts.config.frames}
     report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
                       seed=seed, label=label, **ev)
     report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
@@ -280,8 +280,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     ``threads`` (default: the CPU count / ``jobs``) torch threads: on a few cores,
     small models train faster as parallel single-thread jobs than as one multi-thread job.
     """
-    from wldm.data import load_dataset
     from wldm.data.collect import CollectConfig, collect
+    from wldm.data.storage import read_meta
 
     if table not in cfg.tables:
         raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
@@ -310,9 +310,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             print(f"collecting the {cfg.suite} dataset with the paper's defaults"
                   + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
             collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings), path)
-        data = load_dataset(path)
-        if data.suite != cfg.suite:
-            raise ValueError(f"{path} holds a {data.suite!r} dataset; expected suite {cfg.suite!r}")
+        held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
+        if held != cfg.suite:
+            raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
     tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
     out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
