@@ -5,8 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+from wldm.interrupt import sigterm_unwinds
+
 
 def main(argv: list[str] | None = None) -> int:
+    # `kill` unwinds: collectors stop their worker processes, partial outputs stay partial
+    with sigterm_unwinds():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="wldm", description="WL-DM on TorchRL")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -17,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
     ev.add_argument("overrides", nargs="*")
     rp = sub.add_parser("reproduce", help="collect, train and evaluate the methods of a paper table")
-    rp.add_argument("table", help="table1 | table2 | table5 | table7 | table8")
+    rp.add_argument("table", help="a table of configs/reproduce.yaml (table1 ... table8), or one given as +tables.NAME=[...]")
     rp.add_argument("--suite", default="metaworld")
     rp.add_argument("--quick", action="store_true", help="fewer epochs and runs, same protocol shape")
     rp.add_argument("--threads", type=int, default=None, help="torch threads per job")

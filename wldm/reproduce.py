@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
 from wldm.envs.tasks import get_suite
+from wldm.interrupt import unwind_on_sigterm
 
 EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
 
@@ -335,7 +336,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         results = [row(*entry) for entry in entries]
     else:
         status_every = float(cfg.get("status_every") or 0)  # the workers' bars are off: a status line instead
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=unwind_on_sigterm)
+        try:
             futures = [pool.submit(row, *entry) for entry in entries]
             while True:
                 finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
@@ -345,6 +347,12 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             for f in pending:
                 f.cancel()  # a row failed: the rows not started yet are not run
             results = [f.result() for f in futures]
+        except BaseException:  # interrupted (Ctrl-C, kill): stop the running rows, not wait hours for them
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()  # SIGTERM: each row unwinds (its collectors' workers shut down)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
     rows = [report for report, *_ in results]
     timings = {}
     for (label, _, _), (_, seconds, trained, used, _) in zip(entries, results):
