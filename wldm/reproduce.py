@@ -347,7 +347,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             for f in pending:
                 f.cancel()  # a row failed: the rows not started yet are not run
             results = [f.result() for f in futures]
-        except BaseException:  # interrupted (Ctrl-C, kill): stop the running rows, not wait hours for them
+        except (KeyboardInterrupt, SystemExit):  # Ctrl-C, kill: stop the running rows, not wait hours for them
+            # (a row that fails lets the running ones finish, as before: only the queued ones are dropped)
             for process in list((getattr(pool, "_processes", None) or {}).values()):
                 process.terminate()  # SIGTERM: each row unwinds (its collectors' workers shut down)
             raise
