@@ -3,6 +3,8 @@ suite: metaworld
 dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
 out_dir: outputs/reproduce
 seed: 0
+checkpoint_every: null     # optimizer steps between each row's checkpoints (null: every epoch end); a killed run
+                           # resumes from its rows' last checkpoints when the same command runs again
 status_every: 300          # seconds between status lines (each row's step or phase) with --jobs > 1; 0: none
 precision: fp32            # training precision of every row: fp32 | bf16 (autocast; ~1.3x faster at the paper's sizes
                            # on CPUs with AMX/AVX512-BF16); bf16 runs and tables get their own directories ("-bf16")

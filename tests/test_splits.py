@@ -100,7 +100,8 @@ def test_training_on_a_split_records_it_and_eval_holds_out_its_combinations(five
 def test_reproduce_rows_on_other_splits_and_datasets_tabulate_per_held_out_set(five, tmp_path):
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}", "eval.max_episode_steps=10"])
+    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}", "eval.max_episode_steps=10",
+                                    "checkpoint_every=1"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
                        "log.wandb=false", "log.progress=false"]
@@ -124,6 +125,7 @@ def test_reproduce_rows_on_other_splits_and_datasets_tabulate_per_held_out_set(f
 
     runs = tmp_path / "runs" / "mw-quick"
     assert load_checkpoint(runs / "vbet_train20" / "last.pt")["config"]["split"] == "train20"
+    assert load_checkpoint(runs / "vbet" / "last.pt")["config"]["checkpoint_every"] == 1  # passed to every row
     assert load_checkpoint(runs / "vbet_more" / "last.pt")["config"]["dataset"] == str(tmp_path / "more")
 
 
@@ -140,6 +142,10 @@ def test_reproduce_refuses_unknown_splits_and_collect_settings_before_doing_anyt
         reproduce("bad", cfg)
     cfg.tables.bad = [{"label": "x", "method": "vbet", "data": {"path": str(tmp_path / "d"), "demos_per_combo": 0}}]
     with pytest.raises(ValueError, match=r"demos_per_combo must be positive, got 0"):
+        reproduce("bad", cfg)
+    cfg.tables.bad = ["vbet"]
+    cfg.checkpoint_every = 0
+    with pytest.raises(ValueError, match=r"checkpoint_every must be a positive number of optimizer steps or null, got 0"):
         reproduce("bad", cfg)
     assert list(tmp_path.iterdir()) == []  # nothing collected, trained or written
 

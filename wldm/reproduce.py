@@ -297,6 +297,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
     entries = _entries(cfg.tables[table])
     extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
+    every = cfg.get("checkpoint_every")
+    if every is not None:
+        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
+            raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
+        extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
     check_rows(table, cfg.suite, entries, extra)
     t0, started = time.perf_counter(), time.time()
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
