@@ -364,3 +364,35 @@ def test_a_policy_cast_to_bfloat16_as_a_whole_runs_in_bfloat16(kmeans):
     batch = synthetic_batch().apply(lambda t: t.bfloat16() if t.is_floating_point() else t)
     out = loss(batch)
     assert torch.isfinite(out["loss_bc"].float()) and torch.isfinite(out["kl"].float())
+
+
+def test_bucketed_packing_gives_the_same_prefix_keys_and_gradients():
+    """Rounding the packed future tokens up to a bucket (bf16 on CPU: kernels reused across batch sizes) is exact."""
+    from wldm.modules.attention import PACK_BUCKET, Block, Packing, pack_bucket
+    from wldm.modules.trunks import prefix_kv
+
+    torch.manual_seed(0)
+    blocks = torch.nn.ModuleList(Block(16, 2) for _ in range(2))
+    prefix = torch.randn(3, 9, 16)
+    valid = torch.arange(9)[None] <= torch.tensor([[3], [8], [5]])  # 4 + 9 + 6 = 19 valid tokens
+    packing = Packing(valid, bucket=8)
+    assert packing.pack(prefix).shape == (24, 16)  # 19 rounded up to 3 x 8
+    torch.testing.assert_close(packing.unpack(packing.pack(prefix)), prefix * valid[..., None])
+    grads = []
+    for bucket in (1, 8):
+        for p in blocks.parameters():
+            p.grad = None
+        kvs = prefix_kv(blocks, prefix, valid, bucket=bucket)
+        torch.stack(kvs).pow(2).sum().backward()
+        grads.append((torch.stack(kvs).detach(), [p.grad for p in blocks.parameters() if p.grad is not None]))
+    (kv1, g1), (kv8, g8) = grads
+    torch.testing.assert_close(kv8, kv1, rtol=1e-6, atol=1e-6)
+    assert len(g8) == len(g1) > 0
+    for a, b in zip(g8, g1):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    assert pack_bucket(prefix) == 1
+    assert pack_bucket(prefix.bfloat16()) == PACK_BUCKET
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert pack_bucket(prefix) == PACK_BUCKET
+    with pytest.raises(ValueError, match="bucket must be a positive number of rows, got 0"):
+        Packing(valid, bucket=0)

@@ -13,6 +13,7 @@ import torch.nn.functional as F
 from torch import nn
 
 LOW_PRECISION = (torch.bfloat16, torch.float16)  # dtypes that Attention runs as matmul_attention on CPU
+PACK_BUCKET = 64  # packed token rows are a multiple of this in low precision on CPU (see Packing)
 
 
 class Attention(nn.Module):
@@ -77,13 +78,24 @@ class Packing:
     ``valid`` ``[U, P]`` bool; with every token valid, packing is the identity reshape.
     Under ``torch.compile`` it is always the identity (no data-dependent shapes, no graph
     break): padding tokens are then computed, as in a plain transformer.
+
+    ``bucket > 1`` rounds the packed rows up to a multiple of ``bucket`` (repeats of a valid
+    token, dropped again by :meth:`unpack`, so results are unchanged): a batch of another
+    size then mostly reuses the matmul kernels of earlier batches. oneDNN builds a kernel
+    per matrix shape for bfloat16 on CPU, and the valid token count changes every batch.
     """
 
-    def __init__(self, valid: torch.Tensor) -> None:
+    def __init__(self, valid: torch.Tensor, bucket: int = 1) -> None:
+        if bucket < 1:
+            raise ValueError(f"bucket must be a positive number of rows, got {bucket}")
         self.shape = valid.shape
         self.index = None
+        self.n = valid.numel()
         if not torch.compiler.is_compiling() and not bool(valid.all()):
-            self.index = valid.reshape(-1).nonzero().squeeze(-1)  # [N]
+            index = valid.reshape(-1).nonzero().squeeze(-1)  # [N]
+            self.n = index.numel()
+            pad = -self.n % bucket if self.n else 0
+            self.index = torch.cat([index, index[:1].expand(pad)]) if pad else index  # [N + pad]
 
     def pack(self, x: torch.Tensor) -> torch.Tensor:
         """``[U, P, C]`` -> ``[N, C]``."""
@@ -93,8 +105,18 @@ class Packing:
     def unpack(self, x: torch.Tensor) -> torch.Tensor:
         """``[N, C]`` -> ``[U, P, C]`` with zeros at the padding."""
         if self.index is not None:
-            x = x.new_zeros(self.shape.numel(), x.shape[-1]).index_copy(0, self.index, x)
+            n = self.n
+            x = x.new_zeros(self.shape.numel(), x.shape[-1]).index_copy(0, self.index[:n], x[:n])
         return x.view(*self.shape, x.shape[-1])
+
+
+def pack_bucket(x: torch.Tensor) -> int:
+    """The :class:`Packing` bucket for tokens ``x``: :data:`PACK_BUCKET` rows where matmuls run in bfloat16/float16
+    on CPU (``x``'s dtype or autocast), else 1 (other kernels do not depend on the exact shape)."""
+    if x.device.type != "cpu":
+        return 1
+    low = x.dtype in LOW_PRECISION or (torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") in LOW_PRECISION)
+    return PACK_BUCKET if low else 1
 
 
 class Block(nn.Module):

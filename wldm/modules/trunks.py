@@ -25,7 +25,8 @@ from torch import nn
 
 from tensordict import TensorDict
 
-from wldm.modules.attention import Block, Packing, attention_bias, causal_mask, key_mask, prefixed_causal_mask
+from wldm.modules.attention import (Block, Packing, attention_bias, causal_mask, key_mask, pack_bucket,
+                                   prefixed_causal_mask)
 
 TRUNKS: dict[str, type["Trunk"]] = {}
 
@@ -133,14 +134,15 @@ def _expand(video, video_mask, video_index):
     return video[video_index], None if video_mask is None else video_mask[video_index]
 
 
-def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor) -> list[torch.Tensor]:
+def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor,
+              bucket: int | None = None) -> list[torch.Tensor]:
     """Per block, the keys/values ``[U, P, 2H]`` that causal ``blocks`` give the tokens after ``prefix``.
 
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``; the prefix attends causally among
     its valid tokens only, and padding tokens (a future segment past ``L``) skip the
-    per-token layers.
+    per-token layers. ``bucket``: of the packed tokens (:class:`Packing`; ``None``: :func:`pack_bucket`).
     """
-    packing = Packing(prefix_valid)
+    packing = Packing(prefix_valid, pack_bucket(prefix) if bucket is None else bucket)
     prefix_mask = attention_bias(causal_mask(prefix_valid), prefix.dtype)  # [U, 1, P, P]
     tokens = packing.pack(prefix)  # [N, H]
     last, kvs = len(blocks) - 1, []
