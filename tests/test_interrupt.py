@@ -107,10 +107,12 @@ def test_killed_reproduce_stops_its_running_rows_and_writes_no_table(tmp_path):
     train = ["epochs=100000", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
              "windows.future_max=24", "windows.skill_max=4", "log.wandb=false"]
     cmd = [sys.executable, "-m", "wldm", "reproduce", "rows", "--quick", "--jobs", "2", f"dataset={data}",
-           f"out_dir={tmp_path / 'out'}", "status_every=0.5", "+tables.rows=[wldm,vbet]",
+           f"out_dir={tmp_path / 'out'}", "status_every=0.5", "+tables.rows=[wldm,vbet,vdt]",
            "quick.train=[" + ",".join(f"'{t}'" for t in train) + "]"]
     # both rows are training (hours of steps): a kill must not wait for them
     rc, workers, log = _kill_once(cmd, re.compile(r"wldm: step \d+/\d{6,} .* vbet: step \d+/\d{6,}"))
     assert rc == SIGTERM_EXIT, log[-2000:]
     assert len(workers) == 2 and not any(_alive(w) for w in workers), "row workers outlived the killed command"
     assert not (tmp_path / "out" / "rows-mw-quick" / "table.md").exists()
+    # the queued row never starts: a killed worker ends, it does not take the next row
+    assert not (tmp_path / "out" / "runs" / "mw-quick" / "vdt").exists()

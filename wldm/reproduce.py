@@ -5,6 +5,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import re
+import signal
+import sys
 import time
 import traceback
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
@@ -17,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
 from wldm.envs.tasks import get_suite
-from wldm.interrupt import unwind_on_sigterm
+from wldm.interrupt import SIGTERM_EXIT, unwind_on_sigterm
 
 EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
 
@@ -228,6 +230,18 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs):
         if mp.parent_process() is None:  # in this process: the original error
             raise
         raise RuntimeError(f"table row {label!r} failed:\n{traceback.format_exc()}") from None
+    except (KeyboardInterrupt, SystemExit) as stop:  # Ctrl-C or kill, after the row has unwound
+        if mp.parent_process() is None:
+            raise
+        # a pool worker would report this as the row's error and take the next queued row: end the process
+        # instead (the pool then stops every worker, and the command ends)
+        if isinstance(stop, KeyboardInterrupt):
+            code = 128 + int(signal.SIGINT)
+        else:
+            code = stop.code if isinstance(stop.code, int) else SIGTERM_EXIT
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
