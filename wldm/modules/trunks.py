@@ -9,8 +9,9 @@ Every trunk maps::
 
 With ``video_index`` ``[B]`` (long) the video is given once per distinct video,
 ``[U, Lv, H]`` (+ mask ``[U, Lv]``), and row ``b`` of the window is conditioned on
-video ``video_index[b]``: trunks whose video tokens do not depend on the window
-(``gpt``, ``dt``: a causal video prefix) then encode each video once.
+video ``video_index[b]``. The video's part of every trunk does not depend on the window,
+so each distinct video is encoded once: the keys/values of a causal video prefix
+(``gpt``, ``dt``), of the cross-attention context (``vima``), the video embedding (``vip``).
 
 and is causal along the window: the feature at step ``t`` sees the video and steps
 ``<= t`` (and, for ``dt``, actions ``< t``).
@@ -125,13 +126,6 @@ class Trunk(nn.Module):
         Equals ``forward(video, video_mask, obs, obs_mask, actions)[:, -1]``.
         """
         return self.forward(cache.get("video", None), cache.get("valid", None), obs, obs_mask, actions)[:, -1]
-
-
-def _expand(video, video_mask, video_index):
-    """Per-row videos from distinct ones (trunks that do not share video computation)."""
-    if video is None or video_index is None:
-        return video, video_mask
-    return video[video_index], None if video_mask is None else video_mask[video_index]
 
 
 def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor,
@@ -290,16 +284,18 @@ class VIMATrunk(Trunk):
         self.selfs = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
-        video, video_mask = _expand(video, video_mask, video_index)
         x = self.drop(self._embed_window(obs, 1))
         self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
         if video is not None:
             video, video_mask = _prefix(video, video_mask, obs)
-            ctx = self._embed_video(video)
+            ctx = self._embed_video(video)  # [U, Lv, H]: each distinct video once
+            if video_index is not None:
+                video_mask = video_mask.index_select(0, video_index)  # [B, Lv]
             cross_mask = attention_bias(key_mask(video_mask, x.shape[1]), x.dtype)
         for i in range(self.layers):
             if video is not None:
-                x = self.cross[i](x, cross_mask, context=ctx)
+                kv = self.cross[i].context_kv(ctx)  # [U, Lv, 2H]: the video's keys/values do not depend on the window
+                x = self.cross[i].forward_kv(x, kv if video_index is None else kv.index_select(0, video_index), cross_mask)
             x = self.selfs[i](x, self_mask)
         return self.norm(x)
 
@@ -350,11 +346,13 @@ class ViPTrunk(Trunk):
         return (x * w).sum(1) / w.sum(1).clamp_min(1.0)
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
-        video, video_mask = _expand(video, video_mask, video_index)
         if video is None:
             prefix = obs.new_zeros(obs.shape[0], 0, obs.shape[-1])
         else:
-            prefix = (self.embed(video, video_mask) + self.types[0])[:, None]  # [B, 1, H]
+            embedding = self.embed(video, video_mask)  # [U, H]: each distinct video once
+            if video_index is not None:
+                embedding = embedding.index_select(0, video_index)  # [B, H]
+            prefix = (embedding + self.types[0])[:, None]  # [B, 1, H]
         x = self.drop(torch.cat([prefix, self._embed_window(obs, 1)], 1))
         valid = torch.cat([torch.ones(prefix.shape[:2], dtype=torch.bool, device=obs.device), obs_mask], 1)
         mask = attention_bias(causal_mask(valid), x.dtype)
