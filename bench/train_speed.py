@@ -1,13 +1,13 @@
 """Training-step speed at the paper's Meta-World size, against a plain-PyTorch WL-DM (benchmark, not a test).
 
     .venv/bin/python bench/train_speed.py [--batch 64] [--rounds 5] [--steps 2] [--per-video 4 8]
-        [--compile] [--methods wldm vbet ...] [--dataset data/mw] [--threads 1 --clock cpu]
+        [--compile] [--bf16 [--batches 40]] [--methods wldm vbet ...] [--dataset data/mw] [--threads 1 --clock cpu]
         [--out bench/RESULTS-train.md]
 
 On a machine shared with other jobs, ``--threads 1 --clock cpu`` (this process's CPU
 time on one thread) gives ratios that other loads hardly move.
 
-Two tables, every number measured in this run:
+Tables, every number measured in this run:
 
 1. *Methods*: for wldm, vbet, vdt, vima, vip (6 layers, 6 heads, hidden 120, window 20,
    64 video frames, future segment of up to 41 frames), forward + backward + AdamW of
@@ -21,6 +21,11 @@ Two tables, every number measured in this run:
    load of a shared machine hits both alike; the table gives the best and median
    round, and the speedup of each variant over the reference; their FLOP/s are the
    reference's FLOPs over each variant's time (work skipped is not counted as done).
+
+3. (``--bf16``) *WL-DM on batches that change every step*: each step takes the next of
+   ``--batches`` batches (more distinct shapes than oneDNN's kernel cache holds, as in
+   training), bfloat16 with and without ``Packing``'s row buckets, against one batch
+   repeated and against float32.
 
 The batch: windows like ``WindowSampler``'s (future length ``L ~ U[20, 40]``, skill
 horizon ``M ~ U[1, 10]``), ``per_video`` windows per demonstration (``("demo", "id")``);
@@ -105,12 +110,15 @@ def synthetic_batch(B: int, per_video: int = 1, W: int = 20, Lv: int = 64, F: in
     )
 
 
-def dataset_batch(path: str, B: int, per_video: int, seed: int = 0) -> tuple[TensorDict, ActionKMeans]:
+def dataset_batch(path: str, B: int, per_video: int, seed: int = 0, n: int = 1):
+    """The first batch of an epoch of ``path``'s sampler and the k-means (``n > 1``: a list of its first ``n``)."""
+    from itertools import islice
+
     from wldm.data import load_dataset
 
     data = load_dataset(path)
-    batch = next(data.train.sampler(B, seed=seed, per_video=per_video).iter_epoch(0))
-    return batch, data.kmeans
+    batches = list(islice(data.train.sampler(B, seed=seed, per_video=per_video).iter_epoch(0), n))
+    return (batches[0] if n == 1 else batches), data.kmeans
 
 
 def build(method: str, kmeans: ActionKMeans, obs_dim: int = 20):
@@ -123,19 +131,37 @@ def build(method: str, kmeans: ActionKMeans, obs_dim: int = 20):
     return (ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)), p
 
 
-def loss_step(fn, params, batch, fused: bool = False, bf16: bool = False):
-    """One optimizer step of ``fn``; ``bf16``: its forward under bfloat16 autocast (as ``wldm train precision=bf16``)."""
+def loss_step(fn, params, batch, fused: bool = False, bf16: bool = False, bucket: int | None = None):
+    """One optimizer step of ``fn``; ``bf16``: its forward under bfloat16 autocast (as ``wldm train precision=bf16``).
+
+    ``batch``: a TensorDict, or a list of them taken in turn (shapes change from step to step, as in
+    training); ``bucket``: :data:`wldm.modules.attention.PACK_BUCKET` during the step (``None``: as it is)."""
+    from itertools import cycle
+
+    from wldm.modules import attention
+
     opt = torch.optim.AdamW(params, lr=3e-4, fused=fused)
+    batches = cycle(batch if isinstance(batch, list) else [batch])
 
     def step():
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            out = fn(batch)
+        default = attention.PACK_BUCKET
+        attention.PACK_BUCKET = default if bucket is None else bucket
+        try:
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                out = fn(next(batches))
+        finally:
+            attention.PACK_BUCKET = default
         total = sum(v for k, v in out.items() if k.startswith("loss_"))
         opt.zero_grad(set_to_none=True)
         total.backward()
         opt.step()
 
     return step
+
+
+def future_rows(batch: TensorDict) -> int:
+    """Valid future-segment tokens of ``batch``: the rows the prior's per-token layers run on."""
+    return int(batch["future", "mask"].sum())
 
 
 def plain_step(model: PlainWLDM, batch, alpha1: float, alpha2: float):
@@ -201,6 +227,8 @@ def main() -> None:
     parser.add_argument("--compile", action="store_true", help="also torch.compile (slow to compile on CPU)")
     parser.add_argument("--bf16", action="store_true", help="also bfloat16 autocast (`wldm train precision=bf16`)")
     parser.add_argument("--methods", nargs="*", default=list(METHODS), help=f"subset of {list(METHODS)}")
+    parser.add_argument("--batches", type=int, default=40,
+                        help="with --bf16: batches taken in turn in the changing-shapes table (its rounds take this many steps)")
     parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")
     parser.add_argument("--out", default=None, help="write the report (markdown) here too")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
@@ -307,6 +335,36 @@ def main() -> None:
         "The library's modules vs the reference: exact savings that need no batch change (the last block skips "
         "the video tokens' queries, padded future frames skip the per-token layers, additive attention biases); "
         "`per_video=K` adds one encoding per distinct demonstration video.")
+    if args.bf16:  # -- 3. batches whose shapes change every step ---------------------------------
+        if args.dataset:
+            varying, _ = dataset_batch(args.dataset, args.batch, K0, n=args.batches)
+        else:
+            varying = [synthetic_batch(args.batch, K0, seed=s) for s in range(args.batches)]
+        rows = {future_rows(b) for b in varying}
+        say()
+        say(f"## WL-DM on batches that change every step (as in training; `--batches {args.batches}`)")
+        say()
+        say(f"WLDMLoss, per_video={K0}, fused AdamW. Each step takes the next of {args.batches} batches, whose future "
+            f"segments hold {min(rows)}-{max(rows)} valid tokens in all ({len(rows)} distinct counts): the packed rows of "
+            "the prior's per-token layers change from step to step. oneDNN builds a bfloat16 matmul kernel per "
+            "shape; `Packing` rounds the rows up to a multiple of `PACK_BUCKET` in low precision on CPU.")
+        say()
+        from wldm.modules.attention import PACK_BUCKET
+
+        variants = {
+            "bf16, one batch repeated": loss_step(loss, loss.parameters(), fast_batch, fused=True, bf16=True),
+            "bf16, a new batch each step, rows as they come (bucket 1)": loss_step(
+                loss, loss.parameters(), varying, fused=True, bf16=True, bucket=1),
+            f"bf16, a new batch each step, rows bucketed ({PACK_BUCKET}, the default)": loss_step(
+                loss, loss.parameters(), varying, fused=True, bf16=True),
+            "fp32, a new batch each step (no bucketing in fp32)": loss_step(loss, loss.parameters(), varying, fused=True),
+        }
+        times = race(variants, args.rounds, max(args.steps, args.batches))
+        say("| variant | ms/step (best) | ms/step (median) | samples/s |")
+        say("|---|---|---|---|")
+        for name, ts in times.items():
+            best, med = min(ts), statistics.median(ts)
+            say(f"| {name} | {best * 1e3:.0f} | {med * 1e3:.0f} | {args.batch / best:.0f} |")
     if args.out:
         Path(args.out).write_text("\n".join(lines) + "\n")
         print(f"wrote {args.out}")
