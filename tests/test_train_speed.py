@@ -73,19 +73,24 @@ def test_one_encoding_per_video_gives_the_same_losses_and_gradients(kmeans, back
         torch.testing.assert_close(g_shared[name], g_row[name], rtol=1e-4, atol=1e-6, msg=name)
 
 
-def test_per_video_sampler_groups_windows_and_visits_every_anchor_once():
-    data = load_dataset("/work/main/data/mw") if Path("/work/main/data/mw").exists() else None
-    if data is None:
-        pytest.skip("no dataset")
-    plain = data.train.sampler(64, seed=1)
-    grouped = data.train.sampler(64, seed=1, per_video=4)
+def test_per_video_sampler_groups_windows_and_visits_every_anchor_once(tmp_path):
+    from wldm.data.collect import CollectConfig, collect
+
+    data = load_dataset(collect(CollectConfig(combos=["DOWB", "BODW"], demos_per_combo=2, workers=1, n_clusters=8),
+                                tmp_path / "mw", progress=False))
+    B = 8  # 4 training demonstrations, 2 groups of 4 windows per batch
+    plain = data.train.sampler(B, seed=1)
+    grouped = data.train.sampler(B, seed=1, per_video=4)
     g = lambda: torch.Generator().manual_seed(123)  # noqa: E731
     assert torch.equal(plain._order(g()), torch.randperm(plain.n_anchors, generator=g()))  # per_video=1: unchanged
     order = grouped._order(g())
     assert torch.equal(order.sort().values, torch.arange(grouped.n_anchors))
-    episodes = grouped._anchor_episode[order][:64 * 20].view(-1, 64)
+    batches = grouped.n_anchors // B
+    episodes = grouped._anchor_episode[order][: batches * B].view(-1, B)
     distinct = torch.tensor([e.unique().numel() for e in episodes])
-    assert distinct.max() <= 64 // 4 + 1, distinct
+    assert distinct.max() <= B // 4 + 1, distinct  # a group may straddle two batches
+    shuffled = plain._anchor_episode[plain._order(g())][: batches * B].view(-1, B)
+    assert torch.tensor([e.unique().numel() for e in shuffled]).float().mean() > distinct.float().mean() + 0.5
     batch = next(grouped.iter_epoch(0))
     assert torch.equal(batch["demo", "id"], batch["meta", "episode"])
     same = batch["demo", "id"][:, None] == batch["demo", "id"][None]
