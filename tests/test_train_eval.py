@@ -56,6 +56,12 @@ def test_resume_reaches_the_same_result_as_an_uninterrupted_run(tiny, tmp_path):
     mid = train(small_cfg(tiny, tmp_path / "c", "epochs=2", "resume=true"))
     a, b, c = model_state(straight), model_state(resumed), model_state(mid)
     assert load_checkpoint(Path(straight) / "last.pt")["step"] == load_checkpoint(Path(mid) / "last.pt")["step"]
+    # the training time adds up over the resumed parts (checkpoint and progress.json)
+    first = load_checkpoint(Path(mid) / "last.pt")["train_seconds"]
+    train(small_cfg(tiny, tmp_path / "c", "epochs=3", "resume=true"))
+    both = load_checkpoint(Path(mid) / "last.pt")["train_seconds"]
+    assert 0 < first < both
+    assert json.loads((Path(mid) / "progress.json").read_text())["train_seconds"] == pytest.approx(both, abs=0.5)
     for key in a:
         assert torch.equal(a[key], b[key]), key
         assert torch.equal(a[key], c[key]), key

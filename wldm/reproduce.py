@@ -88,7 +88,7 @@ def validation_lines(results, validation: dict) -> list[str]:
     lines = [f"Training combinations (test-free model selection; {validation['videos_per_combo']} videos x "
              f"{validation['runs_per_video']} runs per combination):", "",
              "| row | ordered Avg | set Avg |", "|---|---|---|"]
-    for report, *_, check in results:
+    for report, *_, check, _ in results:
         s = check.summary()
         lines.append(f"| {report.label} | {s['ordered_mean']:.2f} ± {s['ordered_std']:.2f} | "
                      f"{s['set_mean']:.2f} ± {s['set_std']:.2f} |")
@@ -218,7 +218,7 @@ def status_line(labels: list[str], runs: Path, since: float) -> str:
 
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
     """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name,
-    validation report or None)``.
+    validation report or None, the run's training seconds over all its resumed parts)``.
 
     The run directory is the row's label (:func:`run_name`), or a finished run of the same
     training config under another label (:func:`equal_run`). Runs in a worker with
@@ -268,7 +268,8 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
     train(run_cfg)
     trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
-    parts = parts_from_checkpoint(load_checkpoint(ckpt))
+    state = load_checkpoint(ckpt)
+    parts = parts_from_checkpoint(state)
     if threads:
         torch.set_num_threads(int(threads))
     set_phase(own_dir, "evaluating")
@@ -285,7 +286,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
                          label=label, **(ev | validation | {"combos": list(data.train.combos)}))
         check.save(own_dir / "eval-train")
     set_phase(own_dir, "done")
-    return report, time.perf_counter() - t, trained, run_dir.name, check
+    return report, time.perf_counter() - t, trained, run_dir.name, check, float(state.get("train_seconds", 0.0))
 
 
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
@@ -375,9 +376,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             pool.shutdown(wait=True, cancel_futures=True)
     rows = [report for report, *_ in results]
     timings = {}
-    for (label, _, _), (_, seconds, trained, used, _) in zip(entries, results):
+    for (label, _, _), (_, seconds, trained, used, _, train_seconds) in zip(entries, results):
         shared = "" if used == run_name(label) else f" of {used}"
         timings[label] = f"{seconds:.0f} s" + ("" if trained else f" (run{shared} reused, eval only)")
+        if train_seconds > seconds:  # trained (also) by earlier commands: its training time in all
+            timings[label] += f", {train_seconds:.0f} s of training in all"
     lines = per_combo_lines(rows) + [""]
     grid = grid_lines(cfg.tables[table], rows)
     if grid:

@@ -119,8 +119,10 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
 
 
 def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, optim, epoch: int, step: int,
-                    batch_in_epoch: int, dataset_hash: str) -> None:
-    """State dicts only (no pickled modules), with config, seed, dataset hash and version; atomic."""
+                    batch_in_epoch: int, dataset_hash: str, train_seconds: float = 0.0) -> None:
+    """State dicts only (no pickled modules), with config, seed, dataset hash and version; atomic.
+
+    ``train_seconds``: wall time in the training loop so far, summed over the run's resumed parts."""
     state = {
         "format": CHECKPOINT_FORMAT,
         "wldm_version": wldm.__version__,
@@ -132,6 +134,7 @@ def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, op
         "epoch": epoch,
         "step": step,
         "batch_in_epoch": batch_in_epoch,
+        "train_seconds": float(train_seconds),
         "kmeans_centers": parts.kmeans.centers.clone(),
         "model": parts.modules().state_dict(),
         "loss_buffers": {k: v for k, v in loss.state_dict().items() if k == "epoch"},
@@ -253,7 +256,7 @@ def train(cfg: DictConfig) -> Path:
     spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
     sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
 
-    epoch, step, batch_in_epoch = 0, 0, 0
+    epoch, step, batch_in_epoch, seconds_before = 0, 0, 0, 0.0
     if state is not None:
         if state["dataset_hash"] != data.hash:
             raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
@@ -264,12 +267,14 @@ def train(cfg: DictConfig) -> Path:
         np.random.set_state(("MT19937", np.array(state["rng"]["numpy"], dtype=np.uint32), 624, 0, 0.0))
         random.setstate((3, tuple(state["rng"]["python"]), None))
         epoch, step, batch_in_epoch = state["epoch"], state["step"], state["batch_in_epoch"]
+        seconds_before = float(state.get("train_seconds", 0.0))  # (0: a checkpoint older than this field)
 
     def checkpoint() -> None:
         if not main:
             return
         save_checkpoint(ckpt_path, cfg=cfg, parts=parts, loss=loss, optim=optim, epoch=epoch, step=step,
-                        batch_in_epoch=batch_in_epoch, dataset_hash=data.hash)
+                        batch_in_epoch=batch_in_epoch, dataset_hash=data.hash,
+                        train_seconds=seconds_before + time.perf_counter() - t0)
 
     loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}") if main else []
     max_steps = cfg.max_steps
@@ -286,7 +291,8 @@ def train(cfg: DictConfig) -> Path:
             elapsed = time.perf_counter() - t0
             write_json_atomic(run_dir / PROGRESS_FILE, {
                 "phase": phase, "step": step, "steps": total_steps, "epoch": epoch,
-                "steps_per_s": (step - first_step) / elapsed if elapsed > 0 else 0.0})
+                "steps_per_s": (step - first_step) / elapsed if elapsed > 0 else 0.0,
+                "train_seconds": seconds_before + elapsed})
 
     report_progress("train")
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
