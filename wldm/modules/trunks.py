@@ -174,16 +174,17 @@ def stack_kv(kvs: list[torch.Tensor], scratch_tokens: int = 0) -> torch.Tensor:
 
 
 def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
-              valid: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
+              valid: torch.Tensor, index: torch.Tensor | None, queries: slice | None = None) -> torch.Tensor:
     """Causal blocks over ``[prefix[index], x]``, each distinct prefix computed once; returns the ``x`` part.
 
     ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
-    ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``).
+    ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``); ``queries``:
+    the positions of ``x`` the last block computes (see :func:`after_prefix`).
     """
     kvs = prefix_kv(blocks, prefix, prefix_valid)  # per block [U, P, 2H]
     if index is not None:
         kvs, prefix_valid = [kv.index_select(0, index) for kv in kvs], prefix_valid.index_select(0, index)
-    return after_prefix(blocks, kvs, prefix_valid, x, valid)
+    return after_prefix(blocks, kvs, prefix_valid, x, valid, queries)
 
 
 def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
@@ -250,14 +251,17 @@ class DTTrunk(Trunk):
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
         traj_mask = obs_mask.repeat_interleave(2, dim=1)
         x = self.drop(traj)  # [B, 2W, H]
+        observations = slice(0, None, 2)  # the features are read at the o_t: the last block computes only those
         if video is None:
             mask = attention_bias(causal_mask(traj_mask), x.dtype)
-            for block in self.blocks:
-                x = block(x, mask)
+            last = len(self.blocks) - 1
+            for i, block in enumerate(self.blocks):
+                x = block(x, mask, queries=observations if i == last else None)
         else:
             video, video_mask = _prefix(video, video_mask, video)
-            x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index)
-        return self.norm(x[:, ::2])
+            x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index,
+                          queries=observations)
+        return self.norm(x)  # [B, W, H]
 
     video_cache = GPTTrunk.video_cache
     tokens_per_step = 2  # o_t, a_t
