@@ -271,8 +271,9 @@ def main() -> None:
     source = f"windows drawn from {args.dataset}" if args.dataset else "synthetic windows"
     say(f"## Methods (TorchRL loss modules; {source}, one window per demonstration)")
     say()
-    say("| method | mode | ms/step (best) | ms/step (median) | samples/s | GFLOP/step | GFLOP/s | % of peak |")
-    say("|---|---|---|---|---|---|---|---|")
+    say(f"| method | mode | ms/step (best) | ms/step (median) | samples/s | GFLOP/step | GFLOP/s | % of peak | "
+        f"GFLOP/step, per_video={K0} (as `wldm train`) |")
+    say("|---|---|---|---|---|---|---|---|---|")
     for method in args.methods:
         batch = plain_batch.exclude(("demo", "id"))
         steps, flops = {}, None
@@ -282,11 +283,13 @@ def main() -> None:
             steps[mode] = loss_step(fn, loss.parameters(), batch, bf16=mode == "bf16 autocast")
             if flops is None:
                 flops = count_flops(steps[mode])
+                # the FLOPs of a training step as executed: windows grouped per video share its encoding
+                flops_grouped = count_flops(loss_step(loss, loss.parameters(), fast_batch))
         times = race(steps, args.rounds, args.steps)
         for mode, ts in times.items():
             best, med = min(ts), statistics.median(ts)
             say(f"| {method} | {mode} | {best * 1e3:.0f} | {med * 1e3:.0f} | {args.batch / best:.0f} | {flops / 1e9:.1f} | "
-                f"{flops / best / 1e9:.0f} | {100 * flops / best / peak:.0f}% |")
+                f"{flops / best / 1e9:.0f} | {100 * flops / best / peak:.0f}% | {flops_grouped / 1e9:.1f} |")
     say()
 
     # -- 2. WL-DM vs the plain reference -----------------------------------------------
