@@ -22,9 +22,9 @@ Tables, every number measured in this run:
    round, and the speedup of each variant over the reference; their FLOP/s are the
    reference's FLOPs over each variant's time (work skipped is not counted as done).
 
-3. (``--bf16``) *WL-DM on batches that change every step*: each step takes the next of
-   ``--batches`` batches (more distinct shapes than oneDNN's kernel cache holds, as in
-   training), bfloat16 with and without ``Packing``'s row buckets, against one batch
+3. (``--bf16``) *WL-DM on batches that change every step*: each round steps through
+   ``--batches`` batches it has not seen before (shapes oneDNN has no kernel for yet, as
+   in training), bfloat16 with and without ``Packing``'s row buckets, against one batch
    repeated and against float32.
 
 The batch: windows like ``WindowSampler``'s (future length ``L ~ U[20, 40]``, skill
@@ -186,11 +186,12 @@ def count_flops(step) -> float:
     return counter.get_total_flops()
 
 
-def race(steps: dict, rounds: int, n: int) -> dict[str, list[float]]:
-    """Seconds per step of each callable (by ``CLOCK``), interleaved: ``rounds`` rounds of ``n`` steps each."""
-    for f in steps.values():  # warm up (and compile)
-        f()
-        f()
+def race(steps: dict, rounds: int, n: int, warmup: int = 2) -> dict[str, list[float]]:
+    """Seconds per step of each callable (by ``CLOCK``), interleaved: ``rounds`` rounds of ``n`` steps each,
+    after ``warmup`` steps of each (and compiling)."""
+    for f in steps.values():
+        for _ in range(warmup):
+            f()
     times = {name: [] for name in steps}
     for _ in range(rounds):
         for name, f in steps.items():
@@ -228,7 +229,7 @@ def main() -> None:
     parser.add_argument("--bf16", action="store_true", help="also bfloat16 autocast (`wldm train precision=bf16`)")
     parser.add_argument("--methods", nargs="*", default=list(METHODS), help=f"subset of {list(METHODS)}")
     parser.add_argument("--batches", type=int, default=40,
-                        help="with --bf16: batches taken in turn in the changing-shapes table (its rounds take this many steps)")
+                        help="with --bf16: steps per round of the changing-shapes table, each on a batch of its own")
     parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")
     parser.add_argument("--out", default=None, help="write the report (markdown) here too")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
@@ -339,18 +340,21 @@ def main() -> None:
         "the video tokens' queries, padded future frames skip the per-token layers, additive attention biases); "
         "`per_video=K` adds one encoding per distinct demonstration video.")
     if args.bf16:  # -- 3. batches whose shapes change every step ---------------------------------
+        n = args.batches * (args.rounds + 1)  # warm-up and every round take batches of their own
         if args.dataset:
-            varying, _ = dataset_batch(args.dataset, args.batch, K0, n=args.batches)
+            varying, _ = dataset_batch(args.dataset, args.batch, K0, n=n)
         else:
-            varying = [synthetic_batch(args.batch, K0, seed=s) for s in range(args.batches)]
+            varying = [synthetic_batch(args.batch, K0, seed=s) for s in range(n)]
         rows = {future_rows(b) for b in varying}
         say()
         say(f"## WL-DM on batches that change every step (as in training; `--batches {args.batches}`)")
         say()
-        say(f"WLDMLoss, per_video={K0}, fused AdamW. Each step takes the next of {args.batches} batches, whose future "
-            f"segments hold {min(rows)}-{max(rows)} valid tokens in all ({len(rows)} distinct counts): the packed rows of "
-            "the prior's per-token layers change from step to step. oneDNN builds a bfloat16 matmul kernel per "
-            "shape; `Packing` rounds the rows up to a multiple of `PACK_BUCKET` in low precision on CPU.")
+        say(f"WLDMLoss, per_video={K0}, fused AdamW. Every variant steps through the same {n} batches in turn, each "
+            f"round through {args.batches} it has not seen before, as in training; their future segments hold "
+            f"{min(rows)}-{max(rows)} valid tokens in all ({len(rows)} distinct counts): the packed rows of the "
+            "prior's per-token layers change from step to step. oneDNN builds a "
+            "bfloat16 matmul kernel per shape and keeps only so many; `Packing` rounds the rows up to a multiple "
+            "of `PACK_BUCKET` in low precision on CPU.")
         say()
         from wldm.modules.attention import PACK_BUCKET
 
@@ -362,7 +366,7 @@ def main() -> None:
                 loss, loss.parameters(), varying, fused=True, bf16=True),
             "fp32, a new batch each step (no bucketing in fp32)": loss_step(loss, loss.parameters(), varying, fused=True),
         }
-        times = race(variants, args.rounds, max(args.steps, args.batches))
+        times = race(variants, args.rounds, args.batches, warmup=args.batches)
         say("| variant | ms/step (best) | ms/step (median) | samples/s |")
         say("|---|---|---|---|")
         for name, ts in times.items():
