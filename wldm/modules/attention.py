@@ -115,7 +115,8 @@ def pack_bucket(x: torch.Tensor) -> int:
     on CPU (``x``'s dtype or autocast), else 1 (other kernels do not depend on the exact shape)."""
     if x.device.type != "cpu":
         return 1
-    low = x.dtype in LOW_PRECISION or (torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") in LOW_PRECISION)
+    autocast_low = torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") in LOW_PRECISION
+    low = x.dtype in LOW_PRECISION or autocast_low
     return PACK_BUCKET if low else 1
 
 
