@@ -292,6 +292,26 @@ def test_run_names_of_table_rows_are_valid_override_values():
         assert cfg.out_dir == f"runs/{run_name(spec.label)}"
 
 
+def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
+    import time
+
+    from wldm.data.storage import write_json_atomic
+    from wldm.reproduce import duration_text, set_phase, status_line
+
+    since = time.time() - 1
+    (tmp_path / "wldm").mkdir()
+    write_json_atomic(tmp_path / "wldm" / "progress.json",
+                      {"phase": "train", "step": 13540, "steps": 78960, "steps_per_s": 1.9})
+    set_phase(tmp_path / "vbet", "evaluating")
+    line = status_line(["wldm", "vbet", "vdt"], tmp_path, since)
+    # 65,420 steps at 1.9/s: 34,432 s
+    assert re.fullmatch(r"\[\d\d:\d\d:\d\d\] wldm: step 13540/78960 \(1\.9/s, 9\.6 h left\) \| vbet: evaluating"
+                        r" \| vdt: queued", line), line
+    assert (duration_text(42), duration_text(2640), duration_text(34432)) == ("42 s", "44 min", "9.6 h")
+    # a progress file from before this invocation counts as queued
+    assert status_line(["wldm"], tmp_path, time.time() + 60).endswith("wldm: queued")
+
+
 def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     from wldm.reproduce import row_config
 
@@ -322,7 +342,7 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     status = re.findall(r"^\[\d\d:\d\d:\d\d\] wldm: (.+) \| vbet: (.+)$", capsys.readouterr().out, re.M)
     phases = {p for line in status for p in line}
     assert status and phases - {"queued"} and phases <= {"queued", "starting", "trained", "evaluating", "done"} | {
-        p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s\)", p)}
+        p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s(, \d+ s left)?\)", p)}
     progress = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "progress.json").read_text())
     assert progress["phase"] == "done" and progress["step"] == progress["steps"] == 2
     ckpt = tmp_path / "runs" / "mw-quick" / "wldm" / "last.pt"

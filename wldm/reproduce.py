@@ -203,15 +203,25 @@ def set_phase(run_dir: Path, phase: str) -> None:
     write_json_atomic(run_dir / PROGRESS_FILE, state | {"phase": phase})
 
 
+def duration_text(seconds: float) -> str:
+    """``"42 s"``, ``"44 min"`` or ``"9.6 h"``."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
+
+
 def status_line(labels: list[str], runs: Path, since: float) -> str:
-    """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s) | vbet: evaluating | ...``: each row's phase, from the
-    ``progress.json`` of its run directory (``queued`` until this invocation has touched it)."""
+    """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s, 44 min left) | vbet: evaluating | ...``: each row's phase,
+    from the ``progress.json`` of its run directory (``queued`` until this invocation has touched it); the
+    time left is the row's training at its current rate."""
     parts = []
     for label in labels:
         state = read_progress(runs / run_name(label), since)
         phase = state.get("phase", "queued")
         if phase == "train":
-            phase = f"step {state['step']}/{state['steps']} ({state['steps_per_s']:.1f}/s)"
+            rate = float(state["steps_per_s"])
+            left = f", {duration_text((state['steps'] - state['step']) / rate)} left" if rate > 0 else ""
+            phase = f"step {state['step']}/{state['steps']} ({rate:.1f}/s{left})"
         parts.append(f"{label}: {phase}")
     return time.strftime("[%H:%M:%S] ") + " | ".join(parts)
 
