@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -114,5 +115,8 @@ def test_killed_reproduce_stops_its_running_rows_and_writes_no_table(tmp_path):
     assert rc == SIGTERM_EXIT, log[-2000:]
     assert len(workers) == 2 and not any(_alive(w) for w in workers), "row workers outlived the killed command"
     assert not (tmp_path / "out" / "rows-mw-quick" / "table.md").exists()
+    # its wall time is kept for the command that resumes the table
+    commands = json.loads((tmp_path / "out" / "rows-mw-quick" / "commands.json").read_text())["commands"]
+    assert len(commands) == 1 and not commands[0]["finished"] and commands[0]["seconds"] > 0
     # the queued row never starts: a killed worker ends, it does not take the next row
     assert not (tmp_path / "out" / "runs" / "mw-quick" / "vdt").exists()

@@ -345,9 +345,19 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
         p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s(, \d+ s left)?\)", p)}
     progress = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "progress.json").read_text())
     assert progress["phase"] == "done" and progress["step"] == progress["steps"] == 2
+    # the table's commands: this one, finished
+    commands = json.loads((tmp_path / "first-mw-quick" / "commands.json").read_text())["commands"]
+    assert len(commands) == 1 and commands[0]["finished"] and commands[0]["seconds"] > 0
+    assert "commands in commands.json" not in first
     ckpt = tmp_path / "runs" / "mw-quick" / "wldm" / "last.pt"
     stamp = ckpt.stat().st_mtime_ns
+    # an earlier command on the table that was killed after 100 s: this one resumes it, and the wall times add up
+    (tmp_path / "second-mw-quick").mkdir()
+    (tmp_path / "second-mw-quick" / "commands.json").write_text(json.dumps(
+        {"commands": [{"started": "2026-01-01T00:00:00Z", "seconds": 100.0, "finished": False}]}))
     text = reproduce("second", cfg, quick=True).read_text()
+    total = re.search(r"; (\d+) s over the 2 commands in commands.json", text)
+    assert total and int(total.group(1)) >= 100, text
     assert ckpt.stat().st_mtime_ns == stamp  # finished run reused, not retrained
     assert "wldm: " in text and "(run reused, eval only)" in text
     assert "| wldm (ordered) |" in text and "vbet" not in text

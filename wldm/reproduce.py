@@ -226,6 +226,48 @@ def status_line(labels: list[str], runs: Path, since: float) -> str:
     return time.strftime("[%H:%M:%S] ") + " | ".join(parts)
 
 
+COMMANDS_FILE = "commands.json"  # in a table's directory: the wall time of every command that worked on it
+
+
+class CommandClock:
+    """The wall time of every ``reproduce`` command that worked on one table, in its ``commands.json``.
+
+    Each command appends its entry (``started``, ``seconds``, ``finished``) and rewrites it
+    as it goes (:meth:`tick`, atomic), so a table resumed over several commands adds up
+    its wall time, and a killed command keeps all but its last few minutes. A command
+    after one that finished the table starts the list anew (a new reproduction).
+    """
+
+    def __init__(self, table_dir: Path) -> None:
+        import json
+
+        self.path = table_dir / COMMANDS_FILE
+        self.t0 = time.perf_counter()
+        past = json.loads(self.path.read_text())["commands"] if self.path.exists() else []
+        if past and past[-1]["finished"]:
+            past = []
+        self.commands = past + [{"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": 0.0,
+                                 "finished": False}]
+        self.tick()
+
+    @property
+    def seconds(self) -> float:
+        """This command's wall time so far."""
+        return time.perf_counter() - self.t0
+
+    @property
+    def total(self) -> float:
+        """The wall time of all recorded commands, this one included."""
+        return sum(c["seconds"] for c in self.commands[:-1]) + self.seconds
+
+    def tick(self, finished: bool = False) -> None:
+        from wldm.data.storage import write_json_atomic
+
+        self.commands[-1].update(seconds=round(self.seconds, 1), finished=finished)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(self.path, {"commands": self.commands})
+
+
 def run_row(label: str, method: str, overrides: list[str], **kwargs):
     """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name,
     validation report or None, the run's training seconds over all its resumed parts)``.
@@ -299,6 +341,38 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     return report, time.perf_counter() - t, trained, run_dir.name, check, float(state.get("train_seconds", 0.0))
 
 
+def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_every: float,
+              clock: CommandClock) -> list:
+    """Every table row's :func:`run_row` result, in order: in this process, or ``jobs`` at once in workers
+    (whose bars are off: a :func:`status_line` every ``status_every`` seconds instead)."""
+    if jobs == 1:
+        results = []
+        for entry in entries:
+            results.append(row(*entry))
+            clock.tick()
+        return results
+    pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=unwind_on_sigterm)
+    try:
+        futures = [pool.submit(row, *entry) for entry in entries]
+        while True:
+            finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
+            if not pending or any(f.exception() is not None for f in finished):
+                break
+            print(status_line([label for label, *_ in entries], runs, started), flush=True)
+            clock.tick()
+        for f in pending:
+            f.cancel()  # a row failed: the rows not started yet are not run
+        results = [f.result() for f in futures]
+    except (KeyboardInterrupt, SystemExit):  # Ctrl-C, kill: stop the running rows, not wait hours for them
+        # (a row that fails lets the running ones finish, as before: only the queued ones are dropped)
+        for process in list((getattr(pool, "_processes", None) or {}).values()):
+            process.terminate()  # SIGTERM: each row unwinds (its collectors' workers shut down)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return results
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
     """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
 
@@ -328,7 +402,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
         extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
     check_rows(table, cfg.suite, entries, extra)
-    t0, started = time.perf_counter(), time.time()
+    started = time.time()
+    tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
+    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
+    clock = CommandClock(out)  # from here on, this command's wall time counts towards the table's
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     datasets = row_datasets(cfg.tables[table], data_dir)
     for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
@@ -344,8 +421,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
         if held != cfg.suite:
             raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
-    tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
-    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
     # (a row's episode budget, if not set: its dataset's collection budget)
     if not isinstance(ev.get("combos", "test"), str):
@@ -362,28 +437,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                   if val.get("enabled") else None)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), extra_train=extra,
                   ev=ev, threads=threads, validation=validation)
-    if jobs == 1:
-        results = [row(*entry) for entry in entries]
-    else:
-        status_every = float(cfg.get("status_every") or 0)  # the workers' bars are off: a status line instead
-        pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=unwind_on_sigterm)
-        try:
-            futures = [pool.submit(row, *entry) for entry in entries]
-            while True:
-                finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
-                if not pending or any(f.exception() is not None for f in finished):
-                    break
-                print(status_line([label for label, *_ in entries], runs, started), flush=True)
-            for f in pending:
-                f.cancel()  # a row failed: the rows not started yet are not run
-            results = [f.result() for f in futures]
-        except (KeyboardInterrupt, SystemExit):  # Ctrl-C, kill: stop the running rows, not wait hours for them
-            # (a row that fails lets the running ones finish, as before: only the queued ones are dropped)
-            for process in list((getattr(pool, "_processes", None) or {}).values()):
-                process.terminate()  # SIGTERM: each row unwinds (its collectors' workers shut down)
-            raise
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+    try:
+        results = _run_rows(row, entries, jobs, runs, started, float(cfg.get("status_every") or 0), clock)
+    finally:
+        clock.tick()
     rows = [report for report, *_ in results]
     timings = {}
     for (label, _, _), (_, seconds, trained, used, _, train_seconds) in zip(entries, results):
@@ -397,13 +454,17 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         lines += grid + [""]
     if validation:
         lines += validation_lines(results, validation) + [""]
+    resumed = len(clock.commands) > 1
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
-                 f"wall time {time.perf_counter() - t0:.0f} s with {jobs} job(s) ("
-                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")")
+                 f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
+                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
+                 + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
+                    if resumed else ""))
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".table.md.tmp"
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(out / "table.md")
+    clock.tick(finished=True)
     print("\n".join(lines))
     return out / "table.md"
 
