@@ -312,6 +312,35 @@ def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     assert status_line(["wldm"], tmp_path, time.time() + 60).endswith("wldm: queued")
 
 
+def test_reproduce_status_reads_a_tables_rows_and_commands_without_running_anything(tmp_path, capsys):
+    import json
+
+    from omegaconf import OmegaConf
+
+    from wldm.cli import main
+    from wldm.reproduce import set_phase, table_status
+
+    cfg = load_config("reproduce", [f"out_dir={tmp_path}"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.tables.two = ["wldm", "vbet"]
+    runs = tmp_path / "runs" / "mw-quick"
+    set_phase(runs / "vbet", "evaluating")
+    (tmp_path / "two-mw-quick").mkdir()
+    (tmp_path / "two-mw-quick" / "commands.json").write_text(json.dumps({"commands": [
+        {"started": "2026-01-01T00:00:00Z", "seconds": 3000.0, "finished": False},
+        {"started": "2026-01-02T00:00:00Z", "seconds": 600.0, "finished": False}]}))
+    text = table_status("two", cfg, quick=True)
+    assert re.search(r"wldm: queued \| vbet: evaluating \[\d+ s ago\]$", text.splitlines()[0]), text
+    assert text.splitlines()[1] == ("2 command(s) on it, 60 min of wall time, not finished; "
+                                    "the last started 2026-01-02T00:00:00Z")
+    assert not (tmp_path / "two-mw-quick" / "table.md").exists() and not (runs / "wldm").exists()
+    with pytest.raises(ValueError, match="unknown table 'three'"):
+        table_status("three", cfg)
+    # the command line: the bf16 profile has directories of its own, with nothing in them yet
+    assert main(["reproduce", "table1", "--status", f"out_dir={tmp_path}", "precision=bf16"]) == 0
+    assert capsys.readouterr().out.strip().endswith("wldm: queued | vbet: queued | vdt: queued | vima: queued")
+
+
 def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     from wldm.reproduce import row_config
 

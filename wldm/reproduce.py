@@ -210,10 +210,12 @@ def duration_text(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
-def status_line(labels: list[str], runs: Path, since: float) -> str:
+def status_line(labels: list[str], runs: Path, since: float | None, ages: bool = False) -> str:
     """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s, 44 min left) | vbet: evaluating | ...``: each row's phase,
-    from the ``progress.json`` of its run directory (``queued`` until this invocation has touched it); the
-    time left is the row's training at its current rate."""
+    from the ``progress.json`` of its run directory (``queued`` if it has none, or one older than ``since``);
+    the time left is the row's training at its last rate. ``ages``: also how long ago each was written."""
+    from wldm.train import PROGRESS_FILE
+
     parts = []
     for label in labels:
         state = read_progress(runs / run_name(label), since)
@@ -222,6 +224,9 @@ def status_line(labels: list[str], runs: Path, since: float) -> str:
             rate = float(state["steps_per_s"])
             left = f", {duration_text((state['steps'] - state['step']) / rate)} left" if rate > 0 else ""
             phase = f"step {state['step']}/{state['steps']} ({rate:.1f}/s{left})"
+        if ages and state:
+            age = time.time() - (runs / run_name(label) / PROGRESS_FILE).stat().st_mtime
+            phase += f" [{duration_text(max(age, 0.0))} ago]"
         parts.append(f"{label}: {phase}")
     return time.strftime("[%H:%M:%S] ") + " | ".join(parts)
 
@@ -373,6 +378,43 @@ def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_
     return results
 
 
+def _table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, str]:
+    """``(table directory, runs directory, precision)`` of ``table`` under ``cfg``, after checking the three."""
+    from wldm.train import PRECISIONS
+
+    if table not in cfg.tables:
+        raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+    if cfg.suite not in EXPERIMENTS:
+        raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
+    precision = str(cfg.get("precision", "fp32"))
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
+    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
+    # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
+    # resuming refuses a run directory that was trained with another config
+    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
+    return out, runs, precision
+
+
+def table_status(table: str, cfg: DictConfig, quick: bool = False) -> str:
+    """Where ``table``'s rows stand, read from their runs' ``progress.json`` and the table's
+    ``commands.json``; runs nothing (``wldm reproduce TABLE --status``)."""
+    import json
+
+    out, runs, _ = _table_dirs(table, cfg, quick)
+    labels = [label for label, *_ in _entries(cfg.tables[table])]
+    lines = [status_line(labels, runs, since=None, ages=True)]
+    if (out / "table.md").exists():
+        lines.append(f"table: {out / 'table.md'}")
+    if (out / COMMANDS_FILE).exists():
+        commands = json.loads((out / COMMANDS_FILE).read_text())["commands"]
+        state = "finished" if commands[-1]["finished"] else "not finished"
+        lines.append(f"{len(commands)} command(s) on it, {duration_text(sum(c['seconds'] for c in commands))} of "
+                     f"wall time, {state}; the last started {commands[-1]['started']}")
+    return "\n".join(lines)
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
     """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
 
@@ -383,17 +425,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     from wldm.data.collect import CollectConfig, collect
     from wldm.data.storage import read_meta
 
-    if table not in cfg.tables:
-        raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
-    if cfg.suite not in EXPERIMENTS:
-        raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
-    from wldm.train import PRECISIONS
-
-    precision = str(cfg.get("precision", "fp32"))
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
+    out, runs, precision = _table_dirs(table, cfg, quick)
     entries = _entries(cfg.tables[table])
     extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
     every = cfg.get("checkpoint_every")
@@ -403,8 +437,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
     check_rows(table, cfg.suite, entries, extra)
     started = time.time()
-    tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
-    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     clock = CommandClock(out)  # from here on, this command's wall time counts towards the table's
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     datasets = row_datasets(cfg.tables[table], data_dir)
@@ -429,9 +461,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
-    # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
-    # resuming refuses a run directory that was trained with another config
-    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
     val = cfg.get("validation") or {}
     validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
                   if val.get("enabled") else None)
@@ -469,6 +498,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     return out / "table.md"
 
 
-def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1) -> Path:
+def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
+         status: bool = False) -> Path | None:
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
+    if status:
+        print(table_status(table, cfg, quick=quick))
+        return None
     return reproduce(table, cfg, quick=quick, threads=threads, jobs=jobs)
