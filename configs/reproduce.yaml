@@ -8,6 +8,9 @@ checkpoint_every: null     # optimizer steps between each row's checkpoints (nul
 status_every: 300          # seconds between status lines (each row's step or phase) with --jobs > 1; 0: none
 precision: fp32            # training precision of every row: fp32 | bf16 (autocast; ~1.3x faster at the paper's sizes
                            # on CPUs with AMX/AVX512-BF16); bf16 runs and tables get their own directories ("-bf16")
+share_idle_cores: false    # with --jobs N: a row takes over the cores of rows that are done when none is queued
+                           # (e.g. the last row of a table); faster, but a row's float rounding then depends on
+                           # when the others finished, so reruns no longer give bit-identical results
 tables:
   table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
   table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")

@@ -1,6 +1,7 @@
 """Training loop, checkpoints, resume, method configs, evaluation."""
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -65,6 +66,40 @@ def test_resume_reaches_the_same_result_as_an_uninterrupted_run(tiny, tmp_path):
     for key in a:
         assert torch.equal(a[key], b[key]), key
         assert torch.equal(a[key], c[key]), key
+
+
+def test_training_asks_for_its_threads_as_it_goes(tiny, tmp_path):
+    before = torch.get_num_threads()
+    asked = []
+
+    def threads() -> int:  # one thread at first, two once another job's core falls idle
+        asked.append(torch.get_num_threads())
+        return 1 if len(asked) < 3 else 2
+
+    try:
+        run = train(small_cfg(tiny, tmp_path / "run", "max_steps=6", "log.every=1"), threads=threads)
+        assert len(asked) >= 3 and asked[1] == 1  # asked at the start and at the log steps
+        assert torch.get_num_threads() == 2
+        assert json.loads((Path(run) / "progress.json").read_text())["threads"] == 2
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_rows_sharing_cores_take_the_threads_of_the_rows_not_running(monkeypatch):
+    import multiprocessing as mp
+
+    import wldm.reproduce as rp
+
+    active = mp.get_context("spawn").Value("i", 2)
+    monkeypatch.setattr(rp, "_active_rows", active)
+    monkeypatch.setattr(rp, "_cores", 4)
+    assert rp.shared_threads() == 2
+    active.value = 1
+    assert rp.shared_threads() == 4  # the other row is done and no row is queued: its cores join
+    active.value = 5
+    assert rp.shared_threads() == 1
+    active.value = 0
+    assert rp.shared_threads() == 4
 
 
 def test_resume_refuses_a_run_trained_with_another_config(tiny, tmp_path):
@@ -301,12 +336,15 @@ def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     since = time.time() - 1
     (tmp_path / "wldm").mkdir()
     write_json_atomic(tmp_path / "wldm" / "progress.json",
-                      {"phase": "train", "step": 13540, "steps": 78960, "steps_per_s": 1.9})
+                      {"phase": "train", "step": 13540, "steps": 78960, "steps_per_s": 1.9, "threads": 1})
     set_phase(tmp_path / "vbet", "evaluating")
     line = status_line(["wldm", "vbet", "vdt"], tmp_path, since)
     # 65,420 steps at 1.9/s: 34,432 s
     assert re.fullmatch(r"\[\d\d:\d\d:\d\d\] wldm: step 13540/78960 \(1\.9/s, 9\.6 h left\) \| vbet: evaluating"
                         r" \| vdt: queued", line), line
+    write_json_atomic(tmp_path / "wldm" / "progress.json",
+                      {"phase": "train", "step": 13540, "steps": 78960, "steps_per_s": 2.8, "threads": 2})
+    assert "wldm: step 13540/78960 (2.8/s, 2 threads, 6.5 h left) |" in status_line(["wldm"], tmp_path, since) + " |"
     assert (duration_text(42), duration_text(2640), duration_text(34432)) == ("42 s", "44 min", "9.6 h")
     # a progress file from before this invocation counts as queued
     assert status_line(["wldm"], tmp_path, time.time() + 60).endswith("wldm: queued")
@@ -351,6 +389,34 @@ def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     assert row_config("metaworld", "vbet", [], ["epochs=3"]).method.name == "vbet"
 
 
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="two jobs need two cores to share")
+def test_with_share_idle_cores_the_row_left_alone_takes_the_finished_rows_cores(tiny, tmp_path):
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce import reproduce
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+                                    "eval.combos=[ODWB]", "share_idle_cores=true", "status_every=0"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.future_max=24", "windows.skill_max=4", "log.wandb=false", "log.every=1"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.uneven = [{"label": "short", "method": "vbet", "overrides": ["max_steps=2"]},
+                         {"label": "long", "method": "vbet", "overrides": ["max_steps=300"]}]
+    reproduce("uneven", cfg, quick=True, jobs=2)
+    share = max(1, os.cpu_count() // 2)
+    threads = {r: json.loads((tmp_path / "runs" / "mw-quick" / r / "progress.json").read_text())["threads"]
+               for r in ("short", "long")}
+    # the short row trained beside the long one; the long one ended alone, on both jobs' cores
+    assert threads == {"short": share, "long": 2 * share}
+    # rows that differ only in their length train runs of their own (none resumes and extends the other's)
+    steps = {r: load_checkpoint(tmp_path / "runs" / "mw-quick" / r / "last.pt")["step"] for r in ("short", "long")}
+    assert steps == {"short": 2, "long": 300}
+    with pytest.raises(ValueError, match="share_idle_cores must be true or false"):
+        cfg.share_idle_cores = "yes"
+        reproduce("uneven", cfg, quick=True, jobs=2)
+
+
 def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel(tiny, tmp_path, capsys):
     from omegaconf import OmegaConf
 
@@ -371,9 +437,12 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     status = re.findall(r"^\[\d\d:\d\d:\d\d\] wldm: (.+) \| vbet: (.+)$", capsys.readouterr().out, re.M)
     phases = {p for line in status for p in line}
     assert status and phases - {"queued"} and phases <= {"queued", "starting", "trained", "evaluating", "done"} | {
-        p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s(, \d+ s left)?\)", p)}
+        p for p in phases if re.fullmatch(r"step [0-2]/2 \(\d+\.\d/s(, \d+ threads)?(, \d+ s left)?\)", p)}
     progress = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "progress.json").read_text())
     assert progress["phase"] == "done" and progress["step"] == progress["steps"] == 2
+    # each row keeps its share of the cores (share_idle_cores is off by default)
+    assert {json.loads((tmp_path / "runs" / "mw-quick" / r / "progress.json").read_text())["threads"]
+            for r in ("wldm", "vbet")} == {max(1, (os.cpu_count() or 1) // 2)}
     # the table's commands: this one, finished
     commands = json.loads((tmp_path / "first-mw-quick" / "commands.json").read_text())["commands"]
     assert len(commands) == 1 and commands[0]["finished"] and commands[0]["seconds"] > 0

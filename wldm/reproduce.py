@@ -12,6 +12,7 @@ import traceback
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from functools import partial
 from pathlib import Path
+from typing import Callable
 
 import torch
 
@@ -169,14 +170,22 @@ def run_name(label: str) -> str:
     return re.sub(r"[^\w.+-]", "_", label)
 
 
+LENGTH_KEYS = ("epochs", "max_steps")  # how long a run trains: resumable, but a row of another length trains another run
+
+
 def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
-    """A run directory in ``runs`` whose checkpoint trained what ``cfg`` trains, on the same data (another
-    table's row under another label, e.g. table8's default-alpha row and table1's ``wldm``), if any."""
+    """A run directory in ``runs`` whose checkpoint trained what ``cfg`` trains, on the same data and for as
+    long (another table's row under another label, e.g. table8's default-alpha row and table1's ``wldm``),
+    if any. (A run that differs only in its length could be resumed, but then the row would
+    train on in another row's directory.)"""
     from wldm.train import config_differences, load_checkpoint
 
+    length = {k: cfg.get(k) for k in LENGTH_KEYS}
     for ckpt in sorted(runs.glob("*/last.pt")):
         state = load_checkpoint(ckpt)
-        if state["dataset_hash"] == dataset_hash and not config_differences(state["config"], cfg):
+        if state["dataset_hash"] != dataset_hash or {k: state["config"].get(k) for k in LENGTH_KEYS} != length:
+            continue
+        if not config_differences(state["config"], cfg):
             return ckpt.parent
     return None
 
@@ -223,7 +232,8 @@ def status_line(labels: list[str], runs: Path, since: float | None, ages: bool =
         if phase == "train":
             rate = float(state["steps_per_s"])
             left = f", {duration_text((state['steps'] - state['step']) / rate)} left" if rate > 0 else ""
-            phase = f"step {state['step']}/{state['steps']} ({rate:.1f}/s{left})"
+            threads = f", {state['threads']} threads" if state.get("threads", 1) > 1 else ""
+            phase = f"step {state['step']}/{state['steps']} ({rate:.1f}/s{threads}{left})"
         if ages and state:
             age = time.time() - (runs / run_name(label) / PROGRESS_FILE).stat().st_mtime
             phase += f" [{duration_text(max(age, 0.0))} ago]"
@@ -301,8 +311,41 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs):
         os._exit(code)
 
 
-def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
-             extra_train: list[str], ev: dict, threads: int | None = None, validation: dict | None = None):
+_active_rows = None  # in a reproduce worker with share_idle_cores: how many rows the workers hold now (shared int)
+_cores = 1  # ... and the cores they share
+
+
+def _start_worker(active_rows=None, cores: int = 1) -> None:
+    """Initializer of reproduce's worker processes: SIGTERM unwinds; with ``active_rows`` (a
+    ``multiprocessing.Value``), rows share ``cores`` (:func:`shared_threads`)."""
+    global _active_rows, _cores
+    unwind_on_sigterm()
+    _active_rows, _cores = active_rows, cores
+
+
+def shared_threads() -> int:
+    """A row's torch threads under ``share_idle_cores``: the cores over the rows being worked on now."""
+    return max(1, _cores // max(1, _active_rows.value))
+
+
+def _run_row(label: str, method: str, overrides: list[str], **kwargs):
+    """:func:`_run_row_here`, counted among the active rows where rows share their cores."""
+    if _active_rows is None:
+        return _run_row_here(label, method, overrides, **kwargs)
+    with _active_rows.get_lock():
+        _active_rows.value += 1
+    try:
+        return _run_row_here(label, method, overrides, **(kwargs | {"threads": shared_threads}))
+    finally:
+        with _active_rows.get_lock():
+            _active_rows.value -= 1
+
+
+def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
+             extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
+             validation: dict | None = None):
+    """One row, trained (or resumed) and evaluated in this process; ``threads``: torch threads, or a function
+    asked for them as the row goes (:func:`shared_threads`)."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
@@ -312,8 +355,9 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     set_phase(own_dir, "starting")
 
     def config(out: Path) -> DictConfig:
+        fixed = [f"threads={threads}"] if isinstance(threads, int) else []
         return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
-                                          *overrides, *([f"threads={threads}"] if threads else [])], extra_train)
+                                          *overrides, *fixed], extra_train)
 
     run_cfg = config(run_dir)
     data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
@@ -323,12 +367,12 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
             run_dir, run_cfg = same, config(same)
     ckpt = run_dir / "last.pt"
     written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
-    train(run_cfg)
+    train(run_cfg, threads=threads if callable(threads) else None)
     trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
     state = load_checkpoint(ckpt)
     parts = parts_from_checkpoint(state)
     if threads:
-        torch.set_num_threads(int(threads))
+        torch.set_num_threads(threads() if callable(threads) else int(threads))
     set_phase(own_dir, "evaluating")
     # the row's budget (default: its dataset's collection budget) and the videos it trained on (state or pixels)
     ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
@@ -347,16 +391,19 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
 
 
 def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_every: float,
-              clock: CommandClock) -> list:
+              clock: CommandClock, share_cores: int = 0) -> list:
     """Every table row's :func:`run_row` result, in order: in this process, or ``jobs`` at once in workers
-    (whose bars are off: a :func:`status_line` every ``status_every`` seconds instead)."""
+    (whose bars are off: a :func:`status_line` every ``status_every`` seconds instead). ``share_cores``:
+    the workers' rows share that many cores (:func:`shared_threads`; 0: their threads are fixed)."""
     if jobs == 1:
         results = []
         for entry in entries:
             results.append(row(*entry))
             clock.tick()
         return results
-    pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=unwind_on_sigterm)
+    ctx = mp.get_context("spawn")
+    shared = (ctx.Value("i", 0), share_cores) if share_cores else ()
+    pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_start_worker, initargs=shared)
     try:
         futures = [pool.submit(row, *entry) for entry in entries]
         while True:
@@ -458,6 +505,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     jobs = min(jobs, len(entries))
+    share = bool(cfg.get("share_idle_cores", False))
+    if not isinstance(cfg.get("share_idle_cores", False), bool):
+        raise ValueError(f"share_idle_cores must be true or false, got {cfg.share_idle_cores!r}")
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
@@ -467,7 +517,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), extra_train=extra,
                   ev=ev, threads=threads, validation=validation)
     try:
-        results = _run_rows(row, entries, jobs, runs, started, float(cfg.get("status_every") or 0), clock)
+        results = _run_rows(row, entries, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
+                            share_cores=jobs * threads if share and jobs > 1 else 0)
     finally:
         clock.tick()
     rows = [report for report, *_ in results]

@@ -18,6 +18,7 @@ import random
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -218,9 +219,16 @@ def init_distributed(device: torch.device) -> tuple[int, int, torch.device, bool
 PROGRESS_FILE = "progress.json"  # a run's phase and step, rewritten at every scalar log (atomic)
 
 
-def train(cfg: DictConfig) -> Path:
-    """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside)."""
-    if cfg.threads:
+def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
+    """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside).
+
+    ``threads``: asked for the torch threads at the start and at every log step, for runs that
+    take over cores other jobs leave idle (``wldm reproduce ... share_idle_cores=true``);
+    else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
+    """
+    if threads is not None:
+        torch.set_num_threads(threads())
+    elif cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     device = torch.device(cfg.device)
     precision = str(cfg.get("precision", "fp32"))
@@ -292,7 +300,7 @@ def train(cfg: DictConfig) -> Path:
             write_json_atomic(run_dir / PROGRESS_FILE, {
                 "phase": phase, "step": step, "steps": total_steps, "epoch": epoch,
                 "steps_per_s": (step - first_step) / elapsed if elapsed > 0 else 0.0,
-                "train_seconds": seconds_before + elapsed})
+                "train_seconds": seconds_before + elapsed, "threads": torch.get_num_threads()})
 
     report_progress("train")
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
@@ -317,6 +325,8 @@ def train(cfg: DictConfig) -> Path:
             batch_in_epoch += 1
             seen += n_global
             if step % int(cfg.log.every) == 0 or step == 1:
+                if threads is not None and threads() != torch.get_num_threads():
+                    torch.set_num_threads(threads())  # (another job's cores fell idle, or are taken again)
                 if world > 1:  # the global batch's loss terms (each process holds a shard's share)
                     terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
                     dist.all_reduce(terms)
