@@ -415,6 +415,9 @@ def test_with_share_idle_cores_the_row_left_alone_takes_the_finished_rows_cores(
     with pytest.raises(ValueError, match="share_idle_cores must be true or false"):
         cfg.share_idle_cores = "yes"
         reproduce("uneven", cfg, quick=True, jobs=2)
+    # refused before anything ran: the table's record holds only the command that made it
+    commands = json.loads((tmp_path / "uneven-mw-quick" / "commands.json").read_text())["commands"]
+    assert [c["finished"] for c in commands] == [True]
 
 
 def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel(tiny, tmp_path, capsys):

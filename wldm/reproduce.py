@@ -341,9 +341,9 @@ def _run_row(label: str, method: str, overrides: list[str], **kwargs):
             _active_rows.value -= 1
 
 
-def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path, seed: int,
-             extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
-             validation: dict | None = None):
+def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
+                  seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
+                  validation: dict | None = None):
     """One row, trained (or resumed) and evaluated in this process; ``threads``: torch threads, or a function
     asked for them as the row goes (:func:`shared_threads`)."""
     from wldm.data import load_dataset
@@ -482,6 +482,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         if not isinstance(every, int) or isinstance(every, bool) or every < 1:
             raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
         extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
+    share = cfg.get("share_idle_cores", False)
+    if not isinstance(share, bool):
+        raise ValueError(f"share_idle_cores must be true or false, got {share!r}")
     check_rows(table, cfg.suite, entries, extra)
     started = time.time()
     clock = CommandClock(out)  # from here on, this command's wall time counts towards the table's
@@ -505,9 +508,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     jobs = min(jobs, len(entries))
-    share = bool(cfg.get("share_idle_cores", False))
-    if not isinstance(cfg.get("share_idle_cores", False), bool):
-        raise ValueError(f"share_idle_cores must be true or false, got {cfg.share_idle_cores!r}")
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
