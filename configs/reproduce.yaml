@@ -11,6 +11,8 @@ precision: fp32            # training precision of every row: fp32 | bf16 (autoc
 share_idle_cores: false    # with --jobs N: a row takes over the cores of rows that are done when none is queued
                            # (e.g. the last row of a table); faster, but a row's float rounding then depends on
                            # when the others finished, so reruns no longer give bit-identical results
+reuse_evals: true          # a row whose checkpoint and protocol were evaluated already reads that evaluation back
+                           # (its episodes are fixed by their seeds); false: evaluate again
 tables:
   table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
   table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")

@@ -460,8 +460,14 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     total = re.search(r"; (\d+) s over the 2 commands in commands.json", text)
     assert total and int(total.group(1)) >= 100, text
     assert ckpt.stat().st_mtime_ns == stamp  # finished run reused, not retrained
-    assert "wldm: " in text and "(run reused, eval only)" in text
-    assert "| wldm (ordered) |" in text and "vbet" not in text
+    # ... and its evaluation of this checkpoint under the same protocol read back
+    row = re.search(r"^\| wldm \(ordered\) \|.*$", first, re.M).group(0)
+    assert "wldm: " in text and "(run reused, eval reused)" in text and row in text
+    assert "vbet" not in text
+    cfg.reuse_evals = False  # evaluated again: the same episodes (fixed seeds)
+    again = reproduce("second", cfg, quick=True).read_text()
+    assert "(run reused, eval only)" in again and row in again
+    cfg.reuse_evals = True
     assert (tmp_path / "first-mw-quick" / "table.md").exists() and (tmp_path / "second-mw-quick" / "table.md").exists()
     # a row of the same training config under another label shares the run (table8's default-alpha row)
     cfg.tables.third = [{"label": "wldm default alphas", "method": "wldm", "overrides": ["method.alpha2=10.0"],

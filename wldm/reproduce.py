@@ -10,6 +10,7 @@ import sys
 import time
 import traceback
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Callable
@@ -19,6 +20,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
+from wldm.data.storage import file_sha256
+from wldm.eval.evaluate import EvalReport
 from wldm.envs.tasks import get_suite
 from wldm.interrupt import SIGTERM_EXIT, unwind_on_sigterm
 
@@ -89,9 +92,9 @@ def validation_lines(results, validation: dict) -> list[str]:
     lines = [f"Training combinations (test-free model selection; {validation['videos_per_combo']} videos x "
              f"{validation['runs_per_video']} runs per combination):", "",
              "| row | ordered Avg | set Avg |", "|---|---|---|"]
-    for report, *_, check, _ in results:
-        s = check.summary()
-        lines.append(f"| {report.label} | {s['ordered_mean']:.2f} ± {s['ordered_std']:.2f} | "
+    for r in results:
+        s = r.check.summary()
+        lines.append(f"| {r.report.label} | {s['ordered_mean']:.2f} ± {s['ordered_std']:.2f} | "
                      f"{s['set_mean']:.2f} ± {s['set_std']:.2f} |")
     return lines
 
@@ -283,9 +286,8 @@ class CommandClock:
         write_json_atomic(self.path, {"commands": self.commands})
 
 
-def run_row(label: str, method: str, overrides: list[str], **kwargs):
-    """Train (or resume) one table row and evaluate it; ``(report, seconds, trained, run directory name,
-    validation report or None, the run's training seconds over all its resumed parts)``.
+def run_row(label: str, method: str, overrides: list[str], **kwargs) -> RowResult:
+    """Train (or resume) one table row and evaluate it.
 
     The run directory is the row's label (:func:`run_name`), or a finished run of the same
     training config under another label (:func:`equal_run`). Runs in a worker with
@@ -309,6 +311,38 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+@dataclass
+class RowResult:
+    """What one table row gave: its report on the held-out combinations, and how it got there."""
+
+    report: EvalReport
+    seconds: float  # this command's time on the row
+    trained: bool  # False: a finished run reused as it was
+    run: str  # the run directory's name (another row's, for a shared run)
+    check: EvalReport | None  # the report on the training combinations (validation), if asked for
+    train_seconds: float  # the run's training time over all its resumed parts
+    eval_reused: bool = False  # the evaluation of this very checkpoint and protocol was read back, not rerun
+
+
+EVALUATED_FILE = "evaluated.json"  # beside an eval's results.json: what was evaluated (checkpoint hash, protocol)
+
+
+def _evaluation(eval_dir: Path, key: dict, run, reuse: bool) -> tuple[EvalReport, bool]:
+    """``(report, reused)``: the report saved in ``eval_dir`` if it evaluated ``key`` (and ``reuse``), else
+    ``run()``'s, saved there with ``key``. Episodes are fixed by their seeds, so a saved one is what a rerun gives."""
+    import json
+
+    from wldm.data.storage import write_json_atomic
+
+    done = eval_dir / EVALUATED_FILE
+    if reuse and done.exists() and (eval_dir / "results.json").exists() and json.loads(done.read_text()) == key:
+        return EvalReport.load(eval_dir), True
+    report = run()
+    report.save(eval_dir)
+    write_json_atomic(done, key)
+    return report, False
 
 
 _active_rows = None  # in a reproduce worker with share_idle_cores: how many rows the workers hold now (shared int)
@@ -343,9 +377,10 @@ def _run_row(label: str, method: str, overrides: list[str], **kwargs):
 
 def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
                   seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
-                  validation: dict | None = None):
+                  validation: dict | None = None, reuse_evals: bool = True) -> RowResult:
     """One row, trained (or resumed) and evaluated in this process; ``threads``: torch threads, or a function
-    asked for them as the row goes (:func:`shared_threads`)."""
+    asked for them as the row goes (:func:`shared_threads`); ``reuse_evals``: read back an evaluation
+    of the same checkpoint under the same protocol instead of rerunning it."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
@@ -377,17 +412,20 @@ def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, 
     # the row's budget (default: its dataset's collection budget) and the videos it trained on (state or pixels)
     ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
                "frames": parts.config.frames}
-    report = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames,
-                      seed=seed, label=label, **ev)
-    report.save(own_dir / "eval")  # a shared run's directory keeps its own row's eval
+    fixed = {"suite": suite, "video_frames": parts.config.video_frames, "seed": seed, "label": label}
+    what = {"checkpoint_sha256": file_sha256(ckpt), "dataset_hash": data.hash}  # (a shared run: the same file)
+    report, reused = _evaluation(  # a shared run's directory keeps its own row's eval
+        own_dir / "eval", what | {"eval": fixed | ev}, lambda: evaluate(parts.policy(), data, **fixed, **ev),
+        reuse_evals)
     check = None
     if validation:  # the same policy on the dataset's training combinations
         set_phase(own_dir, "validating")
-        check = evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames, seed=seed,
-                         label=label, **(ev | validation | {"combos": list(data.train.combos)}))
-        check.save(own_dir / "eval-train")
+        val = ev | validation | {"combos": list(data.train.combos)}
+        check, _ = _evaluation(own_dir / "eval-train", what | {"eval": fixed | val},
+                               lambda: evaluate(parts.policy(), data, **fixed, **val), reuse_evals)
     set_phase(own_dir, "done")
-    return report, time.perf_counter() - t, trained, run_dir.name, check, float(state.get("train_seconds", 0.0))
+    return RowResult(report, time.perf_counter() - t, trained, run_dir.name, check,
+                     float(state.get("train_seconds", 0.0)), reused)
 
 
 def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_every: float,
@@ -482,9 +520,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         if not isinstance(every, int) or isinstance(every, bool) or every < 1:
             raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
         extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
-    share = cfg.get("share_idle_cores", False)
-    if not isinstance(share, bool):
-        raise ValueError(f"share_idle_cores must be true or false, got {share!r}")
+    share, reuse_evals = cfg.get("share_idle_cores", False), cfg.get("reuse_evals", True)
+    for key, flag in (("share_idle_cores", share), ("reuse_evals", reuse_evals)):
+        if not isinstance(flag, bool):
+            raise ValueError(f"{key} must be true or false, got {flag!r}")
     check_rows(table, cfg.suite, entries, extra)
     started = time.time()
     clock = CommandClock(out)  # from here on, this command's wall time counts towards the table's
@@ -515,19 +554,20 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
                   if val.get("enabled") else None)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), extra_train=extra,
-                  ev=ev, threads=threads, validation=validation)
+                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals)
     try:
         results = _run_rows(row, entries, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
                             share_cores=jobs * threads if share and jobs > 1 else 0)
     finally:
         clock.tick()
-    rows = [report for report, *_ in results]
+    rows = [r.report for r in results]
     timings = {}
-    for (label, _, _), (_, seconds, trained, used, _, train_seconds) in zip(entries, results):
-        shared = "" if used == run_name(label) else f" of {used}"
-        timings[label] = f"{seconds:.0f} s" + ("" if trained else f" (run{shared} reused, eval only)")
-        if train_seconds > seconds:  # trained (also) by earlier commands: its training time in all
-            timings[label] += f", {train_seconds:.0f} s of training in all"
+    for (label, _, _), r in zip(entries, results):
+        shared = "" if r.run == run_name(label) else f" of {r.run}"
+        reused = "eval reused" if r.eval_reused else "eval only"
+        timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
+        if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
+            timings[label] += f", {r.train_seconds:.0f} s of training in all"
     lines = per_combo_lines(rows) + [""]
     grid = grid_lines(cfg.tables[table], rows)
     if grid:

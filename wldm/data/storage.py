@@ -19,7 +19,8 @@ class DatasetIntegrityError(RuntimeError):
     """A dataset on disk is incomplete, truncated or was modified after it was written."""
 
 
-def _sha256(path: Path, chunk: int = 1 << 22) -> str:
+def file_sha256(path: Path, chunk: int = 1 << 22) -> str:
+    """The SHA-256 hex digest of the file at ``path``."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while block := f.read(chunk):
@@ -34,7 +35,7 @@ def file_manifest(root: Path, exclude: tuple[str, ...] = (META_FILE,)) -> dict[s
         rel = path.relative_to(root).as_posix()
         if rel in exclude:
             continue
-        manifest[rel] = {"size": path.stat().st_size, "sha256": _sha256(path)}
+        manifest[rel] = {"size": path.stat().st_size, "sha256": file_sha256(path)}
     return manifest
 
 
@@ -54,7 +55,7 @@ def verify_manifest(root: Path, manifest: dict[str, dict], check_hashes: bool = 
             raise DatasetIntegrityError(
                 f"{root}: file {rel} has {size} bytes, expected {entry['size']} (truncated or replaced)"
             )
-        if check_hashes and _sha256(path) != entry["sha256"]:
+        if check_hashes and file_sha256(path) != entry["sha256"]:
             raise DatasetIntegrityError(f"{root}: file {rel} was modified after the dataset was written")
     extra = sorted(
         p.relative_to(root).as_posix()

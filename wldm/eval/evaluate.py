@@ -83,6 +83,16 @@ class EvalReport:
             ]
         )
 
+    @classmethod
+    def load(cls, out_dir: str | Path) -> "EvalReport":
+        """The report that :meth:`save` wrote to ``out_dir`` (its ``results.json``)."""
+        import json
+
+        saved = json.loads((Path(out_dir) / "results.json").read_text())
+        return cls(suite=saved["suite"], combos=list(saved["combos"]), episodes=saved["episodes"],
+                   seconds=float(saved["seconds"]), label=saved["label"],
+                   batch_seconds=list(saved.get("batch_seconds", [])))
+
     def save(self, out_dir: str | Path) -> Path:
         """``results.json`` (summary + per combination), ``episodes.csv`` and ``table.md``; atomic writes."""
         out = Path(out_dir)
