@@ -526,7 +526,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             raise ValueError(f"{key} must be true or false, got {flag!r}")
     check_rows(table, cfg.suite, entries, extra)
     started = time.time()
-    clock = CommandClock(out)  # from here on, this command's wall time counts towards the table's
     data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
     datasets = row_datasets(cfg.tables[table], data_dir)
     for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
@@ -534,6 +533,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings).validate()
         except (TypeError, ValueError) as e:
             raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
+    clock = CommandClock(out)  # the table's inputs are checked: from here on, this command's time counts for it
     for path, settings in datasets.items():
         if not (path / "meta.json").exists():
             print(f"collecting the {cfg.suite} dataset with the paper's defaults"
