@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import re
@@ -10,17 +11,18 @@ import sys
 import time
 import traceback
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import torch
 
 from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
-from wldm.data.storage import file_sha256
+from wldm.data.storage import file_sha256, write_json_atomic
 from wldm.eval.evaluate import EvalReport
 from wldm.envs.tasks import get_suite
 from wldm.interrupt import SIGTERM_EXIT, unwind_on_sigterm
@@ -195,8 +197,6 @@ def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
 
 def read_progress(run_dir: Path, since: float | None = None) -> dict:
     """A run's ``progress.json`` (see :func:`wldm.train.train`), or ``{}`` if it is missing or older than ``since``."""
-    import json
-
     from wldm.train import PROGRESS_FILE
 
     path = run_dir / PROGRESS_FILE
@@ -207,7 +207,6 @@ def read_progress(run_dir: Path, since: float | None = None) -> dict:
 
 def set_phase(run_dir: Path, phase: str) -> None:
     """Record a table row's phase in its ``progress.json`` (keeping the training's step counts)."""
-    from wldm.data.storage import write_json_atomic
     from wldm.train import PROGRESS_FILE
 
     state = read_progress(run_dir)
@@ -247,6 +246,12 @@ def status_line(labels: list[str], runs: Path, since: float | None, ages: bool =
 COMMANDS_FILE = "commands.json"  # in a table's directory: the wall time of every command that worked on it
 
 
+def read_commands(table_dir: Path) -> list[dict]:
+    """The commands recorded in a table's ``commands.json`` (``[]`` if it has none)."""
+    path = table_dir / COMMANDS_FILE
+    return json.loads(path.read_text())["commands"] if path.exists() else []
+
+
 class CommandClock:
     """The wall time of every ``reproduce`` command that worked on one table, in its ``commands.json``.
 
@@ -257,11 +262,9 @@ class CommandClock:
     """
 
     def __init__(self, table_dir: Path) -> None:
-        import json
-
         self.path = table_dir / COMMANDS_FILE
         self.t0 = time.perf_counter()
-        past = json.loads(self.path.read_text())["commands"] if self.path.exists() else []
+        past = read_commands(table_dir)
         if past and past[-1]["finished"]:
             past = []
         self.commands = past + [{"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": 0.0,
@@ -279,8 +282,6 @@ class CommandClock:
         return sum(c["seconds"] for c in self.commands[:-1]) + self.seconds
 
     def tick(self, finished: bool = False) -> None:
-        from wldm.data.storage import write_json_atomic
-
         self.commands[-1].update(seconds=round(self.seconds, 1), finished=finished)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(self.path, {"commands": self.commands})
@@ -293,8 +294,10 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs) -> RowResul
     training config under another label (:func:`equal_run`). Runs in a worker with
     ``jobs > 1``, where an error comes back as a ``RuntimeError`` with the worker's
     traceback (some errors do not pickle)."""
+    sharing = {"threads": shared_threads} if _active_rows is not None else {}
     try:
-        return _run_row(label, method, overrides, **kwargs)
+        with _counted_row():
+            return _run_row(label, method, overrides, **(kwargs | sharing))
     except Exception:
         if mp.parent_process() is None:  # in this process: the original error
             raise
@@ -332,10 +335,6 @@ EVALUATED_FILE = "evaluated.json"  # beside an eval's results.json: what was eva
 def _evaluation(eval_dir: Path, key: dict, run, reuse: bool) -> tuple[EvalReport, bool]:
     """``(report, reused)``: the report saved in ``eval_dir`` if it evaluated ``key`` (and ``reuse``), else
     ``run()``'s, saved there with ``key``. Episodes are fixed by their seeds, so a saved one is what a rerun gives."""
-    import json
-
-    from wldm.data.storage import write_json_atomic
-
     done = eval_dir / EVALUATED_FILE
     if reuse and done.exists() and (eval_dir / "results.json").exists() and json.loads(done.read_text()) == key:
         return EvalReport.load(eval_dir), True
@@ -362,22 +361,24 @@ def shared_threads() -> int:
     return max(1, _cores // max(1, _active_rows.value))
 
 
-def _run_row(label: str, method: str, overrides: list[str], **kwargs):
-    """:func:`_run_row_here`, counted among the active rows where rows share their cores."""
+@contextmanager
+def _counted_row() -> Iterator[None]:
+    """Count this worker's row among the active rows while it runs (where rows share their cores)."""
     if _active_rows is None:
-        return _run_row_here(label, method, overrides, **kwargs)
+        yield
+        return
     with _active_rows.get_lock():
         _active_rows.value += 1
     try:
-        return _run_row_here(label, method, overrides, **(kwargs | {"threads": shared_threads}))
+        yield
     finally:
         with _active_rows.get_lock():
             _active_rows.value -= 1
 
 
-def _run_row_here(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
-                  seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
-                  validation: dict | None = None, reuse_evals: bool = True) -> RowResult:
+def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
+             seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
+             validation: dict | None = None, reuse_evals: bool = True) -> RowResult:
     """One row, trained (or resumed) and evaluated in this process; ``threads``: torch threads, or a function
     asked for them as the row goes (:func:`shared_threads`); ``reuse_evals``: read back an evaluation
     of the same checkpoint under the same protocol instead of rerunning it."""
@@ -485,15 +486,13 @@ def _table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, s
 def table_status(table: str, cfg: DictConfig, quick: bool = False) -> str:
     """Where ``table``'s rows stand, read from their runs' ``progress.json`` and the table's
     ``commands.json``; runs nothing (``wldm reproduce TABLE --status``)."""
-    import json
-
     out, runs, _ = _table_dirs(table, cfg, quick)
     labels = [label for label, *_ in _entries(cfg.tables[table])]
     lines = [status_line(labels, runs, since=None, ages=True)]
     if (out / "table.md").exists():
         lines.append(f"table: {out / 'table.md'}")
-    if (out / COMMANDS_FILE).exists():
-        commands = json.loads((out / COMMANDS_FILE).read_text())["commands"]
+    commands = read_commands(out)
+    if commands:
         state = "finished" if commands[-1]["finished"] else "not finished"
         lines.append(f"{len(commands)} command(s) on it, {duration_text(sum(c['seconds'] for c in commands))} of "
                      f"wall time, {state}; the last started {commands[-1]['started']}")

@@ -325,8 +325,8 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
             batch_in_epoch += 1
             seen += n_global
             if step % int(cfg.log.every) == 0 or step == 1:
-                if threads is not None and threads() != torch.get_num_threads():
-                    torch.set_num_threads(threads())  # (another job's cores fell idle, or are taken again)
+                if threads is not None and (n := threads()) != torch.get_num_threads():
+                    torch.set_num_threads(n)  # (another job's cores fell idle, or are taken again)
                 if world > 1:  # the global batch's loss terms (each process holds a shard's share)
                     terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
                     dist.all_reduce(terms)
