@@ -13,6 +13,10 @@ share_idle_cores: false    # with --jobs N: a row takes over the cores of rows t
                            # when the others finished, so reruns no longer give bit-identical results
 reuse_evals: true          # a row whose checkpoint and protocol were evaluated already reads that evaluation back
                            # (its episodes are fixed by their seeds); false: evaluate again
+estimate:                   # `wldm reproduce TABLE --estimate`: each row timed briefly, the table's wall time projected
+  steps: 50                 # optimizer steps timed per row, after
+  warmup: 10                # steps not timed (kernels, allocator)
+  eval_runs: 1              # runs per video of its evaluation (the protocol's time scales with them)
 tables:
   table1: [wldm, vbet, vdt, vima]                                  # main comparison (Table 1)
   table2: [wldm, wldm_no_mi_plus, wldm_no_mi_minus, wldm_state_prior]  # ablations (Table 2; the last is "w ∅")

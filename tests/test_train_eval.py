@@ -490,3 +490,54 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     cfg.precision = "fp16"
     with pytest.raises(ValueError, match=r"precision must be one of \['bf16', 'fp32'\], got 'fp16'"):
         reproduce("second", cfg, quick=True)
+
+
+def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():
+    from wldm.estimate import schedule
+
+    assert schedule([3, 1, 1, 1], jobs=2) == 3  # the long row on one worker, the three short ones on the other
+    assert schedule([1, 3, 1], jobs=2) == 3
+    assert schedule([2, 2, 2], jobs=2) == 4
+    assert schedule([2, 2, 2], jobs=1) == 6
+    with pytest.raises(ValueError, match="positive number of workers"):
+        schedule([1], jobs=0)
+
+
+def test_estimate_times_each_row_briefly_projects_its_full_size_and_keeps_no_run(tiny, tmp_path):
+    from omegaconf import OmegaConf
+
+    from wldm.estimate import estimate, measure_row
+    from wldm.reproduce import row_config
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+                                    "eval.combos=[ODWB]", "estimate.steps=10", "estimate.warmup=1"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=5", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.future_max=24", "windows.skill_max=4", "log.wandb=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 4}
+    cfg.tables.pair = ["wldm", {"label": "no MI+", "method": "wldm_no_mi_plus"}]
+    ev = {"combos": ["ODWB"], "videos_per_combo": 1, "runs_per_video": 4, "max_episode_steps": 20}
+    row = measure_row("wldm", "wldm", [], suite="metaworld", data_dir=tiny, scratch=tmp_path / "scratch", seed=0,
+                      extra_train=list(cfg.quick.train), ev=ev, threads=1, steps=10, warmup=1, eval_runs=1)
+    # 5 planned steps (max_steps): 1 warm-up step, the 4 left timed
+    assert (row.steps, row.measured_steps, row.eval_fraction, row.threads) == (5, 4, 0.25, 1)
+    assert row.step_seconds > 0 and row.setup_seconds > 0 and row.eval_seconds > 0
+    assert row.seconds == pytest.approx(row.setup_seconds + 5 * row.step_seconds + row.eval_seconds)
+    assert row_config("metaworld", "wldm", [], list(cfg.quick.train)).max_steps == 5
+
+    path = estimate("pair", cfg, quick=True, jobs=2)  # both rows at once, in worker processes
+    assert path == tmp_path / "pair-mw-quick" / "estimate.md"
+    text = path.read_text()
+    assert re.search(r"Estimated wall time of `pair` \(metaworld, fp32\) with 2 job\(s\): \*\*\d+\.\d h\*\*", text)
+    for label in ("wldm", "no MI+"):  # each row: threads, planned and timed steps, then its rate and times
+        assert re.search(rf"^\| {re.escape(label)} \| {max(1, os.cpu_count() // 2)} \| 5 \| 4 \| \d+\.\d{{3}} \|",
+                         text, re.M), text
+    assert "ran 0.25 of the protocol's runs per video" in text
+    # nothing trained is kept: no run directory, no scratch left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pair-mw-quick", "scratch"]
+    assert list((tmp_path / "pair-mw-quick").iterdir()) == [path]
+
+    cfg.tables.other = [{"label": "40", "method": "wldm", "data": {"path": str(tmp_path / "none"),
+                                                                  "demos_per_combo": 40}}]
+    with pytest.raises(ValueError, match=r"needs its datasets on disk; missing: \['.*none'\]"):
+        estimate("other", cfg, quick=True)

@@ -32,6 +32,9 @@ def _main(argv: list[str] | None = None) -> int:
     rp.add_argument("--jobs", type=int, default=1, help="rows trained and evaluated at once, in worker processes")
     rp.add_argument("--status", action="store_true",
                     help="print where the table's rows stand (steps, rates, time left, wall time so far); runs nothing")
+    rp.add_argument("--estimate", action="store_true",
+                    help="measure each row briefly and project the table's wall time (writes estimate.md); "
+                         "trains nothing to keep")
     rp.add_argument("overrides", nargs="*", help="overrides of configs/reproduce.yaml")
     col = sub.add_parser("collect", help="collect expert demonstrations into a dataset")
     col.add_argument("--suite", default=None)
@@ -85,7 +88,8 @@ def _main(argv: list[str] | None = None) -> int:
     if args.command == "reproduce":
         from wldm.reproduce import main as reproduce_main
 
-        reproduce_main(args.table, args.suite, args.quick, args.overrides, args.threads, args.jobs, args.status)
+        reproduce_main(args.table, args.suite, args.quick, args.overrides, args.threads, args.jobs, args.status,
+                       args.estimate)
         return 0
     if args.command == "collect":
         return _collect(args)

@@ -483,6 +483,16 @@ def _table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, s
     return out, runs, precision
 
 
+def profile_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:
+    """The training overrides every row of a table gets from its profile (``--quick``) and precision."""
+    return (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
+
+
+def table_data_dir(cfg: DictConfig) -> Path:
+    """The dataset of a table's rows that name none of their own: ``cfg.dataset``, or the suite's default."""
+    return Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
+
+
 def table_status(table: str, cfg: DictConfig, quick: bool = False) -> str:
     """Where ``table``'s rows stand, read from their runs' ``progress.json`` and the table's
     ``commands.json``; runs nothing (``wldm reproduce TABLE --status``)."""
@@ -513,7 +523,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
     out, runs, precision = _table_dirs(table, cfg, quick)
     entries = _entries(cfg.tables[table])
-    extra = (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
+    extra = profile_train_overrides(cfg, quick, precision)
     every = cfg.get("checkpoint_every")
     if every is not None:
         if not isinstance(every, int) or isinstance(every, bool) or every < 1:
@@ -525,7 +535,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
             raise ValueError(f"{key} must be true or false, got {flag!r}")
     check_rows(table, cfg.suite, entries, extra)
     started = time.time()
-    data_dir = Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
+    data_dir = table_data_dir(cfg)
     datasets = row_datasets(cfg.tables[table], data_dir)
     for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
         try:
@@ -589,9 +599,15 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
 
 def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
-         status: bool = False) -> Path | None:
+         status: bool = False, estimate: bool = False) -> Path | None:
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
     if status:
         print(table_status(table, cfg, quick=quick))
         return None
+    if estimate:
+        from wldm.estimate import estimate as estimate_table
+
+        command = " ".join(["wldm reproduce", table, f"--suite {suite}", "--quick" if quick else "",
+                            f"--threads {threads}" if threads else "", f"--jobs {jobs}", "--estimate", *overrides])
+        return estimate_table(table, cfg, quick=quick, threads=threads, jobs=jobs, command=" ".join(command.split()))
     return reproduce(table, cfg, quick=quick, threads=threads, jobs=jobs)

@@ -216,6 +216,19 @@ def init_distributed(device: torch.device) -> tuple[int, int, torch.device, bool
     return dist.get_rank(), dist.get_world_size(), device, started
 
 
+def window_sampler(cfg: DictConfig, data):
+    """The sampler of ``cfg``'s training windows (batches of ``cfg.batch_size``) on ``data``'s training split;
+    its length is the optimizer steps of one epoch."""
+    spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
+    return data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
+
+
+def planned_steps(cfg: DictConfig, data) -> int:
+    """The optimizer steps a run of ``cfg`` on ``data`` takes: its epochs, or ``cfg.max_steps`` if fewer."""
+    planned = int(cfg.epochs) * len(window_sampler(cfg, data))
+    return min(int(cfg.max_steps or planned), planned)
+
+
 PROGRESS_FILE = "progress.json"  # a run's phase and step, rewritten at every scalar log (atomic)
 
 
@@ -261,8 +274,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
 
         model = DDP(loss, device_ids=[device.index] if device.type == "cuda" else None)
     step_fn = torch.compile(model) if cfg.get("compile") else model
-    spec = WindowSpec(frames=cfg.frames, **OmegaConf.to_container(cfg.windows))
-    sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
+    sampler = window_sampler(cfg, data)
 
     epoch, step, batch_in_epoch, seconds_before = 0, 0, 0, 0.0
     if state is not None:
