@@ -79,7 +79,7 @@ def measure_row(label: str, method: str, overrides: list[str], *, suite: str, da
     video; its :class:`RowEstimate` at the row's full size."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
-    from wldm.reproduce import row_config, run_name
+    from wldm.reproduce import row_config, row_eval_protocol, run_name
     from wldm.train import load_checkpoint, parts_from_checkpoint, planned_steps, train
 
     torch.set_num_threads(threads)
@@ -110,11 +110,9 @@ def measure_row(label: str, method: str, overrides: list[str], *, suite: str, da
     parts = parts_from_checkpoint(state)
     runs = int(ev["runs_per_video"])
     ran = max(1, min(int(eval_runs), runs))
-    row_ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
-                   "frames": parts.config.frames, "runs_per_video": ran, "progress": False}
+    row_ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
     t = time.perf_counter()
-    evaluate(parts.policy(), data, suite=suite, video_frames=parts.config.video_frames, seed=seed, label=label,
-             **row_ev)
+    evaluate(parts.policy(), data, **fixed, **(row_ev | {"runs_per_video": ran, "progress": False}))
     eval_seconds = (time.perf_counter() - t) * runs / ran
     return RowEstimate(label, total, measured, step_seconds, setup, eval_seconds, ran / runs, threads)
 
@@ -153,7 +151,7 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     in the table's directory, beside the ``table.md`` the table itself would write."""
     from wldm.machine import machine
     from wldm.reproduce import (_entries, _start_worker, _table_dirs, check_rows, profile_train_overrides,
-                                row_datasets, table_data_dir)
+                                row_datasets, table_data_dir, table_eval_protocol)
 
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
@@ -170,9 +168,7 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
                          f"(collect them with `wldm collect`, or let `wldm reproduce {table}` do it)")
     extra = profile_train_overrides(cfg, quick, precision)
     check_rows(table, cfg.suite, entries, extra)
-    ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
-    if not isinstance(ev.get("combos", "test"), str):
-        ev["combos"] = list(ev["combos"])
+    ev = table_eval_protocol(cfg, quick)
     jobs = min(jobs, len(entries))
     threads = threads or max(1, (os.cpu_count() or 1) // jobs)
     Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)

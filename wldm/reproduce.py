@@ -410,10 +410,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     if threads:
         torch.set_num_threads(threads() if callable(threads) else int(threads))
     set_phase(own_dir, "evaluating")
-    # the row's budget (default: its dataset's collection budget) and the videos it trained on (state or pixels)
-    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
-               "frames": parts.config.frames}
-    fixed = {"suite": suite, "video_frames": parts.config.video_frames, "seed": seed, "label": label}
+    ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
     what = {"checkpoint_sha256": file_sha256(ckpt), "dataset_hash": data.hash}  # (a shared run: the same file)
     report, reused = _evaluation(  # a shared run's directory keeps its own row's eval
         own_dir / "eval", what | {"eval": fixed | ev}, lambda: evaluate(parts.policy(), data, **fixed, **ev),
@@ -481,6 +478,23 @@ def _table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, s
     # resuming refuses a run directory that was trained with another config
     runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
     return out, runs, precision
+
+
+def table_eval_protocol(cfg: DictConfig, quick: bool) -> dict:
+    """The evaluation settings of a table's rows: ``cfg.eval``, with the quick profile's on top."""
+    ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
+    if not isinstance(ev.get("combos", "test"), str):
+        ev["combos"] = list(ev["combos"])
+    return ev
+
+
+def row_eval_protocol(ev: dict, data, parts, *, suite: str, seed: int, label: str) -> tuple[dict, dict]:
+    """``(settings, fixed)`` of one row's :func:`~wldm.eval.evaluate` call: the table's ``ev`` with the row's
+    budget (default: its dataset's collection budget) and the videos it trained on (state or pixels), and
+    what the row fixes besides (suite, video length, seed, label)."""
+    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
+               "frames": parts.config.frames}
+    return ev, {"suite": suite, "video_frames": parts.config.video_frames, "seed": seed, "label": label}
 
 
 def profile_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:
@@ -551,10 +565,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
         if held != cfg.suite:
             raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
-    ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
-    # (a row's episode budget, if not set: its dataset's collection budget)
-    if not isinstance(ev.get("combos", "test"), str):
-        ev["combos"] = list(ev["combos"])
+    ev = table_eval_protocol(cfg, quick)
     jobs = min(jobs, len(entries))
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
