@@ -3,6 +3,10 @@ suite: metaworld
 dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
 out_dir: outputs/reproduce
 seed: 0
+seeds: null                 # training seeds of every row, e.g. [0, 1, 2] (or --seeds 3); null: [seed]. The table
+                            # gives each row's Avg as mean ± std over them, and the values per seed
+results_dir: results        # the table's results JSON also goes to <results_dir>/<table>-<suite>-<profile>.json
+                            # (null: only <table dir>/results.json)
 checkpoint_every: null     # optimizer steps between each row's checkpoints (null: every epoch end); a killed run
                            # resumes from its rows' last checkpoints when the same command runs again
 status_every: 300          # seconds between status lines (each row's step or phase) with --jobs > 1; 0: none
@@ -71,6 +75,8 @@ eval:                       # the paper's protocol
   max_episode_steps: null    # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)
   workers: 1                 # >1: evaluate each row with a MultiSyncCollector of that many processes
   envs_per_combo: null       # env slots per combination (null: one per video)
+  bins: [sampled, argmax]    # how the policy picks its action bin, each evaluated; the first is the headline
+                             # (sampled: C-BeT's Categorical(logits).sample(), seeded by the episode; argmax)
 validation:                 # test-free model selection: each row also evaluated on the *training* combinations
   enabled: false            # (e.g. to choose Table 8's alphas without looking at the held-out ones)
   videos_per_combo: 1

@@ -1,10 +1,16 @@
 # `wldm train experiment=mw/wldm [key=value ...]`
 defaults:
+  - _self_               # this file's values are the defaults; the groups below override them
   - env: metaworld
   - method: wldm
   - model: metaworld      # paper sizes: model=metaworld (6x6x120) | model=kitchen (3x3x60)
-  - _self_
   - experiment: null     # e.g. experiment=mw/wldm (paper settings of a method)
+
+method:                  # C-BeT's action decoder (jeffacce/play-to-policy), shared by every method and suite
+  focal_gamma: 2.0       # focal loss of the bin classification
+  offset_loss_scale: 1000.0  # x the true bin's offset squared error, averaged over action dimensions
+model:
+  dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
 
 dataset: data/mw
 split: null              # null: the dataset's held-out combinations (the paper's); or another of the suite's
@@ -16,7 +22,7 @@ epochs: 30
 max_steps: null          # stop after this many optimizer steps (quick runs)
 batch_size: 64
 lr: 3.0e-4
-weight_decay: 1.0e-4
+weight_decay: 0.0        # C-BeT (train_kitchen_future_cond.yaml)
 grad_clip: 1.0
 threads: null            # torch intra-op threads (null: torch's default)
 compile: false           # torch.compile the loss module

@@ -74,9 +74,10 @@ def schedule(durations: list[float], jobs: int) -> float:
 
 def measure_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, scratch: Path,
                 seed: int, extra_train: list[str], ev: dict, threads: int, steps: int, warmup: int,
-                eval_runs: int) -> RowEstimate:
+                eval_runs: int, evaluations: int = 1) -> RowEstimate:
     """Train one row for ``warmup`` + ``steps`` steps in ``scratch`` and evaluate it on ``eval_runs`` runs per
-    video; its :class:`RowEstimate` at the row's full size."""
+    video; its :class:`RowEstimate` at the row's full size, with ``evaluations`` such evaluations (one per
+    way of picking the bin)."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.reproduce import row_config, row_eval_protocol, run_name
@@ -113,7 +114,7 @@ def measure_row(label: str, method: str, overrides: list[str], *, suite: str, da
     row_ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
     t = time.perf_counter()
     evaluate(parts.policy(), data, **fixed, **(row_ev | {"runs_per_video": ran, "progress": False}))
-    eval_seconds = (time.perf_counter() - t) * runs / ran
+    eval_seconds = (time.perf_counter() - t) * runs / ran * evaluations
     return RowEstimate(label, total, measured, step_seconds, setup, eval_seconds, ran / runs, threads)
 
 
@@ -151,7 +152,7 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     in the table's directory, beside the ``table.md`` the table itself would write."""
     from wldm.machine import machine
     from wldm.reproduce import (_entries, _start_worker, _table_dirs, check_rows, profile_train_overrides,
-                                row_datasets, table_data_dir, table_eval_protocol)
+                                row_datasets, table_bins, table_data_dir, table_eval_protocol, table_seeds)
 
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
@@ -174,7 +175,8 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix=".estimate-", dir=cfg.out_dir))
     row = partial(measure_row, suite=cfg.suite, data_dir=data_dir, scratch=scratch, seed=int(cfg.seed),
-                  extra_train=extra, ev=ev, threads=threads, steps=steps, warmup=warmup, eval_runs=eval_runs)
+                  extra_train=extra, ev=ev, threads=threads, steps=steps, warmup=warmup, eval_runs=eval_runs,
+                  evaluations=len(table_bins(cfg)))
     try:
         if jobs == 1:
             rows = [row(*entry) for entry in entries]
@@ -183,6 +185,7 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
                 rows = list(pool.map(row, *zip(*entries)))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+    rows = [r for r in rows for _ in table_seeds(cfg)]  # each seed trains the row again, at the rate measured
     lines = estimate_lines(table, rows, jobs, precision=precision, suite=cfg.suite, warmup=warmup,
                            command=command or f"wldm reproduce {table} --estimate --jobs {jobs}", machine=machine())
     out.mkdir(parents=True, exist_ok=True)

@@ -287,7 +287,7 @@ class CommandClock:
         write_json_atomic(self.path, {"commands": self.commands})
 
 
-def run_row(label: str, method: str, overrides: list[str], **kwargs) -> RowResult:
+def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
     """Train (or resume) one table row and evaluate it.
 
     The run directory is the row's label (:func:`run_name`), or a finished run of the same
@@ -297,7 +297,7 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs) -> RowResul
     sharing = {"threads": shared_threads} if _active_rows is not None else {}
     try:
         with _counted_row():
-            return _run_row(label, method, overrides, **(kwargs | sharing))
+            return _run_row(label, method, overrides, seed=seed, **(kwargs | sharing))
     except Exception:
         if mp.parent_process() is None:  # in this process: the original error
             raise
@@ -318,15 +318,29 @@ def run_row(label: str, method: str, overrides: list[str], **kwargs) -> RowResul
 
 @dataclass
 class RowResult:
-    """What one table row gave: its report on the held-out combinations, and how it got there."""
+    """What one table row (one seed) gave: its reports on the held-out combinations, one per way of
+    picking the action bin (:data:`BINS`; the first is the table's headline), and how it got there."""
 
-    report: EvalReport
+    reports: dict[str, EvalReport]  # bins -> held-out report
     seconds: float  # this command's time on the row
     trained: bool  # False: a finished run reused as it was
     run: str  # the run directory's name (another row's, for a shared run)
-    check: EvalReport | None  # the report on the training combinations (validation), if asked for
+    checks: dict[str, EvalReport]  # bins -> report on the training combinations (validation); {} if not asked for
     train_seconds: float  # the run's training time over all its resumed parts
-    eval_reused: bool = False  # the evaluation of this very checkpoint and protocol was read back, not rerun
+    eval_reused: bool = False  # every evaluation of this very checkpoint and protocol was read back, not rerun
+    seed: int = 0
+
+    @property
+    def report(self) -> EvalReport:
+        """The headline report (the table's first ``eval.bins``)."""
+        return next(iter(self.reports.values()))
+
+    @property
+    def check(self) -> EvalReport | None:
+        return next(iter(self.checks.values()), None)
+
+
+BINS = {"sampled": True, "argmax": False}  # eval.bins -> the policy's ``sample``
 
 
 EVALUATED_FILE = "evaluated.json"  # beside an eval's results.json: what was evaluated (checkpoint hash, protocol)
@@ -378,10 +392,12 @@ def _counted_row() -> Iterator[None]:
 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
              seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
-             validation: dict | None = None, reuse_evals: bool = True) -> RowResult:
-    """One row, trained (or resumed) and evaluated in this process; ``threads``: torch threads, or a function
-    asked for them as the row goes (:func:`shared_threads`); ``reuse_evals``: read back an evaluation
-    of the same checkpoint under the same protocol instead of rerunning it."""
+             validation: dict | None = None, reuse_evals: bool = True,
+             bins: tuple[str, ...] = ("sampled",)) -> RowResult:
+    """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
+    bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
+    (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
+    same protocol instead of rerunning it."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.train import load_checkpoint, parts_from_checkpoint, train
@@ -412,18 +428,23 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     set_phase(own_dir, "evaluating")
     ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
     what = {"checkpoint_sha256": file_sha256(ckpt), "dataset_hash": data.hash}  # (a shared run: the same file)
-    report, reused = _evaluation(  # a shared run's directory keeps its own row's eval
-        own_dir / "eval", what | {"eval": fixed | ev}, lambda: evaluate(parts.policy(), data, **fixed, **ev),
-        reuse_evals)
-    check = None
-    if validation:  # the same policy on the dataset's training combinations
-        set_phase(own_dir, "validating")
-        val = ev | validation | {"combos": list(data.train.combos)}
-        check, _ = _evaluation(own_dir / "eval-train", what | {"eval": fixed | val},
-                               lambda: evaluate(parts.policy(), data, **fixed, **val), reuse_evals)
+    reports, checks, reused = {}, {}, []
+    for mode in bins:
+        policy = partial(parts.policy, sample=BINS[mode], seed=seed)
+        key = fixed | ev | {"bins": mode}
+        reports[mode], again = _evaluation(  # a shared run's directory keeps its own row's evals
+            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluate(policy(), data, **fixed, **ev),
+            reuse_evals)
+        reused.append(again)
+        if validation:  # the same policy on the dataset's training combinations
+            set_phase(own_dir, "validating")
+            val = ev | validation | {"combos": list(data.train.combos)}
+            checks[mode], _ = _evaluation(own_dir / f"eval-train-{mode}", what | {"eval": key | val},
+                                          lambda: evaluate(policy(), data, **fixed, **val), reuse_evals)
+            set_phase(own_dir, "evaluating")
     set_phase(own_dir, "done")
-    return RowResult(report, time.perf_counter() - t, trained, run_dir.name, check,
-                     float(state.get("train_seconds", 0.0)), reused)
+    return RowResult(reports, time.perf_counter() - t, trained, run_dir.name, checks,
+                     float(state.get("train_seconds", 0.0)), all(reused), seed)
 
 
 def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_every: float,
@@ -481,8 +502,10 @@ def _table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, s
 
 
 def table_eval_protocol(cfg: DictConfig, quick: bool) -> dict:
-    """The evaluation settings of a table's rows: ``cfg.eval``, with the quick profile's on top."""
+    """The evaluation settings of a table's rows: ``cfg.eval``, with the quick profile's on top (how the
+    bin is picked is :func:`table_bins`'s)."""
     ev = OmegaConf.to_container(cfg.eval) | (OmegaConf.to_container(cfg.quick.eval) if quick else {})
+    ev.pop("bins", None)
     if not isinstance(ev.get("combos", "test"), str):
         ev["combos"] = list(ev["combos"])
     return ev
@@ -495,6 +518,101 @@ def row_eval_protocol(ev: dict, data, parts, *, suite: str, seed: int, label: st
     ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
                "frames": parts.config.frames}
     return ev, {"suite": suite, "video_frames": parts.config.video_frames, "seed": seed, "label": label}
+
+
+def table_bins(cfg: DictConfig) -> tuple[str, ...]:
+    """How a table's rows pick their action bin when evaluated (``cfg.eval.bins``), each evaluated in turn;
+    the first is the table's headline."""
+    bins = cfg.eval.get("bins", ["sampled"])
+    bins = (bins,) if isinstance(bins, str) else tuple(str(b) for b in bins)
+    if not bins or len(set(bins)) != len(bins) or any(b not in BINS for b in bins):
+        raise ValueError(f"eval.bins must list distinct ways of picking the bin from {sorted(BINS)}, got {list(bins)}")
+    return bins
+
+
+def table_seeds(cfg: DictConfig) -> tuple[int, ...]:
+    """The training seeds of every row: ``cfg.seeds`` (a list), or ``[cfg.seed]``."""
+    seeds = cfg.get("seeds")
+    seeds = [cfg.seed] if seeds is None else list(seeds)
+    if not seeds or len(set(seeds)) != len(seeds) or not all(isinstance(x, int) and not isinstance(x, bool)
+                                                             for x in seeds):
+        raise ValueError(f"seeds must be a list of distinct integers, got {seeds!r}")
+    return tuple(int(x) for x in seeds)
+
+
+def seed_label(label: str, seed: int) -> str:
+    """The label of a row's run with ``seed``: the row's own for seed 0 (so one-seed tables keep their runs),
+    else ``"<label> seed<N>"``."""
+    return label if seed == 0 else f"{label} seed{seed}"
+
+
+def profile_name(quick: bool, precision: str) -> str:
+    """``quick`` | ``full``, with the precision when it is not fp32 (``full-bf16``)."""
+    return ("quick" if quick else "full") + ("" if precision == "fp32" else f"-{precision}")
+
+
+def _spread(values: list[float]) -> str:
+    """``"1.23 ± 0.45"``: mean ± std over seeds (population std, as over combinations; one seed: ± 0.00)."""
+    import numpy as np
+
+    return f"{np.mean(values):.2f} ± {np.std(values):.2f}"
+
+
+def seed_lines(by_row: dict[str, list[RowResult]], bins: tuple[str, ...]) -> list[str]:
+    """Each row's Avg over combinations, as mean ± std over its seeds and per seed, for each way of picking
+    the bin: held out (ordered, set), and on the training combinations where they were evaluated."""
+    lines = ["Over training seeds (each value: the Avg over combinations; mean ± std over seeds, then per seed):",
+             "", "| row | bins | seeds | held-out ordered | per seed | held-out set | training ordered | per seed |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, results in by_row.items():
+        for mode in bins:
+            held = [r.reports[mode].summary() for r in results]
+            train = [r.checks[mode].summary() for r in results if mode in r.checks]
+            cells = [label, mode, ", ".join(str(r.seed) for r in results),
+                     _spread([h["ordered_mean"] for h in held]), " / ".join(f"{h['ordered_mean']:.2f}" for h in held),
+                     _spread([h["set_mean"] for h in held]),
+                     _spread([c["ordered_mean"] for c in train]) if train else "",
+                     " / ".join(f"{c['ordered_mean']:.2f}" for c in train)]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def git_commit() -> str:
+    """The commit of the package's source tree (``+dirty`` with uncommitted changes), or ``"unknown"``."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[RowResult]], bins: tuple[str, ...],
+                  protocol: dict) -> dict:
+    """A table's results as the design's JSON: for each row its ``seeds`` and, per seed, the Avg over
+    combinations held out and on the training ones (ordered, set) with the headline bins, and the same
+    under ``by_bins`` for every way of picking the bin that was evaluated."""
+    from wldm.machine import machine
+
+    def values(results: list[RowResult], mode: str) -> dict:
+        out = {"heldout_ordered": [r.reports[mode].summary()["ordered_mean"] for r in results],
+               "heldout_set": [r.reports[mode].summary()["set_mean"] for r in results],
+               "train_ordered": [], "train_set": []}
+        if all(mode in r.checks for r in results):
+            out["train_ordered"] = [r.checks[mode].summary()["ordered_mean"] for r in results]
+            out["train_set"] = [r.checks[mode].summary()["set_mean"] for r in results]
+        return out
+
+    rows = {label: {"seeds": [r.seed for r in results], **values(results, bins[0]), "bins": bins[0],
+                    "by_bins": {mode: values(results, mode) for mode in bins},
+                    "runs": [r.run for r in results]}
+            for label, results in by_row.items()}
+    return {"table": table, "suite": suite, "profile": profile, "commit": git_commit(), "machine": machine(),
+            "date": time.strftime("%Y-%m-%d"), "protocol": protocol, "rows": rows}
 
 
 def profile_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:
@@ -511,7 +629,7 @@ def table_status(table: str, cfg: DictConfig, quick: bool = False) -> str:
     """Where ``table``'s rows stand, read from their runs' ``progress.json`` and the table's
     ``commands.json``; runs nothing (``wldm reproduce TABLE --status``)."""
     out, runs, _ = _table_dirs(table, cfg, quick)
-    labels = [label for label, *_ in _entries(cfg.tables[table])]
+    labels = [seed_label(label, s) for label, *_ in _entries(cfg.tables[table]) for s in table_seeds(cfg)]
     lines = [status_line(labels, runs, since=None, ages=True)]
     if (out / "table.md").exists():
         lines.append(f"table: {out / 'table.md'}")
@@ -565,31 +683,39 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
         if held != cfg.suite:
             raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
-    ev = table_eval_protocol(cfg, quick)
-    jobs = min(jobs, len(entries))
+    ev, bins, seeds = table_eval_protocol(cfg, quick), table_bins(cfg), table_seeds(cfg)
+    # seed by seed: a table stopped half-way has whole seeds of every row to report
+    runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
+    jobs = min(jobs, len(runs_of))
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
     val = cfg.get("validation") or {}
     validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
                   if val.get("enabled") else None)
-    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, seed=int(cfg.seed), extra_train=extra,
-                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals)
+    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
+                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins)
     try:
-        results = _run_rows(row, entries, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
+        results = _run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
                             share_cores=jobs * threads if share and jobs > 1 else 0)
     finally:
         clock.tick()
     rows = [r.report for r in results]
+    by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
+              for label, method, overrides in entries}
     timings = {}
-    for (label, _, _), r in zip(entries, results):
+    for (label, _, _, _), r in zip(runs_of, results):
         shared = "" if r.run == run_name(label) else f" of {r.run}"
         reused = "eval reused" if r.eval_reused else "eval only"
         timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
         if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
             timings[label] += f", {r.train_seconds:.0f} s of training in all"
-    lines = per_combo_lines(rows) + [""]
-    grid = grid_lines(cfg.tables[table], rows)
+    lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
+             + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
+    lines += per_combo_lines(rows) + [""]
+    if len(seeds) > 1 or len(bins) > 1:
+        lines += seed_lines(by_row, bins) + [""]
+    grid = grid_lines(cfg.tables[table], [rs[0].report for rs in by_row.values()] if len(seeds) == 1 else [])
     if grid:
         lines += grid + [""]
     if validation:
@@ -600,7 +726,15 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                  + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
                  + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
                     if resumed else ""))
+    summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
+        "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
     out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", summary)
+    if cfg.get("results_dir"):
+        results_file = Path(cfg.results_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}-{summary['profile']}.json"
+        results_file.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(results_file, summary)
+        lines.append(f"Results: {results_file}")
     tmp = out / ".table.md.tmp"
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(out / "table.md")
@@ -610,7 +744,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
 
 def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
-         status: bool = False, estimate: bool = False) -> Path | None:
+         status: bool = False, estimate: bool = False, seeds: int | None = None) -> Path | None:
+    if seeds is not None:
+        if seeds < 1:
+            raise ValueError(f"--seeds must be a positive number of training seeds, got {seeds}")
+        overrides = [f"seeds=[{','.join(map(str, range(seeds)))}]", *overrides]
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
     if status:
         print(table_status(table, cfg, quick=quick))

@@ -59,12 +59,15 @@ def build_parts(method: DictConfig, dataset, model: DictConfig, windows: DictCon
         prior=method.get("prior") if method.get("mi_minus", False) else None,
         skill_head=bool(method.get("mi_plus", False)),
         deterministic=bool(method.get("deterministic", False)),
+        dropout=float(model.get("dropout", 0.0)),
     )
 
 
 def build_loss(method: DictConfig, parts: PolicyParts):
     """The loss module named by ``method.loss`` (``wldm`` | ``bc`` | ``vip``)."""
     kind = method.loss
+    decoder = dict(focal_gamma=float(method.get("focal_gamma", 2.0)),
+                   offset_loss_scale=float(method.get("offset_loss_scale", 1000.0)))
     if kind == "wldm":
         to_py = lambda v: OmegaConf.to_container(v) if OmegaConf.is_config(v) else v  # noqa: E731
         return WLDMLoss(
@@ -77,16 +80,18 @@ def build_loss(method: DictConfig, parts: PolicyParts):
             alpha2=to_py(method.alpha2),
             mi_minus=bool(method.mi_minus),
             mi_plus=bool(method.mi_plus),
-            ib_positions=method.get("ib_positions", "all"),
+            ib_positions=method.get("ib_positions", "last"),
+            **decoder,
         )
     if kind == "bc":
-        return VideoBCLoss(parts.encoder, parts.action_head)
+        return VideoBCLoss(parts.encoder, parts.action_head, **decoder)
     if kind == "vip":
         return ViPLoss(
             parts.encoder,
             parts.action_head,
             contrastive_weight=float(method.get("contrastive_weight", 0.1)),
             temperature=float(method.get("temperature", 0.1)),
+            **decoder,
         )
     raise ValueError(f"unknown loss {kind!r}; expected wldm, bc or vip")
 
@@ -315,6 +320,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
                 "train_seconds": seconds_before + elapsed, "threads": torch.get_num_threads()})
 
     report_progress("train")
+    loss.train()  # dropout on (a policy built from these parts for evaluation switches it off)
     while epoch < cfg.epochs and (max_steps is None or step < max_steps):
         if hasattr(loss, "set_epoch"):
             loss.set_epoch(epoch)

@@ -26,7 +26,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
     report = evaluate(
-        parts.policy(sample=bool(cfg.sample)),
+        parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed)),
         dataset,
         suite=dataset.suite,
         combos=combos,
@@ -50,7 +50,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
 
         for combo in report.combos[: int(cfg.record_videos)]:
             split, index = first_demo(dataset, combo)
-            policy = parts.policy(sample=bool(cfg.sample))
+            policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed))
             ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
                                 size=int(cfg.video_size), video_frames=parts.config.video_frames,
                                 frames=parts.config.frames)

@@ -72,27 +72,39 @@ class BeTHead(nn.Module):
         offsets: torch.Tensor,
         action: torch.Tensor,
         gamma: float = 2.0,
-        offset_weight: float = 1.0,
+        offset_loss_scale: float = 1000.0,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-step ``(loss [*B], true bin [*B])``: focal loss on bins + MSE on the true bin's offset."""
+        """Per-step ``(loss [*B], true bin [*B])``, C-BeT's BeT loss (``jeffacce/play-to-policy``,
+        ``MinGPT._calc_loss``): ``focal(gamma) + offset_loss_scale * mean over action dims of
+        (offset[true bin] - (action - centers[true bin]))^2``, so that its mean over steps equals
+        C-BeT's ``FocalLoss + offset_loss_scale * F.mse_loss``."""
         bins, target_offset = self.kmeans(action)
         pred_offset = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, self.act_dim)).squeeze(-2)
-        offset_loss = F.mse_loss(pred_offset, target_offset, reduction="none").sum(-1)
-        return focal_loss(logits, bins, gamma) + offset_weight * offset_loss, bins
+        offset_loss = F.mse_loss(pred_offset, target_offset, reduction="none").mean(-1)
+        return focal_loss(logits, bins, gamma) + offset_loss_scale * offset_loss, bins
 
     def reconstruct(self, bins: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
         """``centers[bins] + offsets[bins]``: ``bins`` ``[*B]``, ``offsets`` ``[*B, K, A]`` -> ``[*B, A]``."""
         chosen = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, self.act_dim)).squeeze(-2)
         return self.kmeans.centers[bins] + chosen
 
-    def act(self, h: torch.Tensor, sample: bool = False, temperature: float = 1.0) -> torch.Tensor:
-        """An action ``[*B, A]``: argmax bin (or a sampled one) plus its offset."""
+    def act(self, h: torch.Tensor, sample: bool = False, temperature: float = 1.0,
+            uniform: torch.Tensor | None = None) -> torch.Tensor:
+        """An action ``[*B, A]``: the argmax bin, or with ``sample=True`` a bin drawn from
+        ``softmax(logits / temperature)`` (C-BeT's ``Categorical(logits=logits).sample()``), plus its offset.
+
+        ``uniform`` ``[*B]`` in ``[0, 1)``: the draw's randomness (inverse CDF), for samples that
+        depend on the caller's seeds only, not on the batch they sit in; ``None``: torch's generator.
+        """
         logits, offsets = self(h)
-        if sample:
-            probs = F.softmax(logits / temperature, dim=-1)
+        if not sample:
+            return self.reconstruct(logits.argmax(-1), offsets)
+        probs = F.softmax(logits.float() / temperature, dim=-1)  # [*B, K]
+        if uniform is None:
             bins = torch.multinomial(probs.reshape(-1, self.n_bins), 1).reshape(logits.shape[:-1])
         else:
-            bins = logits.argmax(-1)
+            cdf = probs.cumsum(-1)
+            bins = (cdf < uniform[..., None] * cdf[..., -1:]).sum(-1).clamp_max(self.n_bins - 1)
         return self.reconstruct(bins, offsets)
 
 

@@ -88,10 +88,11 @@ class PolicyParts:
                 parts[name] = getattr(self, name)
         return nn.ModuleDict(parts)
 
-    def policy(self, sample: bool = False, cache_video: bool = True) -> "VideoConditionedPolicy":
-        """The executable policy: encoder + action head only (``cache_video``: see :class:`VideoConditionedPolicy`)."""
+    def policy(self, sample: bool = False, cache_video: bool = True, seed: int = 0) -> "VideoConditionedPolicy":
+        """The executable policy, in eval mode (no dropout): encoder + action head only (``sample``,
+        ``cache_video``, ``seed``: see :class:`VideoConditionedPolicy`)."""
         return VideoConditionedPolicy(self.encoder.module, self.action_head, self.config.window, sample=sample,
-                                      cache_video=cache_video)
+                                      cache_video=cache_video, seed=seed).eval()
 
 
 def make_policy(
@@ -148,7 +149,13 @@ class VideoConditionedPolicy(TensorDictModuleBase):
     Keeps a rolling window of the last ``window`` observations (and actions, for the
     ``dt`` trunk) per batch element, cleared where ``"is_init"`` is set; conditions
     on ``("demo", "video")``/``("demo", "mask")``; uses the mean of ``h_v`` and the
-    argmax bin (or a sampled one with ``sample=True``).
+    argmax bin, or with ``sample=True`` a bin drawn from its logits as C-BeT acts.
+
+    Sampled bins depend only on the episode and the step: the draw of row ``i`` at step
+    ``k`` of its episode is a hash of ``(episode_seed[i], k, seed)``, read from the env's
+    ``"episode_seed"`` (:func:`~wldm.envs.make_env` writes it). Two evaluations of one
+    checkpoint thus agree exactly, whatever the batch layout, backend or worker count.
+    Without ``"episode_seed"`` the draws come from a generator seeded with ``seed``.
 
     With ``cache_video=True`` (default) the video is encoded once per episode, when
     ``"is_init"`` is set (:meth:`VideoStateEncoder.encode_video`), and each call computes
@@ -157,14 +164,16 @@ class VideoConditionedPolicy(TensorDictModuleBase):
     like the windows; without ``"is_init"`` every call is a first step.
     """
 
-    in_keys = ["observation", ("demo", "video"), ("demo", "mask"), "is_init"]
+    in_keys = ["observation", ("demo", "video"), ("demo", "mask"), "is_init", "episode_seed"]
     out_keys = ["action"]
 
     def __init__(self, encoder: VideoStateEncoder, action_head: BeTHead, window: int, sample: bool = False,
-                 cache_video: bool = True) -> None:
+                 cache_video: bool = True, seed: int = 0) -> None:
         super().__init__()
         self.encoder, self.action_head = encoder, action_head
-        self.window, self.sample, self.cache_video = window, sample, cache_video
+        self.window, self.sample, self.cache_video, self.seed = window, sample, cache_video, int(seed)
+        self._steps: torch.Tensor | None = None  # [N] long: each row's step in its episode
+        self._generator: torch.Generator | None = None  # draws without "episode_seed"
         self._video: TensorDict | None = None  # batch [N]: encoder.encode_video of each row's episode
         # rolling windows: observations [N, W, obs_dim] and actions [N, W, act_dim], or with
         # cache_video their tokens [N, W, hidden] (each step is tokenized once); valid steps [N, W]
@@ -174,7 +183,8 @@ class VideoConditionedPolicy(TensorDictModuleBase):
 
     def reset(self) -> None:
         """Forget every rolling window."""
-        self._obs = self._act = self._mask = self._video = None
+        self._obs = self._act = self._mask = self._video = self._steps = None
+        self._generator = None
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -208,13 +218,28 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
             self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
-        action = self.action_head.act(loc, sample=self.sample)  # [N, A]
+        uniform = self._uniform(tensordict.get("episode_seed", None), starts, N, device) if self.sample else None
+        action = self.action_head.act(loc, sample=self.sample, uniform=uniform)  # [N, A]
         if not self.cache_video:
             self._act[:, -1] = action
         elif uses_actions:
             self._act[:, -1] = self.encoder.action_tokenizer(action)
         tensordict.set("action", action.reshape(*batch, -1).clamp(-1.0, 1.0))
         return tensordict
+
+    def _uniform(self, episode_seed: torch.Tensor | None, starts: torch.Tensor | None, N: int,
+                 device: torch.device) -> torch.Tensor:
+        """``[N]`` uniforms in ``[0, 1)`` for this step's bin draws: a hash of each row's episode seed and
+        step (:func:`episode_uniform`), or the policy's own generator where the env writes no seed."""
+        steps = self._steps if self._steps is not None else torch.zeros(N, dtype=torch.long)
+        if starts is not None:
+            steps = steps.masked_fill(starts.cpu(), 0)
+        self._steps = steps + 1
+        if episode_seed is None:
+            if self._generator is None:
+                self._generator = torch.Generator().manual_seed(self.seed)
+            return torch.rand(N, generator=self._generator).to(device)
+        return episode_uniform(episode_seed.reshape(N).cpu(), steps, self.seed).to(device)
 
     def _push(self, window: torch.Tensor | None, new: torch.Tensor, starts: torch.Tensor | None) -> torch.Tensor:
         """``window`` ``[N, W, *]`` shifted left by one with ``new`` ``[N, *]`` at the end; the rows in
@@ -235,3 +260,18 @@ class VideoConditionedPolicy(TensorDictModuleBase):
                 None if video is None else video[rows], None if video_mask is None else video_mask[rows], len(rows),
                 self.window,
             )
+
+
+_MASK64 = (1 << 64) - 1
+
+
+def episode_uniform(episode_seed: torch.Tensor, step: torch.Tensor, seed: int = 0) -> torch.Tensor:
+    """Uniforms in ``[0, 1)`` (float64 ``[N]``), one per ``(episode_seed[i], step[i], seed)``: the
+    SplitMix64 finaliser of their combination, so equal inputs give equal draws wherever they run."""
+    out = []
+    for e, k in zip(episode_seed.tolist(), step.tolist()):
+        z = (int(e) * 0x9E3779B97F4A7C15 + int(k) * 0xBF58476D1CE4E5B9 + int(seed) * 0x94D049BB133111EB) & _MASK64
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
+        out.append((z ^ (z >> 31)) >> 11)  # the top 53 bits
+    return torch.tensor(out, dtype=torch.float64) / float(1 << 53)

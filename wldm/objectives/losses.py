@@ -54,8 +54,10 @@ class VideoBCLoss(LossModule):
     Args:
         encoder: ``TensorDictModule`` around a :class:`~wldm.modules.VideoStateEncoder`.
         action_head: the :class:`~wldm.modules.BeTHead`.
-        focal_gamma: focal-loss exponent of the bin classification (0: cross-entropy).
-        offset_weight: weight of the offset regression.
+        focal_gamma: focal-loss exponent of the bin classification (0: cross-entropy; C-BeT: 2).
+        offset_loss_scale: C-BeT's weight of the offset regression, which is the squared error of
+            the true bin's offset averaged over action dimensions (C-BeT: 1000; see
+            :meth:`~wldm.modules.BeTHead.loss`).
         positions: ``"all"`` window steps carry the BC loss, or only the ``"last"``.
         reduction: ``"mean"`` | ``"sum"`` | ``"none"``.
     """
@@ -92,7 +94,7 @@ class VideoBCLoss(LossModule):
         action_head: BeTHead,
         *,
         focal_gamma: float = 2.0,
-        offset_weight: float = 1.0,
+        offset_loss_scale: float = 1000.0,
         positions: Literal["all", "last"] = "all",
         reduction: Reduction = "mean",
     ) -> None:
@@ -103,7 +105,7 @@ class VideoBCLoss(LossModule):
             raise ValueError(f"positions must be 'all' or 'last', got {positions!r}")
         self.encoder = encoder
         self.action_head = action_head
-        self.focal_gamma, self.offset_weight = focal_gamma, offset_weight
+        self.focal_gamma, self.offset_loss_scale = focal_gamma, offset_loss_scale
         self.positions, self.reduction = positions, reduction
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
@@ -172,7 +174,7 @@ class VideoBCLoss(LossModule):
 
     def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor):
         logits, offsets = head(h)
-        per_step, bins = head.loss(logits, offsets, action, self.focal_gamma, self.offset_weight)
+        per_step, bins = head.loss(logits, offsets, action, self.focal_gamma, self.offset_loss_scale)
         accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
         return self._reduce_loss(per_step, mask), accuracy.detach()
 
@@ -207,8 +209,15 @@ class WLDMLoss(VideoBCLoss):
         skill_head: ``f_psi``.
         alpha1, alpha2: numbers or schedules over epochs (see :mod:`wldm.objectives.schedules`);
             :meth:`set_epoch` moves them.
-        ib_positions: window steps carrying the prior BC and the KL: ``"all"`` or the ``"last"``
-            (the anchor step ``t`` of the future segment).
+        ib_positions: window steps carrying the prior BC and the KL: the ``"last"`` (default), or
+            ``"all"``. The paper defines the prior's segment for the state it conditions:
+            "a future video segment ``ṽ_cur = (f_t, f_{t+1}, ..., f_{t+L})`` for state ``s_t``"
+            (Sec. 4.3), and Algorithm 1 samples one ``(s_t, a_t*, v)``, builds ``v_cur`` for it
+            (line 6) and updates the prior "by Equation (1) with ``(s_t, a_t*, v_cur)``" and
+            both encoders "by Equation (5) with ``(s_t, v, v_cur)``" (lines 9-10). A window holds
+            one segment, ``f_t..f_{t+L}`` of its last step ``t`` (``("future", "video")``), so
+            only the last position is the ``s_t`` of its segment; with ``"all"`` the earlier
+            positions ``j < t`` are tied to a segment that starts ``t - j`` steps after them.
         Other args as :class:`VideoBCLoss`.
     """
 
@@ -246,7 +255,7 @@ class WLDMLoss(VideoBCLoss):
         alpha2: ScheduleLike = 10.0,
         mi_minus: bool = True,
         mi_plus: bool = True,
-        ib_positions: Literal["all", "last"] = "all",
+        ib_positions: Literal["all", "last"] = "last",
         **kwargs,
     ) -> None:
         super().__init__(encoder, action_head, **kwargs)
