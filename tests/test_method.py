@@ -396,3 +396,104 @@ def test_bucketed_packing_gives_the_same_prefix_keys_and_gradients():
         assert pack_bucket(prefix) == PACK_BUCKET
     with pytest.raises(ValueError, match="bucket must be a positive number of rows, got 0"):
         Packing(valid, bucket=0)
+
+
+def test_bet_loss_is_cbets_focal_loss_plus_scaled_offset_mse(kmeans):
+    from wldm.modules import BeTHead
+
+    head = BeTHead(16, kmeans)
+    g = torch.Generator().manual_seed(1)
+    h, action = torch.randn(5, 7, 16, generator=g), torch.rand(5, 7, 4, generator=g) * 2 - 1
+    logits, offsets = head(h)
+    per_step, bins = head.loss(logits, offsets, action, gamma=2.0, offset_loss_scale=1000.0)
+    # C-BeT (MinGPT._calc_loss) by hand: the nearest centre's bin, FocalLoss(gamma=2) averaged over the
+    # N x T steps, plus offset_loss_scale x F.mse_loss (averaged over N, T and the action dimensions)
+    nearest = ((action[..., None, :] - kmeans.centers) ** 2).sum(-1).argmin(-1)
+    assert torch.equal(bins, nearest)
+    logp = torch.stack([F.log_softmax(logits[n, t], -1)[nearest[n, t]] for n in range(5) for t in range(7)])
+    focal = (-((1 - logp.exp()) ** 2) * logp).mean()
+    selected = torch.stack([torch.stack([offsets[n, t, nearest[n, t]] for t in range(7)]) for n in range(5)])
+    cbet = focal + 1000.0 * F.mse_loss(selected, action - kmeans.centers[nearest])
+    assert torch.allclose(per_step.mean(), cbet, rtol=1e-6)
+    # the losses pass their scale on: the BC loss grows by exactly scale x the offset MSE
+    parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, prior=None, skill_head=False,
+                        deterministic=True, **SMALL)
+    batch = synthetic_batch()
+    with torch.no_grad():
+        h = parts.encoder.module(batch["observation"], batch["mask"], batch["demo", "video"], batch["demo", "mask"])[0]
+        logits, offsets = parts.action_head(h)
+        bins, target = parts.action_head.kmeans(batch["action"])
+        chosen = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, 4)).squeeze(-2)
+        mse = ((chosen - target) ** 2).mean(-1)[batch["mask"]].mean()
+        plain = VideoBCLoss(parts.encoder, parts.action_head, offset_loss_scale=0.0)(batch)["loss_bc"]
+        scaled = VideoBCLoss(parts.encoder, parts.action_head)(batch)["loss_bc"]  # default: C-BeT's 1000
+    assert torch.allclose(scaled - plain, 1000.0 * mse, rtol=1e-4)
+
+
+def test_sampled_bins_follow_the_softmax_of_the_logits(kmeans):
+    from wldm.modules import BeTHead
+
+    head = BeTHead(16, kmeans)
+    with torch.no_grad():
+        head.mlp[-1].weight.mul_(8)  # uneven bin probabilities
+    h = torch.randn(1, 16, generator=torch.Generator().manual_seed(3))
+    n = 4000
+    uniform = (torch.arange(n, dtype=torch.float64) + 0.5) / n  # an even grid: counts are the probabilities
+    with torch.no_grad():
+        logits, offsets = head(h)
+        actions = head.act(h.expand(n, 16), sample=True, uniform=uniform)  # [n, A]
+        every_bin = head.reconstruct(torch.arange(8), offsets.expand(8, 8, 4))  # [K, A]
+    bins = (actions[:, None] - every_bin[None]).abs().sum(-1).argmin(-1)
+    probs = F.softmax(logits[0], -1)
+    assert probs.max() < 0.9 and (probs > 0.05).sum() >= 2  # a distribution where sampling is not argmax
+    assert (torch.bincount(bins, minlength=8) / n - probs).abs().max() < 2 / n
+    argmax = head.act(h, sample=False)
+    assert not torch.allclose(actions, argmax.expand(n, 4))
+
+
+def test_sampled_bins_depend_on_the_episode_seed_and_step_not_on_the_batch(kmeans):
+    from tensordict import TensorDict
+
+    parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, prior=None, skill_head=False, **SMALL)
+
+    def episode(seed, steps):  # an episode's observations and video, fixed by its seed
+        g = torch.Generator().manual_seed(seed)
+        return torch.randn(steps, 20, generator=g), torch.randn(16, 20, generator=g)
+
+    def run(seeds, sample=True, steps=12):
+        policy = parts.policy(sample=sample)
+        eps = [episode(s, steps) for s in seeds]
+        out = []
+        for k in range(steps):
+            td = TensorDict({"observation": torch.stack([o[k] for o, _ in eps]),
+                             "demo": {"video": torch.stack([v for _, v in eps]),
+                                      "mask": torch.ones(len(seeds), 16, dtype=torch.bool)},
+                             "is_init": torch.full((len(seeds), 1), k == 0),
+                             "episode_seed": torch.tensor(seeds)}, batch_size=[len(seeds)])
+            out.append(policy(td)["action"])
+        return torch.stack(out)  # [steps, N, A]
+
+    a, b = run([11, 22, 33]), run([33, 11, 44, 55])
+    # one episode's actions wherever it sits in the batch and whoever its neighbours are
+    assert torch.allclose(a[:, 0], b[:, 1], atol=1e-5) and torch.allclose(a[:, 2], b[:, 0], atol=1e-5)
+    assert torch.equal(run([11, 22, 33]), a)  # and again, exactly
+    # the draws differ between episodes: the same observations under another episode seed act otherwise
+    policy = parts.policy(sample=True)
+    obs, video = episode(11, 1)
+    td = lambda s: TensorDict({"observation": obs.expand(64, 20), "demo": {"video": video.expand(64, 16, 20), "mask": torch.ones(64, 16, dtype=torch.bool)},  # noqa: E731
+                               "is_init": torch.ones(64, 1, dtype=torch.bool), "episode_seed": s}, batch_size=[64])
+    varied = policy(td(torch.arange(64)))["action"]
+    assert len({tuple(x) for x in varied.round(decimals=4).tolist()}) > 1
+    # sampled, not the argmax bin (an untrained head's logits are nearly flat)
+    assert not torch.allclose(a, run([11, 22, 33], sample=False), atol=1e-3)
+
+
+def test_ib_terms_sit_at_the_window_step_of_their_future_segment(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, **SMALL)
+    batch = synthetic_batch()
+    last = wldm_loss(parts, reduction="none")(batch)  # default: ib_positions="last"
+    for key in ("loss_prior_bc", "loss_mi_minus"):
+        assert last[key].shape == (6, 8)
+        assert (last[key][:, :-1] == 0).all() and (last[key][:, -1] != 0).all(), key
+    spread = wldm_loss(parts, reduction="none", ib_positions="all")(batch)
+    assert (spread["loss_prior_bc"][1:, :-1] != 0).all()  # every valid step

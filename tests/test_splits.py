@@ -183,7 +183,7 @@ def test_reproduce_a_pixel_row_collects_pixel_videos_trains_and_evaluates_on_the
     assert state["config"]["frames"] == "pixels" and state["policy_config"]["frames"] == "pixels"
     import json
 
-    results = json.loads((tmp_path / "runs" / "mw-quick" / "vbet_pixels" / "eval" / "results.json").read_text())
+    results = json.loads((tmp_path / "runs" / "mw-quick" / "vbet_pixels" / "eval-sampled" / "results.json").read_text())
     assert results["combos"] == ["ODWB"] and len(results["episodes"]) == 1
 
 

@@ -251,13 +251,13 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
     table = reproduce("tiny", cfg, quick=True)
     text = table.read_text()
     assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
-    assert (tmp_path / "runs" / "mw-quick" / "no_MI+" / "eval" / "results.json").exists()
+    assert (tmp_path / "runs" / "mw-quick" / "no_MI+" / "eval-sampled" / "results.json").exists()
     # test-free model selection: the same policies on the training combinations (DOWB, BODW)
     assert "Training combinations (test-free model selection; 1 videos x 2 runs" in text
     assert re.search(r"\| no MI\+ \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d ± \d\.\d\d \|", text)
     import json
 
-    check = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "eval-train" / "results.json").read_text())
+    check = json.loads((tmp_path / "runs" / "mw-quick" / "wldm" / "eval-train-sampled" / "results.json").read_text())
     assert sorted(check["combos"]) == ["BODW", "DOWB"]
 
 
@@ -479,7 +479,7 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     assert ckpt.stat().st_mtime_ns == stamp and "wldm default alphas: " in text
     assert "(run of wldm reused, eval only)" in text
     assert not (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "last.pt").exists()
-    assert (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "eval").is_dir()
+    assert (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "eval-sampled").is_dir()
     assert (tmp_path / "runs" / "mw-quick" / "wldm_a2_1" / "last.pt").exists()  # another config trains its own
     # bf16 rows train in their own run directories (a bf16 run never resumes an fp32 one)
     cfg.precision = "bf16"
@@ -541,3 +541,77 @@ def test_estimate_times_each_row_briefly_projects_its_full_size_and_keeps_no_run
                                                                   "demos_per_combo": 40}}]
     with pytest.raises(ValueError, match=r"needs its datasets on disk; missing: \['.*none'\]"):
         estimate("other", cfg, quick=True)
+
+
+@pytest.mark.parametrize("suite", ["mw", "kitchen"])
+def test_every_method_trains_with_cbets_decoder_dropout_and_no_weight_decay(tiny, suite):
+    for method in METHODS:
+        cfg = load_config("train", [f"experiment={suite}/{method}"])
+        assert cfg.method.offset_loss_scale == 1000.0 and cfg.method.focal_gamma == 2.0, method
+        assert cfg.model.dropout == 0.1 and cfg.weight_decay == 0.0, method
+    cfg = load_config("train", ["experiment=mw/vbet", f"dataset={tiny}", "model.hidden=32", "model.layers=1",
+                                "model.heads=2", "method.offset_loss_scale=500"])
+    data = load_dataset(tiny)
+    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
+    loss = build_loss(cfg.method, parts)
+    assert loss.offset_loss_scale == 500.0 and loss.focal_gamma == 2.0
+    drops = {m.p for m in parts.encoder.modules() if isinstance(m, torch.nn.Dropout)}
+    assert drops == {0.1} and all(b.attn.dropout == 0.1 for b in parts.encoder.module.trunk.blocks)
+    batch = next(iter(data.train.sampler(8, seed=0, window=20, video_frames=16, future_max=24, skill_max=4)))
+    torch.manual_seed(0)
+    loss.train()
+    assert loss(batch)["loss_bc"] != loss(batch)["loss_bc"]  # dropout draws anew at every step of training
+    policy = parts.policy()  # ... and is off when the policy acts
+    assert not policy.training and not parts.encoder.module.training
+    td = batch[:, ].select("observation", ("demo", "video"), ("demo", "mask"))
+    td["observation"] = td["observation"][:, -1]
+    first = policy(td.clone())["action"]
+    policy.reset()
+    assert torch.equal(first, policy(td.clone())["action"])
+
+
+def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tmp_path):
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce import reproduce
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+                                    "eval.combos=[ODWB]", "seeds=[0,1]", f"results_dir={tmp_path / 'results'}"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.future_max=24", "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.seeded = ["vbet"]
+    cfg.validation.enabled = True
+    text = reproduce("seeded", cfg, quick=True).read_text()
+    runs = tmp_path / "runs" / "mw-quick"
+    # one run per seed: seed 0 in the row's own directory (as one-seed tables), seed 1 beside it
+    assert load_checkpoint(runs / "vbet" / "last.pt")["seed"] == 0
+    assert load_checkpoint(runs / "vbet_seed1" / "last.pt")["seed"] == 1
+    assert "| vbet seed1 (ordered) |" in text and "Action bins: sampled (also evaluated: argmax" in text
+    assert re.search(r"^\| vbet \| sampled \| 0, 1 \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d / \d\.\d\d \|", text, re.M)
+    saved = json.loads((tmp_path / "results" / "seeded-mw-quick.json").read_text())
+    assert saved == json.loads((tmp_path / "seeded-mw-quick" / "results.json").read_text())
+    assert {k: saved[k] for k in ("table", "suite", "profile")} == {"table": "seeded", "suite": "metaworld",
+                                                                    "profile": "quick"}
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", saved["commit"])
+    assert saved["protocol"]["bins"] == ["sampled", "argmax"] and saved["protocol"]["eval"]["runs_per_video"] == 1
+    row = saved["rows"]["vbet"]
+    assert row["seeds"] == [0, 1] and row["bins"] == "sampled" and set(row["by_bins"]) == {"sampled", "argmax"}
+    # each value is the Avg over combinations of that seed's own evaluation
+    for mode in ("sampled", "argmax"):
+        for i, run in enumerate(("vbet", "vbet_seed1")):
+            held = json.loads((runs / run / f"eval-{mode}" / "results.json").read_text())["summary"]
+            train = json.loads((runs / run / f"eval-train-{mode}" / "results.json").read_text())["summary"]
+            values = row["by_bins"][mode]
+            assert values["heldout_ordered"][i] == held["ordered_mean"]
+            assert values["heldout_set"][i] == held["set_mean"]
+            assert values["train_ordered"][i] == train["ordered_mean"] and values["train_set"][i] == train["set_mean"]
+    assert row["heldout_ordered"] == row["by_bins"]["sampled"]["heldout_ordered"]
+    assert len(row["train_set"]) == 2
+    cfg.seeds = [0, 0]
+    with pytest.raises(ValueError, match=r"seeds must be a list of distinct integers, got \[0, 0\]"):
+        reproduce("seeded", cfg, quick=True)
+    cfg.seeds, cfg.eval.bins = [0], ["greedy"]
+    with pytest.raises(ValueError, match=r"eval.bins must list distinct ways of picking the bin from \['argmax', 'sampled'\]"):
+        reproduce("seeded", cfg, quick=True)

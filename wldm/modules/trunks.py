@@ -78,6 +78,7 @@ class Trunk(nn.Module):
         nn.init.normal_(self.window_pos, std=0.02)
         nn.init.normal_(self.types, std=0.02)
         self.norm = nn.LayerNorm(hidden)
+        self.dropout = dropout  # C-BeT's MinGPT: on the embeddings (here) and in every block (attention, residuals)
         self.drop = nn.Dropout(dropout)
 
     def _embed_video(self, video: torch.Tensor) -> torch.Tensor:
@@ -202,7 +203,7 @@ class GPTTrunk(Trunk):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         x = self.drop(self._embed_window(obs, 1))  # [B, W, H]
@@ -242,7 +243,7 @@ class DTTrunk(Trunk):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         if actions is None:
@@ -284,8 +285,8 @@ class VIMATrunk(Trunk):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.cross = nn.ModuleList(Block(self.hidden, self.heads, cross=True) for _ in range(self.layers))
-        self.selfs = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+        self.cross = nn.ModuleList(Block(self.hidden, self.heads, self.dropout, cross=True) for _ in range(self.layers))
+        self.selfs = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         x = self.drop(self._embed_window(obs, 1))
@@ -334,9 +335,9 @@ class ViPTrunk(Trunk):
 
     def __init__(self, embed_layers: int = 2, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.video_blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(embed_layers))
+        self.video_blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(embed_layers))
         self.video_norm = nn.LayerNorm(self.hidden)
-        self.blocks = nn.ModuleList(Block(self.hidden, self.heads) for _ in range(self.layers))
+        self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def embed(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, Lv, H]`` frame tokens -> ``[B, H]`` video embedding."""
