@@ -68,6 +68,12 @@ tables:
     - {label: "wldm a1=0.001 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=0.1"], grid: {row: "alpha1=0.001", col: "alpha2=0.1"}}
     - {label: "wldm a1=0.001 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=1.0"], grid: {row: "alpha1=0.001", col: "alpha2=1"}}
     - {label: "wldm a1=0.001 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"], grid: {row: "alpha1=0.001", col: "alpha2=10"}}
+  per_video:                  # batches of groups of windows.per_video windows of one demonstration (default 4: each video
+                              # encoded once) against C-BeT's independent windows (1); the first two rows are table1's
+    - wldm
+    - vbet
+    - {label: "wldm per_video=1", method: wldm, overrides: [windows.per_video=1]}
+    - {label: "vbet per_video=1", method: vbet, overrides: [windows.per_video=1]}
 eval:                       # the paper's protocol
   combos: test
   videos_per_combo: 3

@@ -195,7 +195,7 @@ def test_ablations_are_options(kmeans):
     batch = synthetic_batch().exclude("future")
     assert loss(batch)["kl"] > 0
     vbet = make_policy("gpt", kmeans=kmeans, prior=None, skill_head=False, deterministic=True, **SMALL)
-    assert set(VideoBCLoss(vbet.encoder, vbet.action_head)(synthetic_batch()).keys()) == {"loss_bc", "bin_accuracy"}
+    assert set(VideoBCLoss(vbet.encoder, vbet.action_head)(synthetic_batch()).keys()) == {"loss_bc", "bin_accuracy", "offset_mse"}
     with pytest.raises(ValueError, match="stochastic"):
         wldm_loss(vbet, mi_minus=False, mi_plus=False)
 
@@ -428,6 +428,7 @@ def test_bet_loss_is_cbets_focal_loss_plus_scaled_offset_mse(kmeans):
         plain = VideoBCLoss(parts.encoder, parts.action_head, offset_loss_scale=0.0)(batch)["loss_bc"]
         scaled = VideoBCLoss(parts.encoder, parts.action_head)(batch)["loss_bc"]  # default: C-BeT's 1000
     assert torch.allclose(scaled - plain, 1000.0 * mse, rtol=1e-4)
+    assert torch.allclose(VideoBCLoss(parts.encoder, parts.action_head)(batch)["offset_mse"], mse)  # logged as is
 
 
 def test_sampled_bins_follow_the_softmax_of_the_logits(kmeans):

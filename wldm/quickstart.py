@@ -42,7 +42,8 @@ def run(cfg: DictConfig) -> dict:
         state = load_checkpoint(run_dir / "last.pt")
         parts = parts_from_checkpoint(state)
         print(f"[3/3] evaluating {method} on the held-out orders")
-        reports[method] = evaluate(parts.policy(), data, video_frames=parts.config.video_frames, label=method, **ev)
+        policy = parts.policy(sample=bool(cfg.eval.get("sample", True)), seed=int(cfg.seed))
+        reports[method] = evaluate(policy, data, video_frames=parts.config.video_frames, label=method, **ev)
         reports[method].save(run_dir / "eval")
     reports["expert"] = evaluate(MetaWorldExpertPolicy(seed=int(cfg.seed)), data, label="expert", **ev)
     print("\nordered success count on the 7 held-out orders "

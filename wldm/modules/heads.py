@@ -78,10 +78,17 @@ class BeTHead(nn.Module):
         ``MinGPT._calc_loss``): ``focal(gamma) + offset_loss_scale * mean over action dims of
         (offset[true bin] - (action - centers[true bin]))^2``, so that its mean over steps equals
         C-BeT's ``FocalLoss + offset_loss_scale * F.mse_loss``."""
+        focal, offset_error, bins = self.loss_terms(logits, offsets, action, gamma)
+        return focal + offset_loss_scale * offset_error, bins
+
+    def loss_terms(self, logits: torch.Tensor, offsets: torch.Tensor, action: torch.Tensor,
+                   gamma: float = 2.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The parts of :meth:`loss`: ``(focal loss [*B], true bin's offset squared error averaged over
+        action dimensions [*B], true bin [*B])``."""
         bins, target_offset = self.kmeans(action)
         pred_offset = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, self.act_dim)).squeeze(-2)
-        offset_loss = F.mse_loss(pred_offset, target_offset, reduction="none").mean(-1)
-        return focal_loss(logits, bins, gamma) + offset_loss_scale * offset_loss, bins
+        offset_error = F.mse_loss(pred_offset, target_offset, reduction="none").mean(-1)
+        return focal_loss(logits, bins, gamma), offset_error, bins
 
     def reconstruct(self, bins: torch.Tensor, offsets: torch.Tensor) -> torch.Tensor:
         """``centers[bins] + offsets[bins]``: ``bins`` ``[*B]``, ``offsets`` ``[*B, K, A]`` -> ``[*B, A]``."""

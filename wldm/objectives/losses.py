@@ -85,7 +85,7 @@ class VideoBCLoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
-    _out_keys = ["loss_bc", "bin_accuracy"]
+    _out_keys = ["loss_bc", "bin_accuracy", "offset_mse"]
     _shard: tuple[int, int] | None = None
 
     def __init__(
@@ -173,10 +173,13 @@ class VideoBCLoss(LossModule):
         return last
 
     def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor):
+        """``(loss, bin accuracy, offset MSE)``: the BeT loss of ``head`` on ``h`` over the ``mask``ed steps,
+        with the accuracy of its argmax bin and its true bin's offset error (both detached diagnostics)."""
         logits, offsets = head(h)
-        per_step, bins = head.loss(logits, offsets, action, self.focal_gamma, self.offset_loss_scale)
+        focal, offset_error, bins = head.loss_terms(logits, offsets, action, self.focal_gamma)
+        per_step = focal + self.offset_loss_scale * offset_error
         accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
-        return self._reduce_loss(per_step, mask), accuracy.detach()
+        return self._reduce_loss(per_step, mask), accuracy.detach(), _reduce(offset_error, mask, "mean").detach()
 
     def _representation(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         k = self.tensor_keys
@@ -187,8 +190,8 @@ class VideoBCLoss(LossModule):
         k = self.tensor_keys
         mask = self._position_mask(tensordict.get(k.mask), self.positions)
         _, _, h = self._representation(tensordict)
-        loss_bc, acc = self._bc(self.action_head, h, tensordict.get(k.action), mask)
-        return TensorDict({"loss_bc": loss_bc, "bin_accuracy": acc}, batch_size=[])
+        loss_bc, acc, offset_mse = self._bc(self.action_head, h, tensordict.get(k.action), mask)
+        return TensorDict({"loss_bc": loss_bc, "bin_accuracy": acc, "offset_mse": offset_mse}, batch_size=[])
 
 
 class WLDMLoss(VideoBCLoss):
@@ -241,6 +244,7 @@ class WLDMLoss(VideoBCLoss):
     _out_keys = [
         "loss_bc", "loss_prior_bc", "loss_mi_minus", "loss_mi_plus",
         "alpha1", "alpha2", "kl", "kl_per_dim", "skill_ce", "skill_accuracy", "bin_accuracy", "prior_bin_accuracy",
+        "offset_mse",
     ]
 
     def __init__(
@@ -302,15 +306,16 @@ class WLDMLoss(VideoBCLoss):
         action = tensordict.get(k.action)
         bc_mask = self._position_mask(window_mask, self.positions)
         loc, scale, h = self._representation(tensordict)  # [B, W, D]
-        loss_bc, bin_acc = self._bc(self.action_head, h, action, bc_mask)
-        out = {"loss_bc": loss_bc, "bin_accuracy": bin_acc}
+        loss_bc, bin_acc, offset_mse = self._bc(self.action_head, h, action, bc_mask)
+        out = {"loss_bc": loss_bc, "bin_accuracy": bin_acc, "offset_mse": offset_mse}
         alpha1, alpha2 = self.alpha1, self.alpha2
         zero = loss_bc.new_zeros(())
 
         if self.mi_minus:
             ib_mask = self._position_mask(window_mask, self.ib_positions)
             p_loc, p_scale = self._encode(self.prior, tensordict, k.future_video, k.future_mask)
-            loss_prior_bc, prior_acc = self._bc(self.prior_action_head, self._rsample(p_loc, p_scale), action, ib_mask)
+            loss_prior_bc, prior_acc, _ = self._bc(self.prior_action_head, self._rsample(p_loc, p_scale), action,
+                                                   ib_mask)
             kl_dims = gaussian_kl(loc, scale, p_loc, p_scale)  # [B, W, D]
             kl = kl_dims.sum(-1)  # [B, W]
             valid = ib_mask[..., None].to(kl_dims.dtype)
@@ -365,7 +370,7 @@ class ViPLoss(VideoBCLoss):
         episode: NestedKey = ("meta", "episode")
 
     default_keys = _AcceptedKeys
-    _out_keys = ["loss_bc", "loss_contrastive", "bin_accuracy", "contrastive_accuracy"]
+    _out_keys = ["loss_bc", "loss_contrastive", "bin_accuracy", "offset_mse", "contrastive_accuracy"]
 
     def __init__(
         self,
