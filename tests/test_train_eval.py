@@ -581,7 +581,7 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
                        "windows.future_max=24", "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
-    cfg.tables.seeded = ["vbet"]
+    cfg.tables.seeded = cfg.tables.refused = ["vbet"]
     cfg.validation.enabled = True
     text = reproduce("seeded", cfg, quick=True).read_text()
     runs = tmp_path / "runs" / "mw-quick"
@@ -609,9 +609,10 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
             assert values["train_ordered"][i] == train["ordered_mean"] and values["train_set"][i] == train["set_mean"]
     assert row["heldout_ordered"] == row["by_bins"]["sampled"]["heldout_ordered"]
     assert len(row["train_set"]) == 2
-    cfg.seeds = [0, 0]
+    cfg.seeds = [0, 0]  # refused before anything is written
     with pytest.raises(ValueError, match=r"seeds must be a list of distinct integers, got \[0, 0\]"):
-        reproduce("seeded", cfg, quick=True)
+        reproduce("refused", cfg, quick=True)
     cfg.seeds, cfg.eval.bins = [0], ["greedy"]
     with pytest.raises(ValueError, match=r"eval.bins must list distinct ways of picking the bin from \['argmax', 'sampled'\]"):
-        reproduce("seeded", cfg, quick=True)
+        reproduce("refused", cfg, quick=True)
+    assert not (tmp_path / "refused-mw-quick").exists()

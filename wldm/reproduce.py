@@ -666,6 +666,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         if not isinstance(flag, bool):
             raise ValueError(f"{key} must be true or false, got {flag!r}")
     check_rows(table, cfg.suite, entries, extra)
+    bins, seeds = table_bins(cfg), table_seeds(cfg)
     started = time.time()
     data_dir = table_data_dir(cfg)
     datasets = row_datasets(cfg.tables[table], data_dir)
@@ -683,7 +684,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
         if held != cfg.suite:
             raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
-    ev, bins, seeds = table_eval_protocol(cfg, quick), table_bins(cfg), table_seeds(cfg)
+    ev = table_eval_protocol(cfg, quick)
     # seed by seed: a table stopped half-way has whole seeds of every row to report
     runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
     jobs = min(jobs, len(runs_of))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
@@ -262,16 +263,13 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             )
 
 
-_MASK64 = (1 << 64) - 1
-
-
 def episode_uniform(episode_seed: torch.Tensor, step: torch.Tensor, seed: int = 0) -> torch.Tensor:
-    """Uniforms in ``[0, 1)`` (float64 ``[N]``), one per ``(episode_seed[i], step[i], seed)``: the
-    SplitMix64 finaliser of their combination, so equal inputs give equal draws wherever they run."""
-    out = []
-    for e, k in zip(episode_seed.tolist(), step.tolist()):
-        z = (int(e) * 0x9E3779B97F4A7C15 + int(k) * 0xBF58476D1CE4E5B9 + int(seed) * 0x94D049BB133111EB) & _MASK64
-        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
-        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK64
-        out.append((z ^ (z >> 31)) >> 11)  # the top 53 bits
-    return torch.tensor(out, dtype=torch.float64) / float(1 << 53)
+    """Uniforms in ``[0, 1)`` (float64 ``[N]``), one per ``(episode_seed[i], step[i], seed)``: the SplitMix64
+    finaliser of their combination (arithmetic modulo 2^64), so equal inputs give equal draws wherever they run."""
+    z = (episode_seed.numpy().astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+         + step.numpy().astype(np.uint64) * np.uint64(0xBF58476D1CE4E5B9)
+         + np.uint64(int(seed) & 0xFFFFFFFFFFFFFFFF) * np.uint64(0x94D049BB133111EB))
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = (z ^ (z >> np.uint64(31))) >> np.uint64(11)  # the top 53 bits
+    return torch.from_numpy(z.astype(np.float64) / float(1 << 53))
