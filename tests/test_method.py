@@ -498,3 +498,23 @@ def test_ib_terms_sit_at_the_window_step_of_their_future_segment(kmeans):
         assert (last[key][:, :-1] == 0).all() and (last[key][:, -1] != 0).all(), key
     spread = wldm_loss(parts, reduction="none", ib_positions="all")(batch)
     assert (spread["loss_prior_bc"][1:, :-1] != 0).all()  # every valid step
+
+
+def test_episode_uniform_is_splitmix64_of_seed_step_and_policy_seed():
+    from wldm.modules.policy import episode_uniform
+
+    mask = (1 << 64) - 1
+
+    def reference(e, k, s):  # in Python's unbounded integers, reduced modulo 2^64
+        z = (e * 0x9E3779B97F4A7C15 + k * 0xBF58476D1CE4E5B9 + s * 0x94D049BB133111EB) & mask
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+        return ((z ^ (z >> 31)) >> 11) / float(1 << 53)
+
+    g = torch.Generator().manual_seed(0)
+    seeds, steps = torch.randint(-2**62, 2**62, (300,), generator=g), torch.randint(0, 1000, (300,), generator=g)
+    for s in (0, 7):
+        got = episode_uniform(seeds, steps, s)
+        assert got.tolist() == [reference(e, k, s) for e, k in zip(seeds.tolist(), steps.tolist())]
+    u = episode_uniform(torch.arange(20000), torch.zeros(20000, dtype=torch.long))
+    assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.01 and abs(u.std() - 12 ** -0.5) < 0.01

@@ -268,7 +268,7 @@ def episode_uniform(episode_seed: torch.Tensor, step: torch.Tensor, seed: int = 
     finaliser of their combination (arithmetic modulo 2^64), so equal inputs give equal draws wherever they run."""
     z = (episode_seed.numpy().astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
          + step.numpy().astype(np.uint64) * np.uint64(0xBF58476D1CE4E5B9)
-         + np.uint64(int(seed) & 0xFFFFFFFFFFFFFFFF) * np.uint64(0x94D049BB133111EB))
+         + np.uint64((int(seed) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF))
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
     z = (z ^ (z >> np.uint64(31))) >> np.uint64(11)  # the top 53 bits
