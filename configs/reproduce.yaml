@@ -85,8 +85,8 @@ eval:                       # the paper's protocol
                              # (sampled: C-BeT's Categorical(logits).sample(), seeded by the episode; argmax)
 validation:                 # test-free model selection: each row also evaluated on the *training* combinations
   enabled: false            # (e.g. to choose Table 8's alphas without looking at the held-out ones)
-  videos_per_combo: 1
-  runs_per_video: 2
-quick:                      # --quick: same protocol shape, fewer epochs and runs
+  videos_per_combo: 3        # 3 x 4 runs of each of the 17 training combinations (204 episodes)
+  runs_per_video: 4
+quick:                      # --quick: the paper's evaluation protocol, fewer epochs of a smaller model
   train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]
-  eval: {videos_per_combo: 3, runs_per_video: 2}
+  eval: {videos_per_combo: 3, runs_per_video: 10}  # evaluation is ~20 s per 42 episodes here: the paper's 210

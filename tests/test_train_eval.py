@@ -248,6 +248,7 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.tiny = ["wldm", {"label": "no MI+", "method": "wldm_no_mi_plus", "overrides": ["method.alpha2=0.0"]}]
     cfg.validation.enabled = True
+    cfg.validation.videos_per_combo, cfg.validation.runs_per_video = 1, 2  # the tiny dataset: 1 demo per combination
     table = reproduce("tiny", cfg, quick=True)
     text = table.read_text()
     assert "| wldm (ordered) |" in text and "| no MI+ (ordered) |" in text
@@ -583,6 +584,7 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.seeded = cfg.tables.refused = ["vbet"]
     cfg.validation.enabled = True
+    cfg.validation.videos_per_combo, cfg.validation.runs_per_video = 1, 2  # the tiny dataset: 1 demo per combination
     text = reproduce("seeded", cfg, quick=True).read_text()
     runs = tmp_path / "runs" / "mw-quick"
     # one run per seed: seed 0 in the row's own directory (as one-seed tables), seed 1 beside it
