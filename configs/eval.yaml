@@ -1,6 +1,7 @@
 # `wldm eval checkpoint=runs/wldm-seed0/last.pt [key=value ...]`
 checkpoint: ???
 dataset: null            # default: the checkpoint's training dataset
+allow_other_dataset: false  # true: evaluate on another dataset of the checkpoint's suite (its hash differs)
 combos: test             # test (held-out) | train | [ODWB, ...]
 split: null              # null: the held-out set the checkpoint trained against (its `split`); or another
 videos_per_combo: 3      # paper protocol: 3 demo videos x 10 runs per combination

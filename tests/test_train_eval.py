@@ -216,6 +216,39 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert len(json.loads((out / "results.json").read_text())["batch_seconds"]) == len(arrivals)
 
 
+def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_unread(tiny, tmp_path):
+    marker = tmp_path / "code-ran"
+
+    class Payload:
+        def __reduce__(self):  # unpickling would call open(marker, "w"), creating the file
+            return (open, (str(marker), "w"))
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=1"))
+    state = torch.load(run / "last.pt", weights_only=True)
+    torch.save(state | {"payload": Payload()}, tmp_path / "forged.pt")
+    with pytest.raises(ValueError, match="holds more than tensors and plain Python"):
+        load_checkpoint(tmp_path / "forged.pt")
+    assert not marker.exists()
+    assert load_checkpoint(run / "last.pt")["step"] == 1  # the real one loads
+
+
+def test_evaluating_on_another_dataset_than_the_checkpoints_is_refused_by_name(tiny, tmp_path):
+    from wldm.eval.run import evaluate_checkpoint
+
+    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=1"))
+    other = collect(CollectConfig(combos=["DOWB", "BODW", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8, seed=1),
+                    tmp_path / "other", progress=False)
+    base = [f"checkpoint={run}/last.pt", f"dataset={other}", "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=1",
+            "max_episode_steps=10", "progress=false", f"out_dir={tmp_path / 'eval'}"]
+    trained, held = load_dataset(tiny).hash[:12], load_dataset(other).hash[:12]
+    with pytest.raises(ValueError, match=rf"trained on {tiny} \(suite 'metaworld', hash {trained}\), not on {other} "
+                                         rf"\(suite 'metaworld', hash {held}\)"):
+        evaluate_checkpoint(load_config("eval", base))
+    assert not (tmp_path / "eval").exists()
+    report = evaluate_checkpoint(load_config("eval", base + ["allow_other_dataset=true"]))
+    assert len(report.episodes) == 1
+
+
 def test_evaluation_logs_scalars_to_csv_and_table_and_videos_to_offline_wandb(tiny, tmp_path):
     from wldm.eval.run import evaluate_checkpoint
 

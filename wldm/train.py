@@ -14,6 +14,7 @@ up to float rounding. Only rank 0 writes the config, logs and checkpoints.
 from __future__ import annotations
 
 import os
+import pickle
 import random
 import time
 from dataclasses import asdict
@@ -153,11 +154,18 @@ def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, op
 
 
 def load_checkpoint(path: str | Path) -> dict:
-    """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only)."""
+    """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only).
+
+    Loaded with ``weights_only=True``: a file that needs more (pickled classes, code) is refused
+    with a ``ValueError``, and nothing in it runs."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise ValueError(f"{path} is not a wldm checkpoint: it holds more than tensors and plain Python "
+                         f"(refused unread, weights_only=True): {str(e).splitlines()[0]}") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a wldm checkpoint (format {CHECKPOINT_FORMAT})")
     return state

@@ -22,6 +22,15 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     split = cfg.get("split") or state["config"].get("split")
     dataset = load_dataset(cfg.dataset or state["config"]["dataset"], split=split)
     if dataset.hash != state["dataset_hash"]:
+        trained = state["config"]["dataset"]
+        if not cfg.get("allow_other_dataset", False):
+            raise ValueError(
+                f"checkpoint {cfg.checkpoint} trained on {trained} (suite {state['config']['env']['suite']!r}, hash "
+                f"{state['dataset_hash'][:12]}), not on {dataset.path} (suite {dataset.suite!r}, hash {dataset.hash[:12]}); "
+                f"evaluate on its own dataset, or pass allow_other_dataset=true (same suite, other demonstrations)")
+        if dataset.suite != state["config"]["env"]["suite"]:
+            raise ValueError(f"checkpoint {cfg.checkpoint} is a {state['config']['env']['suite']!r} policy; "
+                             f"{dataset.path} holds {dataset.suite!r} demonstrations")
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
