@@ -285,7 +285,7 @@ def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmea
     torch.testing.assert_close(scale, full_scale[:, -1], rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("backbone", ["gpt", "dt"])
+@pytest.mark.parametrize("backbone", sorted(TRUNKS))
 def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans):
     """The per-episode video cache follows ``is_init`` row by row, as the windows do."""
     from tensordict import TensorDict

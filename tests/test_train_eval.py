@@ -651,3 +651,19 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     with pytest.raises(ValueError, match=r"eval.bins must list distinct ways of picking the bin from \['argmax', 'sampled'\]"):
         reproduce("refused", cfg, quick=True)
     assert not (tmp_path / "refused-mw-quick").exists()
+
+
+def test_report_averages_per_combination_then_over_combinations():
+    from wldm.eval.evaluate import EvalReport
+
+    episodes = [{"combo": "ODWB", "video": 0, "run": r, "ordered": o, "set": s, "steps": 10}
+                for r, (o, s) in enumerate([(0, 1), (2, 2), (4, 4)])]
+    episodes += [{"combo": "DOBW", "video": 0, "run": r, "ordered": o, "set": s, "steps": 10}
+                 for r, (o, s) in enumerate([(1, 3), (3, 3)])]
+    report = EvalReport("metaworld", ["ODWB", "DOBW"], episodes)
+    # per combination: ODWB ordered (0+2+4)/3 = 2, set 7/3; DOBW ordered 2, set 3
+    assert report.per_combo() == {"ODWB": {"ordered": 2.0, "set": 7 / 3, "episodes": 3},
+                                  "DOBW": {"ordered": 2.0, "set": 3.0, "episodes": 2}}
+    s = report.summary()  # the paper's Avg: mean +- (population) std over the combinations' means
+    assert s["ordered_mean"] == 2.0 and s["ordered_std"] == 0.0
+    assert s["set_mean"] == pytest.approx(8 / 3) and s["set_std"] == pytest.approx(1 / 3)
