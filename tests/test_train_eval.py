@@ -152,6 +152,26 @@ def test_bf16_mixed_precision_trains_float32_weights_close_to_float32_training(t
         torch.testing.assert_close(mixed["model"][key], value, rtol=0.05, atol=0.01, msg=key)
         differs += not torch.equal(mixed["model"][key], value)
     assert differs  # bf16 really ran
+    # the first step's loss and gradients under autocast are the float32 ones up to bf16 rounding
+    cfg = small_cfg(tiny, tmp_path / "unused", "model.dropout=0.0")
+    data = load_dataset(tiny)
+    batch = next(iter(data.train.sampler(32, seed=0, window=20, video_frames=16, future_max=24, skill_max=4)))
+    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
+    loss = build_loss(cfg.method, parts)
+    loss.set_epoch(1)  # alpha1 on: every term
+
+    def first_step(dtype):
+        torch.manual_seed(0)  # the same reparameterisation noise
+        loss.zero_grad()
+        with torch.autocast("cpu", dtype=dtype, enabled=dtype is not None):
+            out = loss(batch)
+        total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        total.backward()
+        return total.detach(), torch.cat([p.grad.flatten() for p in loss.parameters() if p.grad is not None])
+
+    (l32, g32), (l16, g16) = first_step(None), first_step(torch.bfloat16)
+    assert l16 != l32 and abs(l16 / l32 - 1) < 0.02
+    assert torch.nn.functional.cosine_similarity(g16, g32, dim=0) > 0.99 and abs(g16.norm() / g32.norm() - 1) < 0.05
 
 
 def test_a_checkpoint_from_before_precision_existed_resumes_as_fp32(tiny, tmp_path):
