@@ -12,7 +12,7 @@ backend: batched         # batched (one in-process MultiTaskBatchEnv) | serial (
 parallel: false          # true: shorthand for backend=parallel (one process per combination)
 workers: 1               # >1: a MultiSyncCollector of this many processes shares the combinations
 envs_per_combo: null     # env slots per combination sharing its episodes (null: one per video, 21 envs for 7 x 3)
-sample: true             # sample the action bin from its logits (C-BeT; seeded by the episode), or false: argmax
+sample: false            # false: the argmax bin; true: drawn from its logits as C-BeT acts (seeded by the episode)
 threads: null
 out_dir: null            # default: <checkpoint dir>/eval
 progress: true

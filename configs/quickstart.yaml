@@ -22,4 +22,4 @@ eval:
   videos_per_combo: 1
   runs_per_video: 1
   max_episode_steps: 1000
-  sample: true             # the action bin drawn from its logits (C-BeT), or false: argmax
+  sample: false            # the argmax bin; true: drawn from its logits (C-BeT)

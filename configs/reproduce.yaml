@@ -81,8 +81,8 @@ eval:                       # the paper's protocol
   max_episode_steps: null    # null: the dataset's collection budget (1000 Meta-World, 500 Kitchen)
   workers: 1                 # >1: evaluate each row with a MultiSyncCollector of that many processes
   envs_per_combo: null       # env slots per combination (null: one per video)
-  bins: [sampled, argmax]    # how the policy picks its action bin, each evaluated; the first is the headline
-                             # (sampled: C-BeT's Categorical(logits).sample(), seeded by the episode; argmax)
+  bins: [argmax, sampled]    # how the policy picks its action bin, each evaluated; the first is the headline
+                             # (argmax; sampled: C-BeT's Categorical(logits).sample(), seeded by the episode)
 validation:                 # test-free model selection: each row also evaluated on the *training* combinations
   enabled: false            # (e.g. to choose Table 8's alphas without looking at the held-out ones)
   videos_per_combo: 3        # 3 x 4 runs of each of the 17 training combinations (204 episodes)

@@ -643,16 +643,16 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     # one run per seed: seed 0 in the row's own directory (as one-seed tables), seed 1 beside it
     assert load_checkpoint(runs / "vbet" / "last.pt")["seed"] == 0
     assert load_checkpoint(runs / "vbet_seed1" / "last.pt")["seed"] == 1
-    assert "| vbet seed1 (ordered) |" in text and "Action bins: sampled (also evaluated: argmax" in text
+    assert "| vbet seed1 (ordered) |" in text and "Action bins: argmax (also evaluated: sampled" in text
     assert re.search(r"^\| vbet \| sampled \| 0, 1 \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d / \d\.\d\d \|", text, re.M)
     saved = json.loads((tmp_path / "results" / "seeded-mw-quick.json").read_text())
     assert saved == json.loads((tmp_path / "seeded-mw-quick" / "results.json").read_text())
     assert {k: saved[k] for k in ("table", "suite", "profile")} == {"table": "seeded", "suite": "metaworld",
                                                                     "profile": "quick"}
     assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", saved["commit"])
-    assert saved["protocol"]["bins"] == ["sampled", "argmax"] and saved["protocol"]["eval"]["runs_per_video"] == 1
+    assert saved["protocol"]["bins"] == ["argmax", "sampled"] and saved["protocol"]["eval"]["runs_per_video"] == 1
     row = saved["rows"]["vbet"]
-    assert row["seeds"] == [0, 1] and row["bins"] == "sampled" and set(row["by_bins"]) == {"sampled", "argmax"}
+    assert row["seeds"] == [0, 1] and row["bins"] == "argmax" and set(row["by_bins"]) == {"sampled", "argmax"}
     # each value is the Avg over combinations of that seed's own evaluation
     for mode in ("sampled", "argmax"):
         for i, run in enumerate(("vbet", "vbet_seed1")):
@@ -662,7 +662,7 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
             assert values["heldout_ordered"][i] == held["ordered_mean"]
             assert values["heldout_set"][i] == held["set_mean"]
             assert values["train_ordered"][i] == train["ordered_mean"] and values["train_set"][i] == train["set_mean"]
-    assert row["heldout_ordered"] == row["by_bins"]["sampled"]["heldout_ordered"]
+    assert row["heldout_ordered"] == row["by_bins"]["argmax"]["heldout_ordered"]
     assert len(row["train_set"]) == 2
     cfg.seeds = [0, 0]  # refused before anything is written
     with pytest.raises(ValueError, match=r"seeds must be a list of distinct integers, got \[0, 0\]"):

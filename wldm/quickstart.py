@@ -42,7 +42,7 @@ def run(cfg: DictConfig) -> dict:
         state = load_checkpoint(run_dir / "last.pt")
         parts = parts_from_checkpoint(state)
         print(f"[3/3] evaluating {method} on the held-out orders")
-        policy = parts.policy(sample=bool(cfg.eval.get("sample", True)), seed=int(cfg.seed))
+        policy = parts.policy(sample=bool(cfg.eval.get("sample", False)), seed=int(cfg.seed))
         reports[method] = evaluate(policy, data, video_frames=parts.config.video_frames, label=method, **ev)
         reports[method].save(run_dir / "eval")
     reports["expert"] = evaluate(MetaWorldExpertPolicy(seed=int(cfg.seed)), data, label="expert", **ev)

@@ -393,7 +393,7 @@ def _counted_row() -> Iterator[None]:
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
              seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
              validation: dict | None = None, reuse_evals: bool = True,
-             bins: tuple[str, ...] = ("sampled",)) -> RowResult:
+             bins: tuple[str, ...] = ("argmax",)) -> RowResult:
     """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
     bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
     (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
@@ -523,7 +523,7 @@ def row_eval_protocol(ev: dict, data, parts, *, suite: str, seed: int, label: st
 def table_bins(cfg: DictConfig) -> tuple[str, ...]:
     """How a table's rows pick their action bin when evaluated (``cfg.eval.bins``), each evaluated in turn;
     the first is the table's headline."""
-    bins = cfg.eval.get("bins", ["sampled"])
+    bins = cfg.eval.get("bins", ["argmax"])
     bins = (bins,) if isinstance(bins, str) else tuple(str(b) for b in bins)
     if not bins or len(set(bins)) != len(bins) or any(b not in BINS for b in bins):
         raise ValueError(f"eval.bins must list distinct ways of picking the bin from {sorted(BINS)}, got {list(bins)}")
