@@ -152,6 +152,7 @@ def test_reproduce_runs_on_kitchen(tiny_kitchen, tmp_path):
 
     combo = KITCHEN.test_combos[0]
     cfg = load_config("reproduce", ["suite=kitchen", f"dataset={tiny_kitchen}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}",
                                     "eval.max_episode_steps=20", f"eval.combos=[{combo}]"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -180,7 +181,8 @@ def test_reproduce_refuses_rows_whose_alpha_never_switches_on_before_collecting(
     from wldm.reproduce import reproduce
 
     data = tmp_path / "kitchen-data"
-    cfg = load_config("reproduce", ["suite=kitchen", f"dataset={data}", f"out_dir={tmp_path / 'out'}"])
+    cfg = load_config("reproduce", ["suite=kitchen", f"dataset={data}", f"out_dir={tmp_path / 'out'}",
+                                    f"results_dir={tmp_path / 'results'}"])
     with pytest.raises(ValueError, match=r"row 'wldm a1=0.1 a2=0.1': alpha1 \(delayed, on from epoch 10\) never "
                                          r"switches on in a 10-epoch kitchen run"):
         reproduce("table8", cfg)

@@ -100,7 +100,8 @@ def test_training_on_a_split_records_it_and_eval_holds_out_its_combinations(five
 def test_reproduce_rows_on_other_splits_and_datasets_tabulate_per_held_out_set(five, tmp_path):
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}", "eval.max_episode_steps=10",
+    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=10",
                                     "checkpoint_every=1"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -132,7 +133,7 @@ def test_reproduce_rows_on_other_splits_and_datasets_tabulate_per_held_out_set(f
 def test_reproduce_refuses_unknown_splits_and_collect_settings_before_doing_anything(five, tmp_path):
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}"])
+    cfg = load_config("reproduce", [f"dataset={five}", f"out_dir={tmp_path}", f"results_dir={tmp_path / 'results'}"])
     OmegaConf.set_struct(cfg, False)
     cfg.tables.bad = [{"label": "x", "method": "vbet", "overrides": ["split=train7"]}]
     with pytest.raises(ValueError, match=r"table 'bad', row 'x': metaworld has no split 'train7'"):
@@ -168,7 +169,9 @@ def test_reproduce_a_pixel_row_collects_pixel_videos_trains_and_evaluates_on_the
     from wldm.reproduce import reproduce
     from wldm.train import load_checkpoint
 
-    cfg = load_config("reproduce", [f"out_dir={tmp_path}", "eval.max_episode_steps=10", "eval.combos=[ODWB]"])
+    cfg = load_config("reproduce", [f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}",
+                                    "eval.max_episode_steps=10", "eval.combos=[ODWB]"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=8",
                        "batch_size=8", "log.wandb=false", "log.progress=false"]

@@ -293,7 +293,8 @@ def test_reproduce_trains_evaluates_and_tabulates_each_row(tiny, tmp_path):
 
     from omegaconf import OmegaConf
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=20",
                                        "eval.combos=[ODWB]"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -412,7 +413,7 @@ def test_reproduce_status_reads_a_tables_rows_and_commands_without_running_anyth
     from wldm.cli import main
     from wldm.reproduce import set_phase, table_status
 
-    cfg = load_config("reproduce", [f"out_dir={tmp_path}"])
+    cfg = load_config("reproduce", [f"out_dir={tmp_path}", f"results_dir={tmp_path / 'results'}"])
     OmegaConf.set_struct(cfg, False)
     cfg.tables.two = ["wldm", "vbet"]
     runs = tmp_path / "runs" / "mw-quick"
@@ -449,7 +450,8 @@ def test_with_share_idle_cores_the_row_left_alone_takes_the_finished_rows_cores(
 
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=20",
                                     "eval.combos=[ODWB]", "share_idle_cores=true", "status_every=0"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -479,7 +481,8 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
 
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=20",
                                     "eval.combos=[ODWB]"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -563,7 +566,8 @@ def test_estimate_times_each_row_briefly_projects_its_full_size_and_keeps_no_run
     from wldm.estimate import estimate, measure_row
     from wldm.reproduce import row_config
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=20",
                                     "eval.combos=[ODWB]", "estimate.steps=10", "estimate.warmup=1"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=5", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
@@ -629,7 +633,8 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
 
     from wldm.reproduce import reproduce
 
-    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", "eval.max_episode_steps=20",
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
+                                    f"results_dir={tmp_path / 'results'}", "eval.max_episode_steps=20",
                                     "eval.combos=[ODWB]", "seeds=[0,1]", f"results_dir={tmp_path / 'results'}"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
