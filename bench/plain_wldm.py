@@ -4,8 +4,9 @@ The reference that ``bench/train_speed.py`` measures the framework against: the 
 networks (parameter names match ``PolicyParts.modules()`` without the
 ``TensorDictModule`` ``.module`` level, so one state dict loads into both), the same
 forward and the same loss terms as :class:`wldm.objectives.WLDMLoss` with its
-defaults (BC on every window step, prior BC and KL on every window step, skill CE
-from ``h_v`` at the anchor step, mean reduction, focal gamma 2), written the way a
+defaults (BC on every window step, prior BC and KL at the last window step, skill CE
+from ``h_v`` at the anchor step, mean reduction, focal gamma 2 plus 1000 x the offset MSE
+averaged over action dimensions, as C-BeT), written the way a
 researcher would write it in one file: every encoder runs its whole token sequence
 through every block, with ``F.scaled_dot_product_attention``.
 
@@ -117,7 +118,7 @@ class BeT(nn.Module):
         pred = offsets.gather(-2, bins[..., None, None].expand(*bins.shape, 1, A)).squeeze(-2)
         logp = F.log_softmax(logits, -1).gather(-1, bins[..., None]).squeeze(-1)
         focal = -((1 - logp.exp()) ** 2) * logp
-        return focal + ((pred - target_offset) ** 2).sum(-1)
+        return focal + 1000.0 * ((pred - target_offset) ** 2).mean(-1)
 
 
 class PlainWLDM(nn.Module):
@@ -140,14 +141,17 @@ class PlainWLDM(nn.Module):
                 alpha1: float, alpha2: float) -> dict[str, torch.Tensor]:
         m = mask.float()
         n = m.sum().clamp_min(1)
+        last = torch.zeros_like(m)
+        last[:, -1] = m[:, -1]  # the step whose future segment the prior sees
+        n_last = last.sum().clamp_min(1)
         loc, scale = self.encoder(obs, mask, video, video_mask)
         h = loc + scale * torch.randn_like(loc)
         loss_bc = (self.action_head.loss(h, action) * m).sum() / n
         p_loc, p_scale = self.prior(obs, mask, future, future_mask)
         h_prior = p_loc + p_scale * torch.randn_like(p_loc)
-        loss_prior_bc = (self.prior_action_head.loss(h_prior, action) * m).sum() / n
+        loss_prior_bc = (self.prior_action_head.loss(h_prior, action) * last).sum() / n_last
         kl = (torch.log(p_scale / scale) + (scale**2 + (loc - p_loc) ** 2) / (2 * p_scale**2) - 0.5).sum(-1)
-        loss_mi_minus = alpha1 * (kl * m).sum() / n
+        loss_mi_minus = alpha1 * (kl * last).sum() / n_last
         logits = self.skill_head(h[:, -1]).reshape(h.shape[0], self.horizon, self.n_clusters)
         M = min(self.horizon, targets.shape[1])
         t_mask = (target_mask & (targets != -100))[:, :M]
@@ -187,6 +191,9 @@ class ModulesPlainLoss(torch.nn.Module):
                 alpha1: float, alpha2: float) -> dict[str, torch.Tensor]:
         m = mask.float()
         n = m.sum().clamp_min(1)
+        last = torch.zeros_like(m)
+        last[:, -1] = m[:, -1]  # the step whose future segment the prior sees
+        n_last = last.sum().clamp_min(1)
         loc, scale = self.encoder(obs, mask, video, video_mask)
         h = loc + scale * torch.randn_like(loc)
         p_loc, p_scale = self.prior(obs, mask, future, future_mask)
@@ -197,6 +204,6 @@ class ModulesPlainLoss(torch.nn.Module):
         t_mask = (target_mask & (targets != -100))[:, :M]
         ce = F.cross_entropy(logits[:, :M].transpose(1, 2), targets[:, :M].clamp_min(0), reduction="none")
         return {"loss_bc": self._bc(self.action_head, h, action, m, n),
-                "loss_prior_bc": self._bc(self.prior_action_head, h_prior, action, m, n),
-                "loss_mi_minus": alpha1 * (kl * m).sum() / n,
+                "loss_prior_bc": self._bc(self.prior_action_head, h_prior, action, last, n_last),
+                "loss_mi_minus": alpha1 * (kl * last).sum() / n_last,
                 "loss_mi_plus": alpha2 * (ce * t_mask).sum() / t_mask.sum().clamp_min(1)}

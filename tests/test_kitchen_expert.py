@@ -160,7 +160,7 @@ def test_reproduce_runs_on_kitchen(tiny_kitchen, tmp_path):
     cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
     cfg.tables.tiny = ["wldm"]
     text = reproduce("tiny", cfg, quick=True).read_text()
-    assert f"| {combo} |" in text.splitlines()[0] and "| wldm (ordered) |" in text
+    assert f"| {combo} |" in text.splitlines()[2] and "| wldm (ordered) |" in text  # (after the bins and seeds)
     run_config = (tmp_path / "runs" / "kitchen-quick" / "wldm" / "config.yaml").read_text()
     assert "alpha2: 0.1" in run_config  # the Kitchen experiment's alpha2
 
