@@ -60,15 +60,15 @@ def build_parts(method: DictConfig, dataset, model: DictConfig, windows: DictCon
         prior=method.get("prior") if method.get("mi_minus", False) else None,
         skill_head=bool(method.get("mi_plus", False)),
         deterministic=bool(method.get("deterministic", False)),
-        dropout=float(model.get("dropout", 0.0)),
+        dropout=float(model.dropout),
     )
 
 
 def build_loss(method: DictConfig, parts: PolicyParts):
     """The loss module named by ``method.loss`` (``wldm`` | ``bc`` | ``vip``)."""
     kind = method.loss
-    decoder = dict(focal_gamma=float(method.get("focal_gamma", 2.0)),
-                   offset_loss_scale=float(method.get("offset_loss_scale", 1000.0)))
+    # one default each, in configs/train.yaml's `method:` block (C-BeT's decoder, shared by every method)
+    decoder = dict(focal_gamma=float(method.focal_gamma), offset_loss_scale=float(method.offset_loss_scale))
     if kind == "wldm":
         to_py = lambda v: OmegaConf.to_container(v) if OmegaConf.is_config(v) else v  # noqa: E731
         return WLDMLoss(
