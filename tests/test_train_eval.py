@@ -102,6 +102,51 @@ def test_rows_sharing_cores_take_the_threads_of_the_rows_not_running(monkeypatch
     assert rp.shared_threads() == 4
 
 
+def _wait_for(condition, what: str, seconds: float = 120.0) -> None:
+    import time
+
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"waited {seconds:.0f} s for {what}")
+        time.sleep(0.01)
+
+
+def _probe_row(label: str, done: str) -> tuple[int, int]:
+    """A table row in a reproduce worker that reports ``(active rows, its threads)``: ``first`` while both rows
+    run, ``second`` once ``first`` has ended (each waits for its moment, so no timing decides the outcome)."""
+    import wldm.reproduce as rp
+
+    if label == "first":
+        _wait_for(lambda: rp.active_rows() == 2, "both rows to start")
+        seen = rp.active_rows(), rp.shared_threads()
+        Path(done).write_text("")
+        return seen
+    _wait_for(lambda: Path(done).exists() and rp.active_rows() == 1, "the first row to end")
+    return rp.active_rows(), rp.shared_threads()
+
+
+def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_cores(tmp_path):
+    from functools import partial
+
+    from wldm.reproduce import CommandClock, _run_rows
+
+    row = partial(_probe_row, done=str(tmp_path / "first-done"))
+    entries = [("first",), ("second",)]
+    seen = _run_rows(row, entries, jobs=2, runs=tmp_path, started=0.0, status_every=0,
+                     clock=CommandClock(tmp_path / "table"), share_cores=4)
+    assert seen == [(2, 2), (1, 4)]
+    # without sharing, workers count nothing and rows keep their threads
+    assert _run_rows(_active_rows_seen, [(), ()], jobs=2, runs=tmp_path, started=0.0, status_every=0,
+                     clock=CommandClock(tmp_path / "table")) == [0, 0]
+
+
+def _active_rows_seen() -> int:
+    import wldm.reproduce as rp
+
+    return rp.active_rows()
+
+
 def test_resume_refuses_a_run_trained_with_another_config(tiny, tmp_path):
     train(small_cfg(tiny, tmp_path / "a", "max_steps=2"))
     before = (tmp_path / "a" / "last.pt").read_bytes()
@@ -445,7 +490,7 @@ def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="two jobs need two cores to share")
-def test_with_share_idle_cores_the_row_left_alone_takes_the_finished_rows_cores(tiny, tmp_path):
+def test_with_share_idle_cores_rows_train_runs_of_their_own_and_the_flag_is_checked(tiny, tmp_path):
     from omegaconf import OmegaConf
 
     from wldm.reproduce import reproduce
@@ -461,10 +506,11 @@ def test_with_share_idle_cores_the_row_left_alone_takes_the_finished_rows_cores(
                          {"label": "long", "method": "vbet", "overrides": ["max_steps=300"]}]
     reproduce("uneven", cfg, quick=True, jobs=2)
     share = max(1, os.cpu_count() // 2)
-    threads = {r: json.loads((tmp_path / "runs" / "mw-quick" / r / "progress.json").read_text())["threads"]
-               for r in ("short", "long")}
-    # the short row trained beside the long one; the long one ended alone, on both jobs' cores
-    assert threads == {"short": share, "long": 2 * share}
+    # each row asked for its threads as it went: a share of the cores, or both shares once the other was done
+    # (which row ends first is up to timing; that a row left alone takes the idle cores is checked above)
+    for r in ("short", "long"):
+        assert json.loads((tmp_path / "runs" / "mw-quick" / r / "progress.json").read_text())["threads"] in {
+            share, 2 * share}
     # rows that differ only in their length train runs of their own (none resumes and extends the other's)
     steps = {r: load_checkpoint(tmp_path / "runs" / "mw-quick" / r / "last.pt")["step"] for r in ("short", "long")}
     assert steps == {"short": 2, "long": 300}

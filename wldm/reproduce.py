@@ -11,11 +11,10 @@ import sys
 import time
 import traceback
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import torch
 
@@ -296,8 +295,7 @@ def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) 
     traceback (some errors do not pickle)."""
     sharing = {"threads": shared_threads} if _active_rows is not None else {}
     try:
-        with _counted_row():
-            return _run_row(label, method, overrides, seed=seed, **(kwargs | sharing))
+        return _run_row(label, method, overrides, seed=seed, **(kwargs | sharing))
     except Exception:
         if mp.parent_process() is None:  # in this process: the original error
             raise
@@ -372,19 +370,22 @@ def _start_worker(active_rows=None, cores: int = 1) -> None:
 
 def shared_threads() -> int:
     """A row's torch threads under ``share_idle_cores``: the cores over the rows being worked on now."""
-    return max(1, _cores // max(1, _active_rows.value))
+    return max(1, _cores // max(1, active_rows()))
 
 
-@contextmanager
-def _counted_row() -> Iterator[None]:
-    """Count this worker's row among the active rows while it runs (where rows share their cores)."""
+def active_rows() -> int:
+    """How many rows reproduce's workers are running now (0 where rows do not share their cores)."""
+    return 0 if _active_rows is None else _active_rows.value
+
+
+def counted_row(row: Callable, *args):
+    """``row(*args)``, counted among the active rows while it runs (where rows share their cores)."""
     if _active_rows is None:
-        yield
-        return
+        return row(*args)
     with _active_rows.get_lock():
         _active_rows.value += 1
     try:
-        yield
+        return row(*args)
     finally:
         with _active_rows.get_lock():
             _active_rows.value -= 1
@@ -462,7 +463,7 @@ def _run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_
     shared = (ctx.Value("i", 0), share_cores) if share_cores else ()
     pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_start_worker, initargs=shared)
     try:
-        futures = [pool.submit(row, *entry) for entry in entries]
+        futures = [pool.submit(counted_row, row, *entry) for entry in entries]
         while True:
             finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
             if not pending or any(f.exception() is not None for f in finished):

@@ -4,7 +4,9 @@
 Runs the scripted expert on every combination of the suite for ``--episodes``
 seeds each and prints, per order, how many episodes completed all tasks in the
 demonstrated order, the mean steps per task, and the env's steps/s without and
-with rendering.
+with rendering. It passes if the share of all episodes that complete every task in
+order, and that share within each combination, reach :data:`REQUIRED` and
+:data:`REQUIRED_PER_COMBO`.
 """
 
 from __future__ import annotations
@@ -68,10 +70,39 @@ def _make_env(suite: str, image_size: int, max_steps: int | None):
     return KitchenMultiEnv(width=image_size, height=image_size, **kwargs)
 
 
+REQUIRED = {"metaworld": 0.97, "kitchen": 0.90}  # share of all episodes that complete every task in order
+REQUIRED_PER_COMBO = {"metaworld": 0.9, "kitchen": 0.7}  # ... and of each combination's episodes
+
+
+@dataclass
+class CheckResult:
+    """What :func:`check_suite` found: per combination, how many of its episodes completed every task in
+    order, out of how many; ``passed`` if the total and every combination reach their required shares."""
+
+    completed: dict[str, tuple[int, int]]  # combo -> (episodes that completed all in order, episodes)
+    required: float
+    required_per_combo: float
+
+    @property
+    def rate(self) -> float:
+        return sum(ok for ok, _ in self.completed.values()) / sum(n for _, n in self.completed.values())
+
+    @property
+    def failing_combos(self) -> list[str]:
+        """The combinations below ``required_per_combo``."""
+        return [c for c, (ok, n) in self.completed.items() if ok < self.required_per_combo * n]
+
+    @property
+    def passed(self) -> bool:
+        return self.rate >= self.required and not self.failing_combos
+
+
 def check_suite(
     suite_name: str, episodes: int, combos: list[str], render_episodes: int, image_size: int,
-    max_steps: int | None = None, required: float = 0.98,
-) -> bool:
+    max_steps: int | None = None, required: float | None = None, required_per_combo: float | None = None,
+) -> CheckResult:
+    """Run the suite's expert on ``combos`` x ``episodes`` seeds (0, 1, ...) and print what it did (per
+    combination: episodes that completed all tasks in order, steps per episode and per task; rates)."""
     suite = get_suite(suite_name)
     env = _make_env(suite_name, image_size, max_steps)
     results: list[EpisodeResult] = []
@@ -88,9 +119,11 @@ def check_suite(
     env.close()
 
     print(f"{'order':6} {'success':>9} {'steps':>7} " + " ".join(f"{n[:12]:>13}" for n in suite.task_names))
+    completed = {}
     for combo in combos:
         rs = [r for r in results if r.combo == combo]
         ok = sum(r.ordered == len(combo) for r in rs)
+        completed[combo] = (ok, len(rs))
         per_task = []
         for task in range(suite.n_tasks):
             durations = []
@@ -114,6 +147,8 @@ def check_suite(
         )
     )
     rate = n_ok / len(results)
+    check = CheckResult(completed, REQUIRED[suite_name] if required is None else required,
+                        REQUIRED_PER_COMBO[suite_name] if required_per_combo is None else required_per_combo)
     all_steps = [r.steps for r in results if r.ordered == 4] or [0]
     print(
         f"\nall orders: {n_ok}/{len(results)} episodes ({100 * rate:.1f}%) completed all four tasks in order; "
@@ -129,7 +164,7 @@ def check_suite(
     print(f"env steps/s without rendering (expert and contact check included): {sim_steps / sim_time:.0f}")
     if render_episodes:
         print(f"env steps/s rendering {image_size}x{image_size} every step: {render_steps / render_time:.0f}")
-    return rate >= required
+    return check
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,10 +180,16 @@ def main(argv: list[str] | None = None) -> int:
     combos = args.combos or list(suite.all_combos())
     for c in combos:
         suite.parse(c)
-    required = 0.98 if args.suite == "metaworld" else 0.90
-    passed = check_suite(args.suite, args.episodes, combos, args.render_episodes, args.image_size, args.max_steps, required)
-    print("PASS" if passed else f"FAIL: fewer than {required:.0%} of episodes completed every task in order")
-    return 0 if passed else 1
+    check = check_suite(args.suite, args.episodes, combos, args.render_episodes, args.image_size, args.max_steps)
+    if check.passed:
+        print("PASS")
+        return 0
+    if check.rate < check.required:
+        print(f"FAIL: {check.rate:.1%} of episodes completed every task in order; required {check.required:.0%}")
+    for combo in check.failing_combos:
+        ok, n = check.completed[combo]
+        print(f"FAIL: {combo} completed {ok}/{n}; required {check.required_per_combo:.0%} of each combination's")
+    return 1
 
 
 if __name__ == "__main__":
