@@ -14,6 +14,7 @@ from wldm.data import load_dataset
 from wldm.data.collect import CollectConfig, collect
 from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
 from wldm.eval import evaluate
+from wldm.eval.evaluate import EvalReport
 from wldm.train import build_loss, build_parts, load_checkpoint, parts_from_checkpoint, train
 
 METHODS = ["wldm", "vbet", "vdt", "vima", "vip", "wldm_no_mi_plus", "wldm_no_mi_minus", "wldm_state_prior",
@@ -278,7 +279,23 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert len(arrivals) >= 1 and arrivals == sorted(arrivals) and 0 < arrivals[-1] <= report.seconds
     out = Path(run) / "eval"
     assert {p.name for p in out.iterdir()} >= {"results.json", "episodes.csv", "table.md"}
-    assert len(json.loads((out / "results.json").read_text())["batch_seconds"]) == len(arrivals)
+    saved = json.loads((out / "results.json").read_text())
+    assert len(saved["batch_seconds"]) == len(arrivals)
+    # what made it: the checkpoint by its SHA-256, its training config, the dataset, the protocol, the code
+    import wldm
+    from wldm.data.storage import file_sha256
+    from wldm.provenance import git_commit
+
+    made = saved["provenance"]
+    data = load_dataset(str(tiny))
+    assert made["checkpoint_sha256"] == file_sha256(Path(run) / "last.pt")
+    assert made["dataset_hash"] == made["trained_dataset_hash"] == data.hash
+    assert made["train_config"] == load_checkpoint(Path(run) / "last.pt")["config"] and made["seed"] == 0
+    assert made["protocol"] == {"combos": ["ODWB"], "videos_per_combo": 1, "runs_per_video": 2,
+                                "max_episode_steps": 40, "bins": "argmax"}
+    assert made["version"] == wldm.__version__ and made["commit"] == git_commit() != "unknown"
+    assert "torch" in made["machine"] and made["date"][:4].isdigit()
+    assert EvalReport.load(out).provenance == made
 
 
 def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_unread(tiny, tmp_path):
@@ -677,6 +694,7 @@ def test_every_method_trains_with_cbets_decoder_dropout_and_no_weight_decay(tiny
 def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tmp_path):
     from omegaconf import OmegaConf
 
+    from wldm.data.storage import file_sha256
     from wldm.reproduce import reproduce
 
     cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",
@@ -710,6 +728,11 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
             held = json.loads((runs / run / f"eval-{mode}" / "results.json").read_text())["summary"]
             train = json.loads((runs / run / f"eval-train-{mode}" / "results.json").read_text())["summary"]
             values = row["by_bins"][mode]
+            made = json.loads((runs / run / f"eval-{mode}" / "results.json").read_text())["provenance"]
+            assert made["seed"] == i and made["protocol"]["bins"] == mode and made["protocol"]["combos"] == ["ODWB"]
+            assert made["checkpoint_sha256"] == file_sha256(runs / run / "last.pt") and made["commit"] == saved["commit"]
+            assert json.loads((runs / run / f"eval-train-{mode}" / "results.json").read_text())["provenance"][
+                "protocol"]["runs_per_video"] == 2
             assert values["heldout_ordered"][i] == held["ordered_mean"]
             assert values["heldout_set"][i] == held["set_mean"]
             assert values["train_ordered"][i] == train["ordered_mean"] and values["train_set"][i] == train["set_mean"]

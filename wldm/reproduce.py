@@ -25,6 +25,7 @@ from wldm.data.storage import file_sha256, write_json_atomic
 from wldm.eval.evaluate import EvalReport
 from wldm.envs.tasks import get_suite
 from wldm.interrupt import SIGTERM_EXIT, unwind_on_sigterm
+from wldm.provenance import code_stamp, evaluation_provenance
 
 EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
 
@@ -433,15 +434,23 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     for mode in bins:
         policy = partial(parts.policy, sample=BINS[mode], seed=seed)
         key = fixed | ev | {"bins": mode}
+
+        def evaluated(protocol: dict) -> EvalReport:  # (called at once: the loop's policy and mode)
+            report = evaluate(policy(), data, **fixed, **protocol)
+            report.provenance = evaluation_provenance(
+                checkpoint=ckpt, checkpoint_sha256=what["checkpoint_sha256"], dataset=data.path,
+                dataset_hash=data.hash, trained_dataset_hash=state["dataset_hash"], train_config=state["config"],
+                seed=seed, protocol=fixed | protocol | {"bins": mode})
+            return report
+
         reports[mode], again = _evaluation(  # a shared run's directory keeps its own row's evals
-            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluate(policy(), data, **fixed, **ev),
-            reuse_evals)
+            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluated(ev), reuse_evals)
         reused.append(again)
         if validation:  # the same policy on the dataset's training combinations
             set_phase(own_dir, "validating")
             val = ev | validation | {"combos": list(data.train.combos)}
             checks[mode], _ = _evaluation(own_dir / f"eval-train-{mode}", what | {"eval": key | val},
-                                          lambda: evaluate(policy(), data, **fixed, **val), reuse_evals)
+                                          lambda: evaluated(val), reuse_evals)
             set_phase(own_dir, "evaluating")
     set_phase(own_dir, "done")
     return RowResult(reports, time.perf_counter() - t, trained, run_dir.name, checks,
@@ -578,27 +587,11 @@ def seed_lines(by_row: dict[str, list[RowResult]], bins: tuple[str, ...]) -> lis
     return lines
 
 
-def git_commit() -> str:
-    """The commit of the package's source tree (``+dirty`` with uncommitted changes), or ``"unknown"``."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[1]
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-
-
 def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[RowResult]], bins: tuple[str, ...],
                   protocol: dict) -> dict:
     """A table's results as the design's JSON: for each row its ``seeds`` and, per seed, the Avg over
     combinations held out and on the training ones (ordered, set) with the headline bins, and the same
     under ``by_bins`` for every way of picking the bin that was evaluated."""
-    from wldm.machine import machine
-
     def values(results: list[RowResult], mode: str) -> dict:
         out = {"heldout_ordered": [r.reports[mode].summary()["ordered_mean"] for r in results],
                "heldout_set": [r.reports[mode].summary()["set_mean"] for r in results],
@@ -612,8 +605,9 @@ def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[R
                     "by_bins": {mode: values(results, mode) for mode in bins},
                     "runs": [r.run for r in results]}
             for label, results in by_row.items()}
-    return {"table": table, "suite": suite, "profile": profile, "commit": git_commit(), "machine": machine(),
-            "date": time.strftime("%Y-%m-%d"), "protocol": protocol, "rows": rows}
+    stamp = code_stamp()
+    return {"table": table, "suite": suite, "profile": profile, "commit": stamp["commit"], "machine": stamp["machine"],
+            "date": time.strftime("%Y-%m-%d"), "version": stamp["version"], "protocol": protocol, "rows": rows}
 
 
 def profile_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:

@@ -43,6 +43,7 @@ class EvalReport:
     seconds: float = 0.0
     label: str = "policy"
     batch_seconds: list[float] = field(default_factory=list)  # arrival of each collector batch, from the start
+    provenance: dict = field(default_factory=dict)  # what was evaluated, how, by which code (wldm.provenance)
 
     def per_combo(self) -> dict[str, dict[str, float]]:
         out = {}
@@ -91,7 +92,7 @@ class EvalReport:
         saved = json.loads((Path(out_dir) / "results.json").read_text())
         return cls(suite=saved["suite"], combos=list(saved["combos"]), episodes=saved["episodes"],
                    seconds=float(saved["seconds"]), label=saved["label"],
-                   batch_seconds=list(saved.get("batch_seconds", [])))
+                   batch_seconds=list(saved.get("batch_seconds", [])), provenance=saved.get("provenance", {}))
 
     def save(self, out_dir: str | Path) -> Path:
         """``results.json`` (summary + per combination), ``episodes.csv`` and ``table.md``; atomic writes."""
@@ -101,7 +102,7 @@ class EvalReport:
             out / "results.json",
             {"label": self.label, "suite": self.suite, "combos": self.combos, "per_combo": self.per_combo(),
              "summary": self.summary(), "seconds": self.seconds, "batch_seconds": self.batch_seconds,
-             "episodes": self.episodes},
+             "provenance": self.provenance, "episodes": self.episodes},
         )
         tmp = out / ".episodes.csv.tmp"
         with open(tmp, "w", newline="") as f:

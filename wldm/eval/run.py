@@ -8,7 +8,9 @@ import torch
 from omegaconf import DictConfig
 
 from wldm.data import load_dataset
+from wldm.data.storage import file_sha256
 from wldm.eval.evaluate import EvalReport, evaluate
+from wldm.provenance import evaluation_provenance
 
 
 def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
@@ -34,6 +36,9 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
+    protocol = {"combos": combos, "videos_per_combo": int(cfg.videos_per_combo),
+                "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
+                "bins": "sampled" if cfg.sample else "argmax"}
     report = evaluate(
         parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed)),
         dataset,
@@ -53,6 +58,10 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         label=state["method"],
     )
     out = Path(cfg.out_dir) if cfg.out_dir else Path(cfg.checkpoint).parent / "eval"
+    report.provenance = evaluation_provenance(
+        checkpoint=cfg.checkpoint, checkpoint_sha256=file_sha256(Path(cfg.checkpoint)), dataset=dataset.path,
+        dataset_hash=dataset.hash, trained_dataset_hash=state["dataset_hash"], train_config=state["config"],
+        seed=int(cfg.seed), protocol=protocol | {"combos": report.combos})
     report.save(out)
     if cfg.get("record_videos"):
         from wldm.eval.video import demo_frames, record_rollout, side_by_side
