@@ -153,6 +153,42 @@ def test_tampered_or_truncated_files_raise(dataset_dir, tmp_path):
         load_dataset(copy)
 
 
+@pytest.mark.parametrize("edit", [
+    {"seed": 12345},  # its seed
+    {"config": {"demos_per_combo": 99}},  # its collection settings
+    {"split": {"train": [], "test": []}},
+])
+def test_an_edited_meta_json_is_refused(dataset_dir, tmp_path, edit):
+    import json
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(dataset_dir, copy)
+    meta = json.loads((copy / "meta.json").read_text())
+    (copy / "meta.json").write_text(json.dumps(meta | edit))
+    with pytest.raises(DatasetIntegrityError, match="meta.json was edited after the dataset was written"):
+        load_dataset(copy)
+
+
+def test_a_meta_json_whose_hash_is_not_its_manifests_is_refused(dataset_dir, tmp_path):
+    import json
+    import shutil
+
+    from wldm.data.storage import write_meta
+
+    copy = tmp_path / "copy"
+    shutil.copytree(dataset_dir, copy)
+    meta = json.loads((copy / "meta.json").read_text())
+    write_meta(copy, meta | {"hash": "0" * 64})  # a consistent digest, but a hash another dataset has
+    with pytest.raises(DatasetIntegrityError, match="is not the hash of its manifest"):
+        load_dataset(copy)
+    write_meta(copy, meta | {"format_version": 1})
+    with pytest.raises(DatasetIntegrityError, match="dataset format 1, this wldm reads 2"):
+        load_dataset(copy)
+    write_meta(copy, {k: v for k, v in meta.items() if k != "meta_sha256"})  # rewritten as it was: it loads
+    assert load_dataset(copy).hash == meta["hash"]
+
+
 def test_existing_dataset_is_not_overwritten(dataset_dir):
     with pytest.raises(FileExistsError):
         collect(CollectConfig(combos=COMBOS, demos_per_combo=2, workers=1), dataset_dir, progress=False)

@@ -37,6 +37,7 @@ from wldm.data.storage import (
     content_hash,
     file_manifest,
     write_json_atomic,
+    write_meta,
 )
 from wldm.envs.tasks import get_suite
 
@@ -326,4 +327,4 @@ def _consolidate(cfg: CollectConfig, combos: list[str], shards: Path, out: Path,
             "manifest": manifest,
             "hash": content_hash(manifest),
         }
-        write_json_atomic(tmp / META_FILE, meta)
+        write_meta(tmp, meta)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Iterator
 
 META_FILE = "meta.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: meta.json carries its own digest (meta_sha256)
 
 
 class DatasetIntegrityError(RuntimeError):
@@ -42,6 +42,17 @@ def file_manifest(root: Path, exclude: tuple[str, ...] = (META_FILE,)) -> dict[s
 def content_hash(manifest: dict[str, dict]) -> str:
     """One hash of a manifest (paths, sizes and file hashes)."""
     return hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
+
+
+def meta_digest(meta: dict) -> str:
+    """The SHA-256 of a dataset's ``meta.json`` content, its own ``meta_sha256`` field left out."""
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def write_meta(root: Path, meta: dict) -> None:
+    """Write ``root/meta.json`` atomically, with its digest (:func:`meta_digest`) as ``meta_sha256``."""
+    write_json_atomic(Path(root) / META_FILE, meta | {"meta_sha256": meta_digest(meta)})
 
 
 def verify_manifest(root: Path, manifest: dict[str, dict], check_hashes: bool = True) -> None:
@@ -79,8 +90,15 @@ def read_meta(root: Path) -> dict:
         raise DatasetIntegrityError(f"{path} is not valid JSON: {e}") from None
     if meta.get("format_version") != FORMAT_VERSION:
         raise DatasetIntegrityError(
-            f"{root}: dataset format {meta.get('format_version')!r}, this wldm reads {FORMAT_VERSION}"
+            f"{root}: dataset format {meta.get('format_version')!r}, this wldm reads {FORMAT_VERSION} "
+            f"(collect it again with this wldm)"
         )
+    if meta.get("meta_sha256") != meta_digest(meta):
+        raise DatasetIntegrityError(
+            f"{path} was edited after the dataset was written (its content no longer matches its meta_sha256)"
+        )
+    if "manifest" in meta and meta.get("hash") != content_hash(meta["manifest"]):
+        raise DatasetIntegrityError(f"{path}: its hash {meta.get('hash')!r} is not the hash of its manifest")
     return meta
 
 
