@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Everything a fresh machine needs: headless OpenGL system libraries (EGL, OSMesa as
 # fallback) if missing, a virtual environment in .venv, torch pinned first (CPU build
-# from the local disk, never a CUDA download), then the package with its test extras.
+# from the local disk, never a CUDA download), then the package with its test and TensorBoard extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -29,6 +29,6 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q "torch==2.13.0"
-.venv/bin/python -m pip install -q -e ".[test]"
+.venv/bin/python -m pip install -q -e ".[test,tensorboard]"
 touch .venv/.installed
 echo "environment ready: .venv"

@@ -185,6 +185,18 @@ def test_checkpoint_holds_state_dicts_config_seed_hash_and_version(tiny, tmp_pat
     assert parts.config.hidden == 32
 
 
+def test_tensorboard_logs_the_same_scalars_as_the_csv_logger(tiny, tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run = Path(train(small_cfg(tiny, tmp_path / "r", "max_steps=4", "log.every=2", "log.tensorboard=true")))
+    events = EventAccumulator(str(next((run / "tb").rglob("events.out.tfevents.*")).parent))
+    events.Reload()
+    logged = {(e.step, round(e.value, 4)) for e in events.Scalars("train/loss_bc")}
+    csv = next((run / "logs").rglob("loss_bc.csv")).read_text().split()
+    assert len(logged) >= 2 and logged == {(int(line.split(",")[0]), round(float(line.split(",")[1]), 4))
+                                           for line in csv}
+
+
 def test_bf16_mixed_precision_trains_float32_weights_close_to_float32_training(tiny, tmp_path):
     with pytest.raises(ValueError, match=r"precision must be one of \['bf16', 'fp32'\], got 'fp16'"):
         train(small_cfg(tiny, tmp_path / "bad", "max_steps=1", "precision=fp16"))

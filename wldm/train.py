@@ -119,6 +119,11 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
                         log_env_packages=False, config=OmegaConf.to_container(cfg, resolve=True))
         )
     if cfg.log.tensorboard:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise ImportError("log.tensorboard=true needs the tensorboard package: pip install -e '.[tensorboard]' "
+                              "(make setup installs it)")
         from torchrl.record.loggers import TensorboardLogger
 
         loggers.append(TensorboardLogger(exp_name, log_dir=str(run_dir / "tb")))
