@@ -159,7 +159,6 @@ def test_tampered_or_truncated_files_raise(dataset_dir, tmp_path):
     {"split": {"train": [], "test": []}},
 ])
 def test_an_edited_meta_json_is_refused(dataset_dir, tmp_path, edit):
-    import json
     import shutil
 
     copy = tmp_path / "copy"
@@ -171,7 +170,6 @@ def test_an_edited_meta_json_is_refused(dataset_dir, tmp_path, edit):
 
 
 def test_a_meta_json_whose_hash_is_not_its_manifests_is_refused(dataset_dir, tmp_path):
-    import json
     import shutil
 
     from wldm.data.storage import write_meta

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import torch
 from torchrl.envs.utils import check_env_specs
 
 from wldm.envs import make_env

@@ -1,13 +1,12 @@
 """Modules and losses of the method (issue: the method)."""
 
-import copy
 
 import pytest
 import torch
 import torch.nn.functional as F
 from torchrl.collectors import Collector
 
-from wldm.data import ActionKMeans, WindowSampler, WindowSpec
+from wldm.data import ActionKMeans
 from wldm.envs import make_env
 from wldm.modules import TRUNKS, focal_loss, make_policy
 from wldm.objectives import Delayed, Linear, VideoBCLoss, ViPLoss, WLDMLoss, as_schedule, gaussian_kl

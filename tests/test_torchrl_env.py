@@ -1,7 +1,7 @@
 import pytest
 import torch
 from torchrl.collectors import Collector
-from torchrl.envs import ParallelEnv, SerialEnv
+from torchrl.envs import SerialEnv
 from torchrl.envs.utils import check_env_specs
 
 from wldm.envs import make_env
