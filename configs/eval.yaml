@@ -1,5 +1,6 @@
 # `wldm eval checkpoint=runs/wldm-seed0/last.pt [key=value ...]`
 checkpoint: ???
+imports: []              # modules imported first (a checkpoint imports its own training `imports` itself)
 dataset: null            # default: the checkpoint's training dataset
 allow_other_dataset: false  # true: evaluate on another dataset of the checkpoint's suite (its hash differs)
 combos: test             # test (held-out) | train | [ODWB, ...]

@@ -3,6 +3,7 @@ suite: metaworld
 dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
 out_dir: outputs/reproduce
 seed: 0
+imports: []                 # the user's modules (their registered trunks), imported by every row (README "Add a backbone")
 seeds: null                 # training seeds of every row, e.g. [0, 1, 2] (or --seeds 3); null: [seed]. The table
                             # gives each row's Avg as mean ± std over them, and the values per seed
 results_dir: results        # the table's results JSON also goes to <results_dir>/<table>-<suite>-<profile>.json

@@ -12,6 +12,8 @@ method:                  # C-BeT's action decoder (jeffacce/play-to-policy), sha
 model:
   dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
 
+imports: []              # the user's modules, imported first: trunks they register become backbones
+                         # (with --config-dir for their method YAML; README "Add a backbone")
 dataset: data/mw
 split: null              # null: the dataset's held-out combinations (the paper's); or another of the suite's
                          # (Meta-World: train15 = 9 held out, train20 = 4; the paper's Table 3)

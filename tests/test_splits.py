@@ -152,17 +152,17 @@ def test_reproduce_refuses_unknown_splits_and_collect_settings_before_doing_anyt
 
 
 def test_paper_tables_3_and_4_compose_for_meta_world():
-    from wldm.reproduce import _entries, check_rows, row_datasets
+    from wldm.reproduce.specs import check_rows, row_datasets, table_entries
 
     cfg = load_config("reproduce", ["suite=metaworld"])
     for table in ("table3", "table4"):
-        check_rows(table, "metaworld", _entries(cfg.tables[table]), list(cfg.quick.train))
-    assert {"split=train15", "split=train20"} <= {o for *_, overrides in _entries(cfg.tables.table3) for o in overrides}
+        check_rows(table, "metaworld", table_entries(cfg.tables[table]), list(cfg.quick.train))
+    assert {"split=train15", "split=train20"} <= {o for *_, overrides in table_entries(cfg.tables.table3) for o in overrides}
     assert row_datasets(cfg.tables.table4, Path("data/mw")) == {Path("data/mw"): {},
                                                                 Path("data/metaworld-40demos"): {"demos_per_combo": 40}}
     kitchen = load_config("reproduce", ["suite=kitchen"])
     with pytest.raises(ValueError, match=r"row 'wldm train15': kitchen has no split 'train15'"):
-        check_rows("table3", "kitchen", _entries(kitchen.tables.table3), [])
+        check_rows("table3", "kitchen", table_entries(kitchen.tables.table3), [])
 
 
 def test_reproduce_a_pixel_row_collects_pixel_videos_trains_and_evaluates_on_them(tmp_path):
@@ -191,10 +191,10 @@ def test_reproduce_a_pixel_row_collects_pixel_videos_trains_and_evaluates_on_the
 
 
 def test_paper_table_6_composes_for_kitchen_with_pixel_frames_and_a_linear_alpha1():
-    from wldm.reproduce import _entries, check_rows, row_config, row_datasets
+    from wldm.reproduce.specs import check_rows, row_config, row_datasets, table_entries
 
     cfg = load_config("reproduce", ["suite=kitchen"])
-    entries = _entries(cfg.tables.table6)
+    entries = table_entries(cfg.tables.table6)
     check_rows("table6", "kitchen", entries, list(cfg.quick.train))
     assert row_datasets(cfg.tables.table6, Path("data/kitchen")) == {Path("data/kitchen-pixels"): {"pixels": True}}
     label, method, overrides = entries[0]

@@ -89,7 +89,7 @@ def test_training_asks_for_its_threads_as_it_goes(tiny, tmp_path):
 def test_rows_sharing_cores_take_the_threads_of_the_rows_not_running(monkeypatch):
     import multiprocessing as mp
 
-    import wldm.reproduce as rp
+    import wldm.reproduce.pool as rp
 
     active = mp.get_context("spawn").Value("i", 2)
     monkeypatch.setattr(rp, "_active_rows", active)
@@ -116,7 +116,7 @@ def _wait_for(condition, what: str, seconds: float = 120.0) -> None:
 def _probe_row(label: str, done: str) -> tuple[int, int]:
     """A table row in a reproduce worker that reports ``(active rows, its threads)``: ``first`` while both rows
     run, ``second`` once ``first`` has ended (each waits for its moment, so no timing decides the outcome)."""
-    import wldm.reproduce as rp
+    import wldm.reproduce.pool as rp
 
     if label == "first":
         _wait_for(lambda: rp.active_rows() == 2, "both rows to start")
@@ -130,20 +130,20 @@ def _probe_row(label: str, done: str) -> tuple[int, int]:
 def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_cores(tmp_path):
     from functools import partial
 
-    from wldm.reproduce import CommandClock, _run_rows
+    from wldm.reproduce import CommandClock, run_rows
 
     row = partial(_probe_row, done=str(tmp_path / "first-done"))
     entries = [("first",), ("second",)]
-    seen = _run_rows(row, entries, jobs=2, runs=tmp_path, started=0.0, status_every=0,
+    seen = run_rows(row, entries, jobs=2, runs=tmp_path, started=0.0, status_every=0,
                      clock=CommandClock(tmp_path / "table"), share_cores=4)
     assert seen == [(2, 2), (1, 4)]
     # without sharing, workers count nothing and rows keep their threads
-    assert _run_rows(_active_rows_seen, [(), ()], jobs=2, runs=tmp_path, started=0.0, status_every=0,
+    assert run_rows(_active_rows_seen, [(), ()], jobs=2, runs=tmp_path, started=0.0, status_every=0,
                      clock=CommandClock(tmp_path / "table")) == [0, 0]
 
 
 def _active_rows_seen() -> int:
-    import wldm.reproduce as rp
+    import wldm.reproduce.pool as rp
 
     return rp.active_rows()
 
@@ -460,7 +460,7 @@ def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     import time
 
     from wldm.data.storage import write_json_atomic
-    from wldm.reproduce import duration_text, set_phase, status_line
+    from wldm.reproduce.status import duration_text, set_phase, status_line
 
     since = time.time() - 1
     (tmp_path / "wldm").mkdir()
@@ -485,7 +485,7 @@ def test_reproduce_status_reads_a_tables_rows_and_commands_without_running_anyth
     from omegaconf import OmegaConf
 
     from wldm.cli import main
-    from wldm.reproduce import set_phase, table_status
+    from wldm.reproduce.status import set_phase, table_status
 
     cfg = load_config("reproduce", [f"out_dir={tmp_path}", f"results_dir={tmp_path / 'results'}"])
     OmegaConf.set_struct(cfg, False)
@@ -625,7 +625,7 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
 
 
 def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():
-    from wldm.estimate import schedule
+    from wldm.reproduce.estimate import schedule
 
     assert schedule([3, 1, 1, 1], jobs=2) == 3  # the long row on one worker, the three short ones on the other
     assert schedule([1, 3, 1], jobs=2) == 3
@@ -638,7 +638,7 @@ def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():
 def test_estimate_times_each_row_briefly_projects_its_full_size_and_keeps_no_run(tiny, tmp_path):
     from omegaconf import OmegaConf
 
-    from wldm.estimate import estimate, measure_row
+    from wldm.reproduce.estimate import estimate, measure_row
     from wldm.reproduce import row_config
 
     cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}",

@@ -38,6 +38,10 @@ def _main(argv: list[str] | None = None) -> int:
                     help="measure each row briefly and project the table's wall time (writes estimate.md); "
                          "trains nothing to keep")
     rp.add_argument("overrides", nargs="*", help="overrides of configs/reproduce.yaml")
+    for p in (q, tr, ev, rp):
+        p.add_argument("--config-dir", action="append", default=[], metavar="DIR",
+                       help="a folder of your own configs (e.g. method/my_backbone.yaml), searched before wldm's; "
+                            "with imports=[my_pkg.my_trunk] for the modules that register your trunks")
     col = sub.add_parser("collect", help="collect expert demonstrations into a dataset")
     col.add_argument("--suite", default=None)
     col.add_argument("--out", required=True, help="dataset directory to write")
@@ -65,6 +69,11 @@ def _main(argv: list[str] | None = None) -> int:
         if not hasattr(args, "overrides") or any(e.startswith("-") for e in extra):
             parser.error(f"unrecognized arguments: {' '.join(extra)}")
         args.overrides = [*args.overrides, *extra]
+    if getattr(args, "config_dir", None):
+        from wldm.config import add_config_dir
+
+        for folder in reversed(args.config_dir):  # the first given is searched first
+            add_config_dir(folder)
 
     if args.command == "quickstart":
         from wldm.config import load_config

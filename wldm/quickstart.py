@@ -16,7 +16,8 @@ def run(cfg: DictConfig) -> dict:
     from wldm.data.collect import CollectConfig, collect
     from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
     from wldm.eval import evaluate
-    from wldm.train import load_checkpoint, parts_from_checkpoint, train
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+    from wldm.train import train
 
     t0 = time.perf_counter()
     out = Path(cfg.out_dir)

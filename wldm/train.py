@@ -14,10 +14,8 @@ up to float rounding. Only rank 0 writes the config, logs and checkpoints.
 from __future__ import annotations
 
 import os
-import pickle
 import random
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
@@ -27,15 +25,13 @@ import torch.distributed as dist
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
-import wldm
+from wldm.atomic import write_json_atomic
+from wldm.checkpoint import load_checkpoint, parts_from_checkpoint, save_checkpoint  # noqa: F401  (wldm.train's API)
+from wldm.config import import_modules
 from wldm.data import WindowSpec, load_dataset
-from wldm.data.kmeans import ActionKMeans
-from wldm.data.storage import write_json_atomic
 from wldm.data.windows import shard_rows
 from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
-
-CHECKPOINT_FORMAT = 1
 
 
 def build_parts(method: DictConfig, dataset, model: DictConfig, windows: DictConfig, frames: str) -> PolicyParts:
@@ -130,64 +126,10 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
     return loggers
 
 
-def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, optim, epoch: int, step: int,
-                    batch_in_epoch: int, dataset_hash: str, train_seconds: float = 0.0) -> None:
-    """State dicts only (no pickled modules), with config, seed, dataset hash and version; atomic.
-
-    ``train_seconds``: wall time in the training loop so far, summed over the run's resumed parts."""
-    state = {
-        "format": CHECKPOINT_FORMAT,
-        "wldm_version": wldm.__version__,
-        "config": OmegaConf.to_container(cfg, resolve=True),
-        "policy_config": asdict(parts.config),
-        "method": cfg.method.name,
-        "seed": int(cfg.seed),
-        "dataset_hash": dataset_hash,
-        "epoch": epoch,
-        "step": step,
-        "batch_in_epoch": batch_in_epoch,
-        "train_seconds": float(train_seconds),
-        "kmeans_centers": parts.kmeans.centers.clone(),
-        "model": parts.modules().state_dict(),
-        "loss_buffers": {k: v for k, v in loss.state_dict().items() if k == "epoch"},
-        "optimizer": optim.state_dict(),
-        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist(), "python": random.getstate()[1]},
-    }
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: str | Path) -> dict:
-    """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only).
-
-    Loaded with ``weights_only=True``: a file that needs more (pickled classes, code) is refused
-    with a ``ValueError``, and nothing in it runs."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as e:
-        raise ValueError(f"{path} is not a wldm checkpoint: it holds more than tensors and plain Python "
-                         f"(refused unread, weights_only=True): {str(e).splitlines()[0]}") from None
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a wldm checkpoint (format {CHECKPOINT_FORMAT})")
-    return state
-
-
-def parts_from_checkpoint(state: dict) -> PolicyParts:
-    """Rebuild the networks of a checkpoint and load their weights."""
-    cfg = dict(state["policy_config"])
-    parts = make_policy(cfg.pop("backbone"), kmeans=ActionKMeans(state["kmeans_centers"]), **cfg)
-    parts.modules().load_state_dict(state["model"])
-    return parts
-
-
 # keys a resumed run may change: how long and where it runs, not what it learns
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
-ADDED_KEYS = {"precision": "fp32", "split": None}  # config keys newer than some checkpoints: their value before they existed
+ADDED_KEYS = {"precision": "fp32", "split": None, "imports": []}  # config keys newer than some checkpoints: their value before they existed
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
@@ -257,6 +199,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     take over cores other jobs leave idle (``wldm reproduce ... share_idle_cores=true``);
     else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
     """
+    import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
     if threads is not None:
         torch.set_num_threads(threads())
     elif cfg.threads:

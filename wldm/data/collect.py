@@ -29,6 +29,7 @@ from tensordict import TensorDict
 from tqdm.auto import tqdm
 
 import wldm
+from wldm.atomic import write_json_atomic
 from wldm.data.kmeans import ActionKMeans
 from wldm.data.storage import (
     FORMAT_VERSION,
@@ -36,7 +37,6 @@ from wldm.data.storage import (
     atomic_directory,
     content_hash,
     file_manifest,
-    write_json_atomic,
     write_meta,
 )
 from wldm.envs.tasks import get_suite
@@ -117,8 +117,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
     """
     from torchrl.collectors import Collector, MultiSyncCollector
 
-    from wldm.envs import make_env
-    from wldm.envs import expert_policy
+    from wldm.envs import expert_policy, make_env
 
     chunks = _split_plan(plan, cfg.workers)
     makers = [

@@ -11,6 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
+from wldm.atomic import write_json_atomic
+
 META_FILE = "meta.json"
 FORMAT_VERSION = 2  # 2: meta.json carries its own digest (meta_sha256)
 
@@ -100,13 +102,6 @@ def read_meta(root: Path) -> dict:
     if "manifest" in meta and meta.get("hash") != content_hash(meta["manifest"]):
         raise DatasetIntegrityError(f"{path}: its hash {meta.get('hash')!r} is not the hash of its manifest")
     return meta
-
-
-def write_json_atomic(path: Path, obj: dict) -> None:
-    """Write JSON to ``path`` through a temporary file and a rename."""
-    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True))
-    os.replace(tmp, path)
 
 
 @contextmanager

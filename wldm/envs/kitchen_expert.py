@@ -42,7 +42,7 @@ from wldm.envs.kitchen_control import (
     orientation_error,
     rotation,
 )
-from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+from wldm.envs.scripted import ScriptedExpertPolicy
 from wldm.envs.tasks import KITCHEN
 
 OPEN, CLOSED = 1.0, -1.0
@@ -440,10 +440,9 @@ class KitchenExpert:
         yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12)
 
 
-class KitchenExpertPolicy(MetaWorldExpertPolicy):
+class KitchenExpertPolicy(ScriptedExpertPolicy):
     """The Kitchen expert as a TorchRL policy (``td -> td`` writing ``"action"`` [9] and
-    ``"current_task"``); same keys, seeding and per-episode resets as
-    :class:`wldm.envs.metaworld_expert.MetaWorldExpertPolicy`."""
+    ``"current_task"``): keys, seeding and per-episode resets as :class:`~wldm.envs.scripted.ScriptedExpertPolicy`."""
 
     action_dim = 9
 

@@ -15,9 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
 from metaworld.policies.sawyer_button_press_topdown_v3_policy import (
     SawyerButtonPressTopdownV3Policy,
 )
@@ -25,6 +22,7 @@ from metaworld.policies.sawyer_door_open_v3_policy import SawyerDoorOpenV3Policy
 from metaworld.policies.sawyer_drawer_close_v3_policy import SawyerDrawerCloseV3Policy
 from metaworld.policies.sawyer_window_open_v3_policy import SawyerWindowOpenV3Policy
 
+from wldm.envs.scripted import ScriptedExpertPolicy
 from wldm.envs.tasks import METAWORLD
 
 # Task id -> Meta-World v3 policy; its ``_desired_pos`` maps the parsed 39-d
@@ -125,64 +123,19 @@ class MetaWorldExpert:
         return np.concatenate([np.clip(delta, -1.0, 1.0), [1.0]]).astype(np.float32)
 
 
-class MetaWorldExpertPolicy(TensorDictModuleBase):
-    """The scripted expert as a TorchRL policy: ``td -> td`` writing ``"action"`` and ``"current_task"``.
-
-    Works on any batch shape; keeps one :class:`MetaWorldExpert` per batch element and
-    starts a fresh one (with a new seed from its own generator) wherever ``"is_init"``
-    is set, so it runs inside a ``Collector`` over single or batched envs made by
-    :func:`wldm.envs.make_env` (which adds the ``InitTracker``).
-
-    Reads ``"observation"``, ``"task_completed"``, ``"task_order"`` (the demanded
-    order, from the env), ``"is_init"`` and, when present, ``"episode_seed"``: the
-    expert of an episode is then seeded by ``(seed, episode_seed)``, so a
-    demonstration is reproduced by its combination and episode seed alone.
+class MetaWorldExpertPolicy(ScriptedExpertPolicy):
+    """The Meta-World expert as a TorchRL policy (``td -> td`` writing ``"action"`` [4] and
+    ``"current_task"``): keys, seeding and per-episode resets as :class:`~wldm.envs.scripted.ScriptedExpertPolicy`.
 
     Args:
         seed: seed of the per-episode seeds.
         config: the expert's randomness.
     """
 
-    in_keys = ["observation", "task_completed", "task_order", "is_init", "episode_seed"]
-    out_keys = ["action", "current_task"]
     action_dim = 4
 
-    def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence):
-        """A fresh one-episode expert for the demanded ``order`` (subclasses: other suites)."""
+    def __init__(self, seed: int | None = None, config: ExpertConfig | None = None) -> None:
+        super().__init__(seed=seed, config=ExpertConfig() if config is None else config)
+
+    def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence) -> MetaWorldExpert:
         return MetaWorldExpert(order, seed=seed, config=self.config)
-
-    def __init__(self, seed: int | None = None, config=None) -> None:
-        super().__init__()
-        config = ExpertConfig() if config is None else config
-        self._base_seed = 0 if seed is None else int(seed)
-        self._seeds = np.random.default_rng(seed)
-        self.config = config
-        self._experts: list = []
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        batch = tensordict.batch_size
-        obs = tensordict.get("observation").reshape(-1, tensordict.get("observation").shape[-1])
-        obs = obs.detach().cpu().double().numpy()
-        completed = tensordict.get("task_completed").reshape(obs.shape[0], -1).cpu().numpy()
-        order = tensordict.get("task_order").reshape(obs.shape[0], -1).cpu().numpy()
-        is_init = tensordict.get("is_init").reshape(obs.shape[0]).cpu().numpy()
-        episode_seed = tensordict.get("episode_seed", None)
-        if episode_seed is not None:
-            episode_seed = episode_seed.reshape(obs.shape[0]).cpu().numpy()
-        if len(self._experts) != obs.shape[0]:
-            self._experts = [None] * obs.shape[0]
-        actions = np.empty((obs.shape[0], self.action_dim), dtype=np.float32)
-        current = np.empty(obs.shape[0], dtype=np.int64)
-        for i in range(obs.shape[0]):
-            if is_init[i] or self._experts[i] is None:
-                if episode_seed is not None and episode_seed[i] >= 0:
-                    seed = np.random.SeedSequence([self._base_seed, int(episode_seed[i])])
-                else:
-                    seed = int(self._seeds.integers(2**31))
-                self._experts[i] = self.make_expert(order[i], seed)
-            actions[i] = self._experts[i].act(obs[i], completed[i])
-            current[i] = self._experts[i].current_task
-        device = tensordict.device
-        tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, self.action_dim))
-        tensordict.set("current_task", torch.as_tensor(current, device=device).reshape(batch))
-        return tensordict

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from wldm.data.storage import write_json_atomic
+from wldm.atomic import atomic_path, write_json_atomic, write_text_atomic
 from wldm.envs.tasks import get_suite
 
 
@@ -104,14 +104,11 @@ class EvalReport:
              "summary": self.summary(), "seconds": self.seconds, "batch_seconds": self.batch_seconds,
              "provenance": self.provenance, "episodes": self.episodes},
         )
-        tmp = out / ".episodes.csv.tmp"
-        with open(tmp, "w", newline="") as f:
+        with atomic_path(out / "episodes.csv") as tmp, open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(self.episodes[0].keys()))
             writer.writeheader()
             writer.writerows(self.episodes)
-        tmp.replace(out / "episodes.csv")
-        (out / ".table.md.tmp").write_text(self.markdown() + "\n")
-        (out / ".table.md.tmp").replace(out / "table.md")
+        write_text_atomic(out / "table.md", self.markdown() + "\n")
         return out
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from wldm.config import import_modules
 from wldm.data import load_dataset
 from wldm.data.storage import file_sha256
 from wldm.eval.evaluate import EvalReport, evaluate
@@ -14,8 +15,9 @@ from wldm.provenance import evaluation_provenance
 
 
 def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
-    from wldm.train import load_checkpoint, parts_from_checkpoint
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
 
+    import_modules(cfg.get("imports"))
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     state = load_checkpoint(cfg.checkpoint)

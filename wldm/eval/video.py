@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from PIL import Image, ImageDraw
 
+from wldm.atomic import atomic_path
 from wldm.envs.tasks import get_suite
 
 
@@ -73,10 +74,9 @@ def side_by_side(demo: np.ndarray, rollout: np.ndarray, counts: np.ndarray, comb
         draw.text((3, 2), f"demo {combo}", fill=(255, 255, 255))
         draw.text((left.shape[1] + 3, 2), f"policy: {int(counts[t])}/{len(combo)} in order", fill=(255, 255, 0))
         out.append(np.asarray(canvas))
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    if path.suffix == ".mp4":
-        imageio.mimwrite(tmp, out, fps=fps)
-    else:
-        imageio.mimwrite(tmp, out, duration=1000 / fps, loop=0)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        if path.suffix == ".mp4":
+            imageio.mimwrite(tmp, out, fps=fps)
+        else:
+            imageio.mimwrite(tmp, out, duration=1000 / fps, loop=0)
     return path

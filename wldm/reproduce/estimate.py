@@ -4,7 +4,7 @@ A full-protocol table can take longer than one wants to wait for a number (Meta-
 four 30-epoch runs of 78,960 steps each). The estimate measures what the table would do, on this
 machine, for a short while, and projects it:
 
-- each row trains its own config (:func:`~wldm.reproduce.row_config`, the profile's and precision's
+- each row trains its own config (:func:`~wldm.reproduce.specs.row_config`, the profile's and precision's
   overrides included) on its own dataset for ``warmup`` optimizer steps, then ``steps`` more in the
   same process (kernels and allocator warm); the rate is the training loop's time over those steps
   (the checkpoints' ``train_seconds``), times the row's planned steps;
@@ -34,6 +34,23 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
+
+from wldm.atomic import write_text_atomic
+from wldm.reproduce.pool import start_worker
+from wldm.reproduce.specs import (
+    check_rows,
+    profile_train_overrides,
+    row_config,
+    row_datasets,
+    row_eval_protocol,
+    run_name,
+    table_bins,
+    table_data_dir,
+    table_dirs,
+    table_entries,
+    table_eval_protocol,
+    table_seeds,
+)
 
 ESTIMATE_FILE = "estimate.md"  # in the table's directory
 
@@ -80,8 +97,8 @@ def measure_row(label: str, method: str, overrides: list[str], *, suite: str, da
     way of picking the bin)."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
-    from wldm.reproduce import row_config, row_eval_protocol, run_name
-    from wldm.train import load_checkpoint, parts_from_checkpoint, planned_steps, train
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+    from wldm.train import planned_steps, train
 
     torch.set_num_threads(threads)
     started = time.perf_counter()
@@ -151,8 +168,6 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     """Measure and project ``table``'s wall time (module docstring); writes and returns its ``estimate.md``
     in the table's directory, beside the ``table.md`` the table itself would write."""
     from wldm.machine import machine
-    from wldm.reproduce import (_entries, _start_worker, _table_dirs, check_rows, profile_train_overrides,
-                                row_datasets, table_bins, table_data_dir, table_eval_protocol, table_seeds)
 
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
@@ -160,8 +175,8 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     steps, warmup, eval_runs = (int(spec.get(k, d)) for k, d in (("steps", 50), ("warmup", 10), ("eval_runs", 1)))
     if steps < 1 or warmup < 1 or eval_runs < 1:
         raise ValueError(f"estimate needs steps >= 1, warmup >= 1 and eval_runs >= 1, got {dict(spec)}")
-    out, _, precision = _table_dirs(table, cfg, quick)
-    entries = _entries(cfg.tables[table])
+    out, _, precision = table_dirs(table, cfg, quick)
+    entries = table_entries(cfg.tables[table])
     data_dir = table_data_dir(cfg)
     missing = [str(p) for p in row_datasets(cfg.tables[table], data_dir) if not (p / "meta.json").exists()]
     if missing:
@@ -181,7 +196,7 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
         if jobs == 1:
             rows = [row(*entry) for entry in entries]
         else:
-            with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=_start_worker) as pool:
+            with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"), initializer=start_worker) as pool:
                 rows = list(pool.map(row, *zip(*entries)))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -189,8 +204,6 @@ def estimate(table: str, cfg: DictConfig, quick: bool = False, threads: int | No
     lines = estimate_lines(table, rows, jobs, precision=precision, suite=cfg.suite, warmup=warmup,
                            command=command or f"wldm reproduce {table} --estimate --jobs {jobs}", machine=machine())
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / f".{ESTIMATE_FILE}.tmp"
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(out / ESTIMATE_FILE)
+    write_text_atomic(out / ESTIMATE_FILE, "\n".join(lines) + "\n")
     print("\n".join(lines))
     return out / ESTIMATE_FILE

@@ -1,0 +1,102 @@
+"""The README's "Add a backbone" section, run as written: its trunk module and method YAML written to a
+user's folder, its two commands run through the CLI (with a tiny dataset and model appended)."""
+
+import json
+import re
+import shlex
+import sys
+from pathlib import Path
+
+import pytest
+
+from wldm.cli import main
+from wldm.data.collect import CollectConfig, collect
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+SMALL = ["model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16", "windows.future_max=24",
+         "windows.skill_max=4", "batch_size=64", "log.progress=false", "log.wandb=false"]
+
+
+def readme_section(title: str) -> list[tuple[str, str]]:
+    """``(language, code)`` of every fenced block in the README section ``## title``."""
+    text = README.read_text()
+    section = text.split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```(\w+)\n(.*?)```", section, re.S)
+
+
+@pytest.fixture
+def user_folder(tmp_path, monkeypatch):
+    """A working directory with the section's files at the paths their first lines name."""
+    commands = []
+    for language, code in readme_section("Add a backbone"):
+        if language == "bash":
+            commands += [line.split("#")[0].strip() for line in code.splitlines()
+                         if line.strip() and not line.startswith("#")]
+            continue
+        path = tmp_path / code.splitlines()[0].lstrip("# ").strip()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(code)
+    (tmp_path / "my_pkg" / "__init__.py").touch()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
+    yield tmp_path, commands
+    sys.modules.pop("my_pkg.my_trunk", None)
+    sys.modules.pop("my_pkg", None)
+    from wldm.modules.trunks import TRUNKS
+
+    TRUNKS.pop("meanpool", None)
+
+
+def test_the_readmes_backbone_trains_and_evaluates_from_outside_wldm(user_folder, tmp_path_factory):
+    folder, commands = user_folder
+    data = collect(CollectConfig(combos=["DOWB", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8),
+                   tmp_path_factory.mktemp("data") / "mw", progress=False)
+    assert [c.split()[:2] for c in commands] == [["wldm", "train"], ["wldm", "eval"]]
+    train_args = shlex.split(commands[0])[1:]
+    assert "max_steps=300" in train_args
+    train_args[train_args.index("max_steps=300")] = "max_steps=3"
+    assert main([*train_args, f"dataset={data}", *SMALL]) == 0
+    state = json.loads((folder / "runs" / "meanpool" / "progress.json").read_text())
+    assert state["step"] == 3
+    from wldm.checkpoint import load_checkpoint
+
+    ckpt = load_checkpoint(folder / "runs" / "meanpool" / "last.pt")
+    assert ckpt["policy_config"]["backbone"] == "meanpool" and ckpt["config"]["imports"] == ["my_pkg.my_trunk"]
+    # evaluation in a fresh state: the trunk unregistered, its module not imported; the checkpoint imports it
+    sys.modules.pop("my_pkg.my_trunk")
+    from wldm.modules.trunks import TRUNKS
+
+    TRUNKS.pop("meanpool")
+    eval_args = shlex.split(commands[1])[1:]
+    assert main([*eval_args, "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=1", "max_episode_steps=15",
+                 "progress=false"]) == 0
+    results = json.loads((folder / "runs" / "meanpool" / "eval" / "results.json").read_text())
+    assert [e["steps"] for e in results["episodes"]] == [15] and "meanpool" in TRUNKS
+
+
+def test_a_trunk_with_only_forward_acts_as_its_forward_over_the_window(user_folder):
+    """The fallback execution (no ``video_cache``/``step`` of its own) gives the full forward's last step."""
+    import torch
+
+    from wldm.config import import_modules
+    from wldm.modules.trunks import make_trunk
+
+    import_modules(["my_pkg.my_trunk"])
+    trunk = make_trunk("meanpool", hidden=16, layers=1, heads=2).eval()
+    video, valid = torch.randn(3, 8, 16), torch.rand(3, 8) > 0.3
+    obs, obs_mask = torch.randn(3, 5, 16), torch.ones(3, 5, dtype=torch.bool)
+    cache = trunk.video_cache(video, valid, batch=3, window=5)
+    assert torch.allclose(trunk.step(cache, obs, obs_mask), trunk(video, valid, obs, obs_mask)[:, -1])
+    # the video matters: another video gives other features
+    assert not torch.allclose(trunk.step(trunk.video_cache(torch.randn(3, 8, 16), valid, 3, 5), obs, obs_mask),
+                              trunk.step(cache, obs, obs_mask))
+
+
+def test_imports_and_config_dirs_fail_clearly(user_folder):
+    from wldm.config import add_config_dir, import_modules
+
+    with pytest.raises(ModuleNotFoundError, match=r"imports: cannot import 'my_pkg.nothing_here'"):
+        import_modules(["my_pkg.nothing_here"])
+    with pytest.raises(FileNotFoundError, match=r"--config-dir .*no_such_folder: no such folder"):
+        add_config_dir("no_such_folder")

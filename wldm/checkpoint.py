@@ -1,0 +1,75 @@
+"""Checkpoints: state dicts with the config, seed, dataset hash and version, written atomically and read
+back with ``torch.load(weights_only=True)``, and the policy's networks rebuilt from one."""
+
+from __future__ import annotations
+
+import pickle
+import random
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+import wldm
+from wldm.atomic import atomic_path
+from wldm.config import import_modules
+from wldm.data.kmeans import ActionKMeans
+from wldm.modules import PolicyParts, make_policy
+
+CHECKPOINT_FORMAT = 1
+
+
+def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, optim, epoch: int, step: int,
+                    batch_in_epoch: int, dataset_hash: str, train_seconds: float = 0.0) -> None:
+    """State dicts only (no pickled modules), with config, seed, dataset hash and version; atomic.
+
+    ``train_seconds``: wall time in the training loop so far, summed over the run's resumed parts."""
+    state = {
+        "format": CHECKPOINT_FORMAT,
+        "wldm_version": wldm.__version__,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "policy_config": asdict(parts.config),
+        "method": cfg.method.name,
+        "seed": int(cfg.seed),
+        "dataset_hash": dataset_hash,
+        "epoch": epoch,
+        "step": step,
+        "batch_in_epoch": batch_in_epoch,
+        "train_seconds": float(train_seconds),
+        "kmeans_centers": parts.kmeans.centers.clone(),
+        "model": parts.modules().state_dict(),
+        "loss_buffers": {k: v for k, v in loss.state_dict().items() if k == "epoch"},
+        "optimizer": optim.state_dict(),
+        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state()[1].tolist(), "python": random.getstate()[1]},
+    }
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only).
+
+    Loaded with ``weights_only=True``: a file that needs more (pickled classes, code) is refused
+    with a ``ValueError``, and nothing in it runs."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise ValueError(f"{path} is not a wldm checkpoint: it holds more than tensors and plain Python "
+                         f"(refused unread, weights_only=True): {str(e).splitlines()[0]}") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a wldm checkpoint (format {CHECKPOINT_FORMAT})")
+    return state
+
+
+def parts_from_checkpoint(state: dict) -> PolicyParts:
+    """Rebuild the networks of a checkpoint and load their weights."""
+    import_modules(state["config"].get("imports"))  # a trunk registered from outside wldm
+    cfg = dict(state["policy_config"])
+    parts = make_policy(cfg.pop("backbone"), kmeans=ActionKMeans(state["kmeans_centers"]), **cfg)
+    parts.modules().load_state_dict(state["model"])
+    return parts

@@ -1,0 +1,160 @@
+"""One table row for one seed: trained (or resumed, or shared with an equal run) and evaluated once per way of picking the bin."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Callable
+
+import torch
+from omegaconf import DictConfig
+
+from wldm.atomic import write_json_atomic
+from wldm.data.storage import file_sha256
+from wldm.eval.evaluate import EvalReport
+from wldm.interrupt import SIGTERM_EXIT
+from wldm.provenance import evaluation_provenance
+from wldm.reproduce.pool import shared_threads, sharing_cores
+from wldm.reproduce.specs import BINS, equal_run, row_config, row_eval_protocol, run_name
+from wldm.reproduce.status import set_phase
+
+
+@dataclass
+class RowResult:
+    """What one table row (one seed) gave: its reports on the held-out combinations, one per way of
+    picking the action bin (:data:`BINS`; the first is the table's headline), and how it got there."""
+
+    reports: dict[str, EvalReport]  # bins -> held-out report
+    seconds: float  # this command's time on the row
+    trained: bool  # False: a finished run reused as it was
+    run: str  # the run directory's name (another row's, for a shared run)
+    checks: dict[str, EvalReport]  # bins -> report on the training combinations (validation); {} if not asked for
+    train_seconds: float  # the run's training time over all its resumed parts
+    eval_reused: bool = False  # every evaluation of this very checkpoint and protocol was read back, not rerun
+    seed: int = 0
+
+    @property
+    def report(self) -> EvalReport:
+        """The headline report (the table's first ``eval.bins``)."""
+        return next(iter(self.reports.values()))
+
+    @property
+    def check(self) -> EvalReport | None:
+        return next(iter(self.checks.values()), None)
+
+
+EVALUATED_FILE = "evaluated.json"  # beside an eval's results.json: what was evaluated (checkpoint hash, protocol)
+
+
+def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool) -> tuple[EvalReport, bool]:
+    """``(report, reused)``: the report saved in ``eval_dir`` if it evaluated ``key`` (and ``reuse``), else
+    ``run()``'s, saved there with ``key``. Episodes are fixed by their seeds, so a saved one is what a rerun gives."""
+    done = eval_dir / EVALUATED_FILE
+    if reuse and done.exists() and (eval_dir / "results.json").exists() and json.loads(done.read_text()) == key:
+        return EvalReport.load(eval_dir), True
+    report = run()
+    report.save(eval_dir)
+    write_json_atomic(done, key)
+    return report, False
+
+
+def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
+    """Train (or resume) one table row and evaluate it.
+
+    The run directory is the row's label (:func:`run_name`), or a finished run of the same
+    training config under another label (:func:`equal_run`). Runs in a worker with
+    ``jobs > 1``, where an error comes back as a ``RuntimeError`` with the worker's
+    traceback (some errors do not pickle)."""
+    sharing = {"threads": shared_threads} if sharing_cores() else {}
+    try:
+        return _run_row(label, method, overrides, seed=seed, **(kwargs | sharing))
+    except Exception:
+        if mp.parent_process() is None:  # in this process: the original error
+            raise
+        raise RuntimeError(f"table row {label!r} failed:\n{traceback.format_exc()}") from None
+    except (KeyboardInterrupt, SystemExit) as stop:  # Ctrl-C or kill, after the row has unwound
+        if mp.parent_process() is None:
+            raise
+        # a pool worker would report this as the row's error and take the next queued row: end the process
+        # instead (the pool then stops every worker, and the command ends)
+        if isinstance(stop, KeyboardInterrupt):
+            code = 128 + int(signal.SIGINT)
+        else:
+            code = stop.code if isinstance(stop.code, int) else SIGTERM_EXIT
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
+             seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
+             validation: dict | None = None, reuse_evals: bool = True,
+             bins: tuple[str, ...] = ("argmax",)) -> RowResult:
+    """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
+    bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
+    (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
+    same protocol instead of rerunning it."""
+    from wldm.data import load_dataset
+    from wldm.eval import evaluate
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+    from wldm.train import train
+
+    t = time.perf_counter()
+    run_dir = own_dir = runs / run_name(label)
+    set_phase(own_dir, "starting")
+
+    def config(out: Path) -> DictConfig:
+        fixed = [f"threads={threads}"] if isinstance(threads, int) else []
+        return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
+                                          *overrides, *fixed], extra_train)
+
+    run_cfg = config(run_dir)
+    data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
+    if not (run_dir / "last.pt").exists() and runs.is_dir():
+        same = equal_run(runs, run_cfg, data.hash)
+        if same is not None:  # the same training under another row's name: share it
+            run_dir, run_cfg = same, config(same)
+    ckpt = run_dir / "last.pt"
+    written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+    train(run_cfg, threads=threads if callable(threads) else None)
+    trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
+    state = load_checkpoint(ckpt)
+    parts = parts_from_checkpoint(state)
+    if threads:
+        torch.set_num_threads(threads() if callable(threads) else int(threads))
+    set_phase(own_dir, "evaluating")
+    ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
+    what = {"checkpoint_sha256": file_sha256(ckpt), "dataset_hash": data.hash}  # (a shared run: the same file)
+    reports, checks, reused = {}, {}, []
+    for mode in bins:
+        policy = partial(parts.policy, sample=BINS[mode], seed=seed)
+        key = fixed | ev | {"bins": mode}
+
+        def evaluated(protocol: dict) -> EvalReport:  # (called at once: the loop's policy and mode)
+            report = evaluate(policy(), data, **fixed, **protocol)
+            report.provenance = evaluation_provenance(
+                checkpoint=ckpt, checkpoint_sha256=what["checkpoint_sha256"], dataset=data.path,
+                dataset_hash=data.hash, trained_dataset_hash=state["dataset_hash"], train_config=state["config"],
+                seed=seed, protocol=fixed | protocol | {"bins": mode})
+            return report
+
+        reports[mode], again = stored_evaluation(  # a shared run's directory keeps its own row's evals
+            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluated(ev), reuse_evals)
+        reused.append(again)
+        if validation:  # the same policy on the dataset's training combinations
+            set_phase(own_dir, "validating")
+            val = ev | validation | {"combos": list(data.train.combos)}
+            checks[mode], _ = stored_evaluation(own_dir / f"eval-train-{mode}", what | {"eval": key | val},
+                                          lambda: evaluated(val), reuse_evals)
+            set_phase(own_dir, "evaluating")
+    set_phase(own_dir, "done")
+    return RowResult(reports, time.perf_counter() - t, trained, run_dir.name, checks,
+                     float(state.get("train_seconds", 0.0)), all(reused), seed)

@@ -1,0 +1,156 @@
+"""``wldm reproduce tableN``: collect if needed, train each row per seed, evaluate, write the table and its JSON."""
+
+from __future__ import annotations
+
+import os
+import time
+from functools import partial
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from wldm.atomic import write_json_atomic, write_text_atomic
+from wldm.config import import_modules, load_config
+from wldm.reproduce.pool import run_rows
+from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
+from wldm.reproduce.rows import run_row
+from wldm.reproduce.specs import (
+    EXPERIMENTS,
+    check_rows,
+    profile_name,
+    profile_train_overrides,
+    row_datasets,
+    run_name,
+    seed_label,
+    table_bins,
+    table_data_dir,
+    table_dirs,
+    table_entries,
+    table_eval_protocol,
+    table_seeds,
+)
+from wldm.reproduce.status import COMMANDS_FILE, CommandClock, table_status
+
+
+def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
+    """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
+
+    ``jobs > 1`` runs that many rows at once in worker processes, each with
+    ``threads`` (default: the CPU count / ``jobs``) torch threads: on a few cores,
+    small models train faster as parallel single-thread jobs than as one multi-thread job.
+    """
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.data.storage import read_meta
+
+    if jobs < 1:
+        raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
+    out, runs, precision = table_dirs(table, cfg, quick)
+    entries = table_entries(cfg.tables[table])
+    extra = profile_train_overrides(cfg, quick, precision)
+    imports = [str(m) for m in cfg.get("imports") or []]
+    if imports:  # the rows' trunks may be the user's: imported here (checks) and by each row's training
+        import_modules(imports)
+        extra.append(f"imports=[{','.join(imports)}]")
+    every = cfg.get("checkpoint_every")
+    if every is not None:
+        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
+            raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
+        extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
+    share, reuse_evals = cfg.get("share_idle_cores", False), cfg.get("reuse_evals", True)
+    for key, flag in (("share_idle_cores", share), ("reuse_evals", reuse_evals)):
+        if not isinstance(flag, bool):
+            raise ValueError(f"{key} must be true or false, got {flag!r}")
+    check_rows(table, cfg.suite, entries, extra)
+    bins, seeds = table_bins(cfg), table_seeds(cfg)
+    started = time.time()
+    data_dir = table_data_dir(cfg)
+    datasets = row_datasets(cfg.tables[table], data_dir)
+    for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
+        try:
+            CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings).validate()
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
+    clock = CommandClock(out)  # the table's inputs are checked: from here on, this command's time counts for it
+    for path, settings in datasets.items():
+        if not (path / "meta.json").exists():
+            print(f"collecting the {cfg.suite} dataset with the paper's defaults"
+                  + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
+            collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings), path)
+        held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
+        if held != cfg.suite:
+            raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
+    ev = table_eval_protocol(cfg, quick)
+    # seed by seed: a table stopped half-way has whole seeds of every row to report
+    runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
+    jobs = min(jobs, len(runs_of))
+    if jobs > 1:
+        threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+        extra.append("log.progress=false")  # parallel bars would interleave
+    val = cfg.get("validation") or {}
+    validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
+                  if val.get("enabled") else None)
+    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
+                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins)
+    try:
+        results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
+                            share_cores=jobs * threads if share and jobs > 1 else 0)
+    finally:
+        clock.tick()
+    rows = [r.report for r in results]
+    by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
+              for label, method, overrides in entries}
+    timings = {}
+    for (label, _, _, _), r in zip(runs_of, results):
+        shared = "" if r.run == run_name(label) else f" of {r.run}"
+        reused = "eval reused" if r.eval_reused else "eval only"
+        timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
+        if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
+            timings[label] += f", {r.train_seconds:.0f} s of training in all"
+    lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
+             + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
+    lines += per_combo_lines(rows) + [""]
+    if len(seeds) > 1 or len(bins) > 1:
+        lines += seed_lines(by_row, bins) + [""]
+    grid = grid_lines(cfg.tables[table], [rs[0].report for rs in by_row.values()] if len(seeds) == 1 else [])
+    if grid:
+        lines += grid + [""]
+    if validation:
+        lines += validation_lines(results, validation) + [""]
+    resumed = len(clock.commands) > 1
+    lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
+                 f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
+                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
+                 + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
+                    if resumed else ""))
+    summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
+        "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", summary)
+    if cfg.get("results_dir"):
+        results_file = Path(cfg.results_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}-{summary['profile']}.json"
+        results_file.parent.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(results_file, summary)
+        lines.append(f"Results: {results_file}")
+    write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
+    clock.tick(finished=True)
+    print("\n".join(lines))
+    return out / "table.md"
+
+
+def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
+         status: bool = False, estimate: bool = False, seeds: int | None = None) -> Path | None:
+    if seeds is not None:
+        if seeds < 1:
+            raise ValueError(f"--seeds must be a positive number of training seeds, got {seeds}")
+        overrides = [f"seeds=[{','.join(map(str, range(seeds)))}]", *overrides]
+    cfg = load_config("reproduce", [f"suite={suite}", *overrides])
+    if status:
+        print(table_status(table, cfg, quick=quick))
+        return None
+    if estimate:
+        from wldm.reproduce.estimate import estimate as estimate_table
+
+        command = " ".join(["wldm reproduce", table, f"--suite {suite}", "--quick" if quick else "",
+                            f"--threads {threads}" if threads else "", f"--jobs {jobs}", "--estimate", *overrides])
+        return estimate_table(table, cfg, quick=quick, threads=threads, jobs=jobs, command=" ".join(command.split()))
+    return reproduce(table, cfg, quick=quick, threads=threads, jobs=jobs)
