@@ -69,6 +69,50 @@ def test_default_keys_and_set_keys_renames(kmeans):
         loss.set_keys(not_a_key="x")
 
 
+def test_one_remap_moves_training_and_execution_together(kmeans):
+    """The same ``set_keys`` remap on the loss (a batch with renamed keys) and on the executed policy
+    (an env whose outputs and action carry them) gives the same losses and the same actions."""
+    from torchrl.envs import RenameTransform
+
+    remap = dict(observation="obs", action="act", video=("ctx", "frames"), video_mask=("ctx", "valid"))
+    parts = make_policy("gpt", kmeans=kmeans, **SMALL)
+    loss = wldm_loss(parts)
+    batch = synthetic_batch()
+    torch.manual_seed(0)
+    ref = loss(batch)
+    renamed = batch.clone()
+    for old, new in (("observation", "obs"), ("action", "act"), (("demo", "video"), ("ctx", "frames")),
+                     (("demo", "mask"), ("ctx", "valid"))):
+        renamed.rename_key_(old, new)
+    loss.set_keys(**remap)
+    torch.manual_seed(0)
+    out = loss(renamed)
+    for key in ("loss_bc", "loss_mi_minus", "loss_mi_plus", "loss_prior_bc"):
+        assert torch.equal(out[key], ref[key]), key
+    with pytest.raises(KeyError, match=r"WLDMLoss reads \['obs', 'act', \('ctx', 'frames'\), \('ctx', 'valid'\)\]"):
+        loss(batch)  # the old names are no longer read
+
+    demo = (torch.randn(40, 20), torch.tensor([1, 0, 3, 2]))
+
+    def rollout(policy, rename: bool):
+        env = make_env(tasks="ODWB", seed=0, demos=[demo], demo_frames=SMALL["video_frames"], max_episode_steps=12)
+        if rename:
+            env = env.append_transform(RenameTransform(
+                in_keys=["observation", ("demo", "video"), ("demo", "mask")], out_keys=["obs", ("ctx", "frames"),
+                                                                                    ("ctx", "valid")],
+                in_keys_inv=["action"], out_keys_inv=["act"]))
+        torch.manual_seed(0)
+        return env.rollout(12, policy)
+
+    plain = rollout(parts.policy(), rename=False)
+    moved = rollout(parts.policy().set_keys(**remap), rename=True)
+    assert "act" in moved.keys() and "action" not in moved.keys() and ("ctx", "frames") in moved.keys(True)
+    assert moved["act"].abs().sum() > 0 and torch.equal(moved["act"], plain["action"])
+    assert torch.equal(moved["next", "obs"], plain["next", "observation"])  # the env stepped the same actions
+    with pytest.raises(ValueError, match=r"\['vidoe'\] are not keys of the policy"):
+        parts.policy().set_keys(vidoe="x")
+
+
 def test_reduction_none_shapes(kmeans):
     parts = make_policy("gpt", kmeans=kmeans, **SMALL)
     out = wldm_loss(parts, reduction="none")(synthetic_batch())

@@ -7,12 +7,13 @@ exist for training only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.utils import NestedKey
 from torch import nn
 
 from wldm.data.kmeans import ActionKMeans
@@ -56,13 +57,24 @@ class PolicyConfig:
             raise ValueError(f"prior must be one of {PRIORS} or None, got {self.prior!r}")
 
 
-def _encoder_module(encoder: VideoStateEncoder, video_key, mask_key, out_prefix: str) -> TensorDictModule:
-    in_keys = {"observation": "observation", "mask": "mask"}  # forward kwarg -> tensordict key
-    if encoder.sees_video:
-        in_keys |= {"video": video_key, "video_mask": mask_key}
-    if encoder.uses_actions:
-        in_keys["action"] = "action"
-    return TensorDictModule(encoder, in_keys=in_keys, out_keys=[(out_prefix, "loc"), (out_prefix, "scale")])
+class EncoderModule(TensorDictModule):
+    """A :class:`~wldm.modules.VideoStateEncoder` on TensorDicts: reads ``"observation"`` ``[B, W, obs_dim]``,
+    ``"mask"`` ``[B, W]``, the video and its mask (``(group, "video")``, ``(group, "mask")``; with
+    ``(group, "index")`` ``[B]`` when ``B`` windows share fewer videos) and, for trunks that use them,
+    ``"action"``; writes ``(out_prefix, "loc")`` and ``(out_prefix, "scale")`` ``[B, W, repr_dim]``.
+
+    ``input_keys`` maps each of the encoder's arguments to the key it is read from.
+    """
+
+    def __init__(self, encoder: VideoStateEncoder, group: str, out_prefix: str) -> None:
+        keys = {"observation": "observation", "mask": "mask"}  # encoder argument -> tensordict key
+        if encoder.sees_video:
+            keys |= {"video": (group, "video"), "video_mask": (group, "mask"), "video_index": (group, "index")}
+        if encoder.uses_actions:
+            keys["action"] = "action"
+        super().__init__(encoder, in_keys=keys, out_to_in_map=True,  # {argument: key}
+                         out_keys=[(out_prefix, "loc"), (out_prefix, "scale")])
+        self.input_keys = keys
 
 
 @dataclass
@@ -130,14 +142,14 @@ def make_policy(
     parts = PolicyParts(
         config=cfg,
         kmeans=kmeans,
-        encoder=_encoder_module(encoder, ("demo", "video"), ("demo", "mask"), "repr"),
+        encoder=EncoderModule(encoder, "demo", "repr"),
         action_head=BeTHead(repr_dim, kmeans),
     )
     if cfg.prior is not None:
         prior = VideoStateEncoder(
             backbone, sees_video=cfg.prior == "video", max_video=cfg.future_max + 1, **common
         )
-        parts.prior = _encoder_module(prior, ("future", "video"), ("future", "mask"), "prior")
+        parts.prior = EncoderModule(prior, "future", "prior")
         parts.prior_action_head = BeTHead(repr_dim, kmeans)
     if cfg.skill_head:
         parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon)
@@ -163,16 +175,38 @@ class VideoConditionedPolicy(TensorDictModuleBase):
     only the newest step (:meth:`VideoStateEncoder.step`): the same actions as the full
     forward (``cache_video=False``) up to float rounding. The cache follows ``"is_init"``
     like the windows; without ``"is_init"`` every call is a first step.
+
+    Its keys are remapped with :meth:`set_keys`, by the same names as the losses' (``observation``,
+    ``video``, ``video_mask``, ``action``; and ``is_init``, ``episode_seed``): one remap,
+    ``loss.set_keys(**remap)`` and ``policy.set_keys(**remap)``, changes training and execution together.
     """
 
-    in_keys = ["observation", ("demo", "video"), ("demo", "mask"), "is_init", "episode_seed"]
-    out_keys = ["action"]
+    @dataclass
+    class _AcceptedKeys:
+        """Tensordict keys read and written by the policy.
+
+        Attributes:
+            observation: the newest observation ``[*B, obs_dim]``.
+            video: the demonstration video ``[*B, L, *frame]``; video_mask: its valid frames ``[*B, L]``.
+            action: written, ``[*B, act_dim]``.
+            is_init: where episodes start (``InitTracker``); episode_seed: the episode's seed (sampled bins).
+        """
+
+        observation: NestedKey = "observation"
+        video: NestedKey = ("demo", "video")
+        video_mask: NestedKey = ("demo", "mask")
+        action: NestedKey = "action"
+        is_init: NestedKey = "is_init"
+        episode_seed: NestedKey = "episode_seed"
+
+    default_keys = _AcceptedKeys
 
     def __init__(self, encoder: VideoStateEncoder, action_head: BeTHead, window: int, sample: bool = False,
                  cache_video: bool = True, seed: int = 0) -> None:
         super().__init__()
         self.encoder, self.action_head = encoder, action_head
         self.window, self.sample, self.cache_video, self.seed = window, sample, cache_video, int(seed)
+        self.tensor_keys = self._AcceptedKeys()
         self._steps: torch.Tensor | None = None  # [N] long: each row's step in its episode
         self._generator: torch.Generator | None = None  # draws without "episode_seed"
         self._video: TensorDict | None = None  # batch [N]: encoder.encode_video of each row's episode
@@ -182,6 +216,24 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         self._act: torch.Tensor | None = None
         self._mask: torch.Tensor | None = None
 
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        k = self.tensor_keys
+        return [k.observation, k.video, k.video_mask, k.is_init, k.episode_seed]
+
+    @property
+    def out_keys(self) -> list[NestedKey]:
+        return [self.tensor_keys.action]
+
+    def set_keys(self, **keys: NestedKey) -> "VideoConditionedPolicy":
+        """Read and write other keys (the fields of ``_AcceptedKeys``); returns the policy."""
+        unknown = set(keys) - set(self._AcceptedKeys.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"{sorted(unknown)} are not keys of the policy; "
+                             f"expected some of {list(self._AcceptedKeys.__dataclass_fields__)}")
+        self.tensor_keys = replace(self.tensor_keys, **keys)
+        return self
+
     def reset(self) -> None:
         """Forget every rolling window."""
         self._obs = self._act = self._mask = self._video = self._steps = None
@@ -189,10 +241,11 @@ class VideoConditionedPolicy(TensorDictModuleBase):
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        k = self.tensor_keys
         batch = tensordict.batch_size
-        obs = tensordict.get("observation").reshape(-1, tensordict.get("observation").shape[-1])
+        obs = tensordict.get(k.observation).reshape(-1, tensordict.get(k.observation).shape[-1])
         N, device = obs.shape[0], obs.device
-        is_init = tensordict.get("is_init", None)
+        is_init = tensordict.get(k.is_init, None)
         is_init = torch.ones(N, dtype=torch.bool, device=device) if is_init is None else is_init.reshape(N)
         if self._mask is None or self._mask.shape[0] != N:
             self.reset()
@@ -200,8 +253,8 @@ class VideoConditionedPolicy(TensorDictModuleBase):
         starts = is_init if bool(is_init.any()) else None  # rows whose windows restart
         # shift left, the newest step at the end (as the training windows)
         self._mask = self._push(self._mask, torch.ones(N, dtype=torch.bool, device=device), starts)
-        video = tensordict.get(("demo", "video"), None)
-        video_mask = tensordict.get(("demo", "mask"), None)
+        video = tensordict.get(k.video, None)
+        video_mask = tensordict.get(k.video_mask, None)
         if video is not None:
             video = video.reshape(N, *video.shape[len(batch) :])
             video_mask = video_mask.reshape(N, -1)
@@ -219,13 +272,13 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
             self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
-        uniform = self._uniform(tensordict.get("episode_seed", None), starts, N, device) if self.sample else None
+        uniform = self._uniform(tensordict.get(k.episode_seed, None), starts, N, device) if self.sample else None
         action = self.action_head.act(loc, sample=self.sample, uniform=uniform)  # [N, A]
         if not self.cache_video:
             self._act[:, -1] = action
         elif uses_actions:
             self._act[:, -1] = self.encoder.action_tokenizer(action)
-        tensordict.set("action", action.reshape(*batch, -1).clamp(-1.0, 1.0))
+        tensordict.set(k.action, action.reshape(*batch, -1).clamp(-1.0, 1.0))
         return tensordict
 
     def _uniform(self, episode_seed: torch.Tensor | None, starts: torch.Tensor | None, N: int,

@@ -133,18 +133,23 @@ class VideoBCLoss(LossModule):
 
     # -- pieces shared by the subclasses -------------------------------------------
     def _encode(self, module: TensorDictModule, td: TensorDictBase, video_key, mask_key):
+        """``(loc, scale)`` of ``module`` (an :class:`~wldm.modules.EncoderModule`) on the batch ``td``, read
+        through this loss's keys into the module's own (``module.input_keys``) and back from its ``out_keys``."""
         k = self.tensor_keys
-        enc = module.module
-        video = td.get(video_key) if enc.sees_video else None
-        video_mask = td.get(mask_key) if enc.sees_video else None
-        action = td.get(k.action) if enc.uses_actions else None
-        video_index = None
-        ids = td.get(k.video_id, None) if video is not None and video_key == k.video else None
-        if ids is not None and not torch.compiler.is_compiling():  # one encoding per distinct video
-            # (not under torch.compile: the number of distinct videos is data-dependent)
-            first, video_index = _distinct(ids)
-            video, video_mask = video.index_select(0, first), video_mask.index_select(0, first)
-        return enc(td.get(k.observation), td.get(k.mask), video, video_mask, action, video_index)
+        keys = module.input_keys  # the encoder's argument -> the module's key
+        inputs = {keys["observation"]: td.get(k.observation), keys["mask"]: td.get(k.mask)}
+        if "action" in keys:
+            inputs[keys["action"]] = td.get(k.action)
+        if "video" in keys:
+            video, video_mask = td.get(video_key), td.get(mask_key)
+            ids = td.get(k.video_id, None) if video_key == k.video else None
+            if ids is not None and not torch.compiler.is_compiling():  # one encoding per distinct video
+                # (not under torch.compile: the number of distinct videos is data-dependent)
+                first, inputs[keys["video_index"]] = _distinct(ids)
+                video, video_mask = video.index_select(0, first), video_mask.index_select(0, first)
+            inputs |= {keys["video"]: video, keys["video_mask"]: video_mask}
+        out = module(TensorDict(inputs, batch_size=[]))  # (no batch size: the videos may be fewer than B)
+        return tuple(out.get(key) for key in module.out_keys)
 
     def _reduce_loss(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``_reduce`` with ``self.reduction``; under :meth:`set_shard` a mean over the global batch."""
@@ -186,7 +191,14 @@ class VideoBCLoss(LossModule):
         loc, scale = self._encode(self.encoder, td, k.video, k.video_mask)
         return loc, scale, self._rsample(loc, scale)
 
+    def _check_inputs(self, tensordict: TensorDictBase) -> None:
+        missing = [key for key in self.in_keys if tensordict.get(key, None) is None]
+        if missing:
+            raise KeyError(f"{type(self).__name__} reads {missing}, which the batch lacks "
+                           f"(its keys: loss.tensor_keys; remap them with loss.set_keys)")
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        self._check_inputs(tensordict)
         k = self.tensor_keys
         mask = self._position_mask(tensordict.get(k.mask), self.positions)
         _, _, h = self._representation(tensordict)
@@ -301,6 +313,7 @@ class WLDMLoss(VideoBCLoss):
         return self.alpha2_schedule(float(self.epoch))
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        self._check_inputs(tensordict)
         k = self.tensor_keys
         window_mask = tensordict.get(k.mask)
         action = tensordict.get(k.action)
