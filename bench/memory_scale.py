@@ -59,18 +59,17 @@ def job_train(dataset: str, video_frames: int, steps: int) -> dict:
     from wldm.config import load_config
     from wldm.data import load_dataset
     from wldm.data.windows import WindowSpec
-    from wldm.train import build_loss, build_parts
+    from wldm.methods import build
 
     from omegaconf import OmegaConf
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    cfg = load_config("train", ["experiment=mw/wldm", f"windows.video_frames={video_frames}"])
+    cfg = load_config("train", ["experiment=mw", "method=wldm", f"windows.video_frames={video_frames}"])
     t = time.perf_counter()
     data = load_dataset(dataset)
     load_s = time.perf_counter() - t
-    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, "state")
-    loss = build_loss(cfg.method, parts)
+    parts, loss = build(cfg, data)
     optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay))
     spec = WindowSpec(frames="state", **OmegaConf.to_container(cfg.windows))
     sampler = data.train.sampler(int(cfg.batch_size), spec=spec, seed=0)

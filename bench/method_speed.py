@@ -17,9 +17,8 @@ import time
 import torch
 
 import wldm  # noqa: F401
+from bench_common import build_method
 from wldm.data import ActionKMeans
-from wldm.modules import make_policy
-from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
 
 def matmul_peak(n: int = 2048, reps: int = 10) -> float:
@@ -48,22 +47,7 @@ def batch(B: int, W: int = 20, L: int = 64, F: int = 41, M: int = 10, obs: int =
     )
 
 
-METHODS = {
-    "wldm (gpt)": ("gpt", "wldm"),
-    "vbet (gpt)": ("gpt", "bc"),
-    "vdt (dt)": ("dt", "bc"),
-    "vima (vima)": ("vima", "bc"),
-    "vip (vip)": ("vip", "vip"),
-}
-
-
-def build(backbone: str, kind: str, kmeans: ActionKMeans):
-    size = dict(hidden=120, layers=6, heads=6)
-    if kind == "wldm":
-        p = make_policy(backbone, kmeans=kmeans, **size)
-        return WLDMLoss(p.encoder, p.action_head, p.prior, p.prior_action_head, p.skill_head)
-    p = make_policy(backbone, kmeans=kmeans, prior=None, skill_head=False, deterministic=True, **size)
-    return ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)
+METHODS = ["wldm", "vbet", "vdt", "vima", "vip"]  # configs/method/*.yaml, each as `wldm train` builds it
 
 
 def main() -> None:
@@ -83,12 +67,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|")
     from torch.utils.flop_counter import FlopCounterMode
 
-    for name, (backbone, kind) in METHODS.items():
+    for name in METHODS:
         if args.methods and not any(m in name for m in args.methods):
             continue
         modes = ["eager"] + (["compile"] if args.compile else [])
         for mode in modes:
-            loss = build(backbone, kind, kmeans)
+            _, loss = build_method(name, kmeans)
             opt = torch.optim.AdamW(loss.parameters(), lr=3e-4)
             fn = torch.compile(loss) if mode == "compile" else loss
 

@@ -50,12 +50,11 @@ sys.path[:0] = [str(ROOT), str(ROOT / "bench")]  # this checkout's wldm, and pla
 from plain_wldm import ModulesPlainLoss, PlainWLDM, plain_inputs  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
+from bench_common import build_method  # noqa: E402
 from wldm.data import ActionKMeans  # noqa: E402
-from wldm.modules import make_policy  # noqa: E402
-from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss  # noqa: E402
 
-METHODS = {"wldm": ("gpt", "wldm"), "vbet": ("gpt", "bc"), "vdt": ("dt", "bc"), "vima": ("vima", "bc"), "vip": ("vip", "vip")}
-SIZE = dict(hidden=120, layers=6, heads=6)
+METHODS = ["wldm", "vbet", "vdt", "vima", "vip"]  # configs/method/*.yaml
+SIZE = dict(hidden=120, layers=6, heads=6)  # the plain reference's (bench_common.PAPER_SIZE)
 
 
 def machine() -> str:
@@ -122,13 +121,9 @@ def dataset_batch(path: str, B: int, per_video: int, seed: int = 0, n: int = 1):
 
 
 def build(method: str, kmeans: ActionKMeans, obs_dim: int = 20):
-    backbone, kind = METHODS[method]
-    if kind == "wldm":
-        p = make_policy(backbone, kmeans=kmeans, obs_dim=obs_dim, act_dim=kmeans.centers.shape[1], **SIZE)
-        return WLDMLoss(p.encoder, p.action_head, p.prior, p.prior_action_head, p.skill_head), p
-    p = make_policy(backbone, kmeans=kmeans, obs_dim=obs_dim, act_dim=kmeans.centers.shape[1], prior=None,
-                    skill_head=False, deterministic=True, **SIZE)
-    return (ViPLoss(p.encoder, p.action_head) if kind == "vip" else VideoBCLoss(p.encoder, p.action_head)), p
+    """``(loss, parts)`` of ``method`` as ``wldm train`` builds it (``bench_common.build_method``)."""
+    parts, loss = build_method(method, kmeans, obs_dim)
+    return loss, parts
 
 
 def loss_step(fn, params, batch, fused: bool = False, bf16: bool = False, bucket: int | None = None):
@@ -227,7 +222,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2, help="steps per round")
     parser.add_argument("--compile", action="store_true", help="also torch.compile (slow to compile on CPU)")
     parser.add_argument("--bf16", action="store_true", help="also bfloat16 autocast (`wldm train precision=bf16`)")
-    parser.add_argument("--methods", nargs="*", default=list(METHODS), help=f"subset of {list(METHODS)}")
+    parser.add_argument("--methods", nargs="*", default=METHODS, help=f"subset of {METHODS}")
     parser.add_argument("--batches", type=int, default=40,
                         help="with --bf16: steps per round of the changing-shapes table, each on a batch of its own")
     parser.add_argument("--dataset", default=None, help="draw the batch from this dataset instead of synthetic windows")

@@ -1,26 +1,25 @@
-# `wldm train experiment=mw/wldm [key=value ...]`
+# `wldm train [experiment=mw|kitchen] [method=wldm|vbet|...] [key=value ...]`
 defaults:
   - _self_               # this file's values are the defaults; the groups below override them
   - env: metaworld
   - method: wldm
   - model: metaworld      # paper sizes: model=metaworld (6x6x120) | model=kitchen (3x3x60)
-  - experiment: null     # e.g. experiment=mw/wldm (paper settings of a method)
+  - experiment: mw       # the suite's paper settings: env, model, data, epochs, IB weights (mw | kitchen)
 
 method:                  # C-BeT's action decoder (jeffacce/play-to-policy), shared by every method and suite
   focal_gamma: 2.0       # focal loss of the bin classification
   offset_loss_scale: 1000.0  # x the true bin's offset squared error, averaged over action dimensions
+  positions: all         # window steps that carry the BC loss: all | last
 model:
   dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
 
 imports: []              # the user's modules, imported first: trunks they register become backbones
                          # (with --config-dir for their method YAML; README "Add a backbone")
-dataset: data/mw
 split: null              # null: the dataset's held-out combinations (the paper's); or another of the suite's
                          # (Meta-World: train15 = 9 held out, train20 = 4; the paper's Table 3)
 frames: state            # video frames: state | pixels (the dataset must have them)
 seed: 0
 device: cpu
-epochs: 30
 max_steps: null          # stop after this many optimizer steps (quick runs)
 batch_size: 64
 lr: 3.0e-4

@@ -73,6 +73,18 @@ def test_the_readmes_backbone_trains_and_evaluates_from_outside_wldm(user_folder
                  "progress=false"]) == 0
     results = json.loads((folder / "runs" / "meanpool" / "eval" / "results.json").read_text())
     assert [e["steps"] for e in results["episodes"]] == [15] and "meanpool" in TRUNKS
+    # a table row of it, beside none of wldm's (the section's reproduce command, on the tiny data)
+    sys.modules.pop("my_pkg.my_trunk")
+    TRUNKS.pop("meanpool")
+    quick = "[" + ",".join(f"'{o}'" for o in ["max_steps=2", *SMALL]) + "]"
+    assert main(["reproduce", "mine", "--config-dir", "my_configs", "--quick", "imports=[my_pkg.my_trunk]",
+                 "+tables.mine=[my_backbone]", f"dataset={data}", "out_dir=outputs", "results_dir=null",
+                 f"quick.train={quick}", "quick.eval={videos_per_combo: 1, runs_per_video: 1}",
+                 "eval.max_episode_steps=15", "eval.combos=[ODWB]", "eval.bins=[argmax]"]) == 0
+    table = (folder / "outputs" / "mine-mw-quick" / "table.md").read_text()
+    assert "| my_backbone (ordered) |" in table
+    assert load_checkpoint(folder / "outputs" / "runs" / "mw-quick" / "my_backbone" / "last.pt")[
+        "policy_config"]["backbone"] == "meanpool"
 
 
 def test_a_trunk_with_only_forward_acts_as_its_forward_over_the_window(user_folder):

@@ -27,7 +27,7 @@ def tiny(tmp_path_factory) -> Path:
 
 def overrides(tiny, out_dir, method="wldm"):
     return [
-        f"experiment=mw/{method}", f"dataset={tiny}", f"out_dir={out_dir}",
+        "experiment=mw", f"method={method}", f"dataset={tiny}", f"out_dir={out_dir}",
         "model.hidden=32", "model.layers=1", "model.heads=2",
         "model.dropout=0.0",  # each process draws its own dropout masks: equal in distribution only
         "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4", "windows.per_video=4",

@@ -69,7 +69,7 @@ def test_a_split_whose_held_out_combinations_the_dataset_lacks_is_refused(five):
 
 
 def small_train(dataset, out_dir, *extra):
-    return load_config("train", ["experiment=mw/vbet", f"dataset={dataset}", f"out_dir={out_dir}", "max_steps=2",
+    return load_config("train", ["experiment=mw", "method=vbet", f"dataset={dataset}", f"out_dir={out_dir}", "max_steps=2",
                                  "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
                                  "batch_size=32", "log.progress=false", "log.wandb=false", *extra])
 

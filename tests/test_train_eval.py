@@ -15,7 +15,8 @@ from wldm.data.collect import CollectConfig, collect
 from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
 from wldm.eval import evaluate
 from wldm.eval.evaluate import EvalReport
-from wldm.train import build_loss, build_parts, load_checkpoint, parts_from_checkpoint, train
+from wldm.methods import build
+from wldm.train import load_checkpoint, parts_from_checkpoint, train
 
 METHODS = ["wldm", "vbet", "vdt", "vima", "vip", "wldm_no_mi_plus", "wldm_no_mi_minus", "wldm_state_prior",
            "wldm_vdt", "wldm_vima"]
@@ -32,7 +33,7 @@ def small_cfg(tiny, out_dir, *extra):
     return load_config(
         "train",
         [
-            "experiment=mw/wldm",
+            "experiment=mw", "method=wldm",
             f"dataset={tiny}",
             f"out_dir={out_dir}",
             "model.hidden=32", "model.layers=1", "model.heads=2",
@@ -214,8 +215,7 @@ def test_bf16_mixed_precision_trains_float32_weights_close_to_float32_training(t
     cfg = small_cfg(tiny, tmp_path / "unused", "model.dropout=0.0")
     data = load_dataset(tiny)
     batch = next(iter(data.train.sampler(32, seed=0, window=20, video_frames=16, future_max=24, skill_max=4)))
-    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
-    loss = build_loss(cfg.method, parts)
+    parts, loss = build(cfg, data)
     loss.set_epoch(1)  # alpha1 on: every term
 
     def first_step(dtype):
@@ -243,12 +243,11 @@ def test_a_checkpoint_from_before_precision_existed_resumes_as_fp32(tiny, tmp_pa
 
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_config_composes_and_trains_a_step(tiny, method):
-    cfg = load_config("train", [f"experiment=mw/{method}", "model.hidden=32", "model.layers=1", "model.heads=2",
+    cfg = load_config("train", ["experiment=mw", f"method={method}", "model.hidden=32", "model.layers=1", "model.heads=2",
                                 "windows.video_frames=16", "windows.skill_max=4"])
     assert cfg.method.name == method and cfg.epochs == 30
     data = load_dataset(tiny)
-    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, "state")
-    loss = build_loss(cfg.method, parts)
+    parts, loss = build(cfg, data)
     batch = next(iter(data.train.sampler(8, seed=0, video_frames=16, skill_max=4)))
     out = loss(batch)
     total = sum(v for k, v in out.items() if k.startswith("loss_"))
@@ -452,7 +451,7 @@ def test_run_names_of_table_rows_are_valid_override_values():
 
     assert run_name("wldm a1=1e-3 a2=10") == "wldm_a1_1e-3_a2_10" and run_name("no MI+") == "no_MI+"
     for spec in load_config("reproduce", []).tables.table8:
-        cfg = load_config("train", ["experiment=mw/wldm", f"out_dir=runs/{run_name(spec.label)}", *spec.overrides])
+        cfg = load_config("train", ["experiment=mw", "method=wldm", f"out_dir=runs/{run_name(spec.label)}", *spec.overrides])
         assert cfg.out_dir == f"runs/{run_name(spec.label)}"
 
 
@@ -679,14 +678,13 @@ def test_estimate_times_each_row_briefly_projects_its_full_size_and_keeps_no_run
 @pytest.mark.parametrize("suite", ["mw", "kitchen"])
 def test_every_method_trains_with_cbets_decoder_dropout_and_no_weight_decay(tiny, suite):
     for method in METHODS:
-        cfg = load_config("train", [f"experiment={suite}/{method}"])
+        cfg = load_config("train", [f"experiment={suite}", f"method={method}"])
         assert cfg.method.offset_loss_scale == 1000.0 and cfg.method.focal_gamma == 2.0, method
         assert cfg.model.dropout == 0.1 and cfg.weight_decay == 0.0, method
-    cfg = load_config("train", ["experiment=mw/vbet", f"dataset={tiny}", "model.hidden=32", "model.layers=1",
+    cfg = load_config("train", ["experiment=mw", "method=vbet", f"dataset={tiny}", "model.hidden=32", "model.layers=1",
                                 "model.heads=2", "method.offset_loss_scale=500"])
     data = load_dataset(tiny)
-    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
-    loss = build_loss(cfg.method, parts)
+    parts, loss = build(cfg, data)
     assert loss.offset_loss_scale == 500.0 and loss.focal_gamma == 2.0
     drops = {m.p for m in parts.encoder.modules() if isinstance(m, torch.nn.Dropout)}
     assert drops == {0.1} and all(b.attn.dropout == 0.1 for b in parts.encoder.module.trunk.blocks)

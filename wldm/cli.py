@@ -20,7 +20,7 @@ def _main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
     q.add_argument("overrides", nargs="*", help="config overrides, e.g. seed=1 out_dir=outputs/qs")
-    tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw/wldm epochs=2)")
+    tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw method=vbet epochs=2)")
     tr.add_argument("overrides", nargs="*")
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
     ev.add_argument("overrides", nargs="*")

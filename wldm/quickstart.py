@@ -37,7 +37,7 @@ def run(cfg: DictConfig) -> dict:
     for method in cfg.methods:
         print(f"[2/3] training {method}")
         run_dir = train(load_config("train", [
-            f"experiment=mw/{method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
+            "experiment=mw", f"method={method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
             f"seed={cfg.seed}", *cfg.train,
         ]))
         state = load_checkpoint(run_dir / "last.pt")

@@ -1,7 +1,7 @@
 """Training: a thin loop over ``loss_module(batch)``, with TorchRL loggers and atomic checkpoints.
 
-``wldm train experiment=mw/wldm [key=value ...]`` (Hydra composition of
-``configs/train.yaml``, ``configs/method/*``, ``configs/experiment/*``).
+``wldm train experiment=mw method=wldm [key=value ...]`` (Hydra composition of
+``configs/train.yaml``, ``configs/method/*``, ``configs/experiment/*``; :func:`wldm.methods.build`).
 
 Data parallel: ``torchrun --nproc_per_node N -m wldm train ...`` (``distributed``
 is on by itself when ``WORLD_SIZE > 1``): DDP over NCCL on CUDA, gloo on CPU. Every
@@ -30,67 +30,7 @@ from wldm.checkpoint import load_checkpoint, parts_from_checkpoint, save_checkpo
 from wldm.config import import_modules
 from wldm.data import WindowSpec, load_dataset
 from wldm.data.windows import shard_rows
-from wldm.modules import PolicyParts, make_policy
-from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
-
-
-def build_parts(method: DictConfig, dataset, model: DictConfig, windows: DictConfig, frames: str) -> PolicyParts:
-    """The networks of ``method`` for ``dataset``."""
-    frame_dim = dataset.obs_dim if frames == "state" else None
-    image_size = 64
-    if frames == "pixels":
-        image_size = int(dataset.meta["config"]["image_size"])
-    return make_policy(
-        method.backbone,
-        dataset,
-        frames=frames,
-        frame_dim=frame_dim,
-        image_size=image_size,
-        hidden=int(model.hidden),
-        layers=int(model.layers),
-        heads=int(model.heads),
-        window=int(windows.window),
-        video_frames=int(windows.video_frames),
-        future_max=int(windows.future_max),
-        skill_horizon=int(windows.skill_max),
-        prior=method.get("prior") if method.get("mi_minus", False) else None,
-        skill_head=bool(method.get("mi_plus", False)),
-        deterministic=bool(method.get("deterministic", False)),
-        dropout=float(model.dropout),
-    )
-
-
-def build_loss(method: DictConfig, parts: PolicyParts):
-    """The loss module named by ``method.loss`` (``wldm`` | ``bc`` | ``vip``)."""
-    kind = method.loss
-    # one default each, in configs/train.yaml's `method:` block (C-BeT's decoder, shared by every method)
-    decoder = dict(focal_gamma=float(method.focal_gamma), offset_loss_scale=float(method.offset_loss_scale))
-    if kind == "wldm":
-        to_py = lambda v: OmegaConf.to_container(v) if OmegaConf.is_config(v) else v  # noqa: E731
-        return WLDMLoss(
-            parts.encoder,
-            parts.action_head,
-            parts.prior,
-            parts.prior_action_head,
-            parts.skill_head,
-            alpha1=to_py(method.alpha1),
-            alpha2=to_py(method.alpha2),
-            mi_minus=bool(method.mi_minus),
-            mi_plus=bool(method.mi_plus),
-            ib_positions=method.get("ib_positions", "last"),
-            **decoder,
-        )
-    if kind == "bc":
-        return VideoBCLoss(parts.encoder, parts.action_head, **decoder)
-    if kind == "vip":
-        return ViPLoss(
-            parts.encoder,
-            parts.action_head,
-            contrastive_weight=float(method.get("contrastive_weight", 0.1)),
-            temperature=float(method.get("temperature", 0.1)),
-            **decoder,
-        )
-    raise ValueError(f"unknown loss {kind!r}; expected wldm, bc or vip")
+from wldm.methods import build
 
 
 def seed_everything(seed: int) -> None:
@@ -224,8 +164,8 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     seed_everything(int(cfg.seed))
 
     data = load_dataset(cfg.dataset, split=cfg.get("split"))
-    parts = build_parts(cfg.method, data, cfg.model, cfg.windows, cfg.frames)
-    loss = build_loss(cfg.method, parts).to(device)
+    parts, loss = build(cfg, data)
+    loss = loss.to(device)
     # fused: one kernel per step for all parameters (CPU and CUDA), instead of a loop over them
     optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay),
                               fused=device.type in ("cpu", "cuda"))

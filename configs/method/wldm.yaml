@@ -5,7 +5,7 @@ loss: wldm
 prior: video             # video | state_only (the paper's "w ∅")
 mi_minus: true
 mi_plus: true
-alpha1: 1.0e-3           # number or schedule, e.g. {kind: delayed, value: 1.0e-3, start: 10}
-alpha2: 10.0
+alpha1: ${ib_alphas.alpha1}  # the suite's (configs/experiment/*); a number or schedule, e.g.
+alpha2: ${ib_alphas.alpha2}  # method.alpha1="{kind: delayed, value: 1.0e-3, start: 10}"
 ib_positions: last       # the prior BC and the KL at the window step whose segment f_t..f_{t+L} it is (Sec. 4.3)
 deterministic: false

@@ -10,7 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 from wldm.config import load_config
 from wldm.envs.tasks import get_suite
 
-EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<dir> (and data/<dir>)
+EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<name>.yaml (and data/<name>)
 
 
 def table_entries(spec) -> list[tuple[str, str, list[str]]]:
@@ -59,7 +59,7 @@ def scale_schedules(cfg: DictConfig, factor: float) -> None:
 def row_config(suite: str, method: str, overrides: list[str], extra_train: list[str]) -> DictConfig:
     """The training config of one table row, ``extra_train`` (the profile's overrides: quick epochs, precision)
     last; where they change the epochs, the alpha schedules keep their share of them."""
-    base = [f"experiment={EXPERIMENTS[suite]}/{method}", *overrides]
+    base = [f"experiment={EXPERIMENTS[suite]}", f"method={method}", *overrides]
     cfg = load_config("train", base + extra_train)
     paper_epochs = int(load_config("train", base).epochs)
     if int(cfg.epochs) != paper_epochs:
@@ -85,9 +85,9 @@ def schedules_never_on(cfg: DictConfig) -> list[str]:
 def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]], extra_train: list[str]) -> None:
     """Every row's training config composes (known method, valid overrides) and switches its alphas on
     within its epochs; raises ``ValueError`` naming the row, before anything is collected or trained."""
-    from wldm.config import CONFIG_DIR
+    from wldm.config import CONFIG_DIR, config_dirs
 
-    methods = sorted(p.stem for p in (CONFIG_DIR / "experiment" / EXPERIMENTS[suite]).glob("*.yaml"))
+    methods = sorted({p.stem for d in [CONFIG_DIR, *config_dirs()] for p in (d / "method").glob("*.yaml")})
     for label, method, overrides in entries:
         if method not in methods:
             raise ValueError(f"table {table!r}, row {label!r}: unknown method {method!r} for suite {suite!r}; "

@@ -1,0 +1,71 @@
+"""One place per method: ``wldm.methods.build`` from a method YAML composed with a suite's experiment."""
+
+from types import SimpleNamespace
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from wldm.config import CONFIG_DIR, load_config
+from wldm.data import ActionKMeans
+from wldm.methods import LOSSES, build, build_loss, loss_hyperparameters
+from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
+
+METHODS = sorted(p.stem for p in (CONFIG_DIR / "method").glob("*.yaml"))
+SMALL = ["model.hidden=16", "model.layers=1", "model.heads=2"]
+
+
+def shapes() -> SimpleNamespace:
+    torch.manual_seed(0)
+    return SimpleNamespace(obs_dim=20, act_dim=4, kmeans=ActionKMeans(torch.rand(8, 4) * 2 - 1), meta={})
+
+
+def test_hyperparameters_are_the_keyword_arguments_of_the_loss_and_of_those_it_passes_them_to():
+    bc = ["focal_gamma", "offset_loss_scale", "positions"]
+    assert loss_hyperparameters(VideoBCLoss) == bc
+    assert loss_hyperparameters(WLDMLoss) == ["alpha1", "alpha2", "mi_minus", "mi_plus", "ib_positions", *bc]
+    assert loss_hyperparameters(ViPLoss) == ["contrastive_weight", "temperature", "keep", *bc]
+
+
+@pytest.mark.parametrize("suite", ["mw", "kitchen"])
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_builds_in_every_suite_with_each_hyperparameter_from_its_config(suite, method):
+    cfg = load_config("train", [f"experiment={suite}", f"method={method}", *SMALL])
+    parts, loss = build(cfg, shapes())
+    assert isinstance(loss, LOSSES[cfg.method.loss]) and parts.config.backbone == cfg.method.backbone
+    assert loss.focal_gamma == cfg.method.focal_gamma and loss.offset_loss_scale == cfg.method.offset_loss_scale
+    assert loss.positions == cfg.method.positions
+    if isinstance(loss, WLDMLoss):
+        alphas = {"mw": (0.0, 1e-3, 10.0), "kitchen": (1e-2, 1e-2, 1e-1)}[suite]  # epoch 0, epoch 10, alpha2
+        assert loss.alpha1 == alphas[0] and loss.alpha2 == alphas[2]
+        loss.set_epoch(10)
+        assert loss.alpha1 == alphas[1]
+        assert (loss.mi_minus, loss.mi_plus) == (cfg.method.mi_minus, cfg.method.mi_plus)
+
+
+def test_a_hyperparameter_set_in_the_config_reaches_the_loss_and_one_missing_is_named():
+    cfg = load_config("train", ["experiment=mw", "method=vip", *SMALL, "method.keep=0.3", "method.temperature=0.2",
+                                "method.contrastive_weight=0.5", "method.positions=last"])
+    _, loss = build(cfg, shapes())
+    assert (loss.keep, loss.temperature, loss.contrastive_weight, loss.positions) == (0.3, 0.2, 0.5, "last")
+    cfg = load_config("train", ["experiment=kitchen", "method=wldm", *SMALL, "method.alpha2=0.5",
+                                "method.ib_positions=all"])
+    parts, loss = build(cfg, shapes())
+    assert loss.alpha2 == 0.5 and loss.ib_positions == "all"  # the override wins over the suite's alpha2
+    method = OmegaConf.to_container(cfg.method)
+    del method["ib_positions"]
+    with pytest.raises(ValueError, match=r"method 'wldm' sets no \['ib_positions'\] of its loss WLDMLoss"):
+        build_loss(OmegaConf.create(method), parts)
+    with pytest.raises(ValueError, match=r"unknown loss 'dpo'; expected one of \['bc', 'vip', 'wldm'\]"):
+        build_loss(OmegaConf.create(method | {"loss": "dpo"}), parts)
+
+
+def test_a_suite_composes_with_any_method_and_the_ib_weights_are_the_suites():
+    mw = load_config("train", ["experiment=mw", "method=vbet"])
+    kitchen = load_config("train", ["experiment=kitchen", "method=wldm_vima"])
+    assert (mw.epochs, mw.dataset, mw.env.suite, mw.model.hidden) == (30, "data/mw", "metaworld", 120)
+    assert (kitchen.epochs, kitchen.dataset, kitchen.env.suite, kitchen.model.hidden) == (10, "data/kitchen", "kitchen", 60)
+    assert kitchen.method.backbone == "vima" and (kitchen.method.alpha1, kitchen.method.alpha2) == (1e-2, 1e-1)
+    assert OmegaConf.to_container(load_config("train", ["method=wldm_no_mi_plus"]).method.alpha1) == {
+        "kind": "delayed", "value": 1e-3, "start": 10}  # Meta-World's, the default experiment
+    assert not (CONFIG_DIR / "experiment" / "mw").exists()  # one file per suite, not per (suite, method)
