@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import random
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -23,6 +24,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
 from tqdm.auto import tqdm
 
 from wldm.atomic import write_json_atomic
@@ -31,6 +33,7 @@ from wldm.config import import_modules
 from wldm.data import WindowSpec, load_dataset
 from wldm.data.windows import shard_rows
 from wldm.methods import build
+from wldm.modules import PolicyParts
 
 
 def seed_everything(seed: int) -> None:
@@ -132,14 +135,18 @@ def planned_steps(cfg: DictConfig, data) -> int:
 PROGRESS_FILE = "progress.json"  # a run's phase and step, rewritten at every scalar log (atomic)
 
 
-def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
-    """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside).
+@dataclass
+class RunPosition:
+    """Where a run stands: its epoch, optimizer step, batch within the epoch, and training time so far."""
 
-    ``threads``: asked for the torch threads at the start and at every log step, for runs that
-    take over cores other jobs leave idle (``wldm reproduce ... share_idle_cores=true``);
-    else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
-    """
-    import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
+    epoch: int = 0
+    step: int = 0
+    batch_in_epoch: int = 0
+    seconds_before: float = 0.0  # training time of the run's earlier (resumed) parts
+
+
+def _runtime(cfg: DictConfig, threads: Callable[[], int] | None) -> tuple[torch.device, torch.dtype | None, int, int, bool]:
+    """``(device, autocast dtype, rank, world size, process group started here)``, threads set."""
     if threads is not None:
         torch.set_num_threads(threads())
     elif cfg.threads:
@@ -148,10 +155,57 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     precision = str(cfg.get("precision", "fp32"))
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
-    autocast_dtype = PRECISIONS[precision]
     rank, world, started = 0, 1, False
     if _distributed(cfg):
         rank, world, device, started = init_distributed(device)
+    return device, PRECISIONS[precision], rank, world, started
+
+
+def _resume(state: dict, ckpt_path: Path, data, parts: PolicyParts, loss, optim) -> RunPosition:
+    """Load a checkpoint's weights, optimizer, loss buffers and RNG states; the position it was saved at."""
+    if state["dataset_hash"] != data.hash:
+        raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
+    parts.modules().load_state_dict(state["model"])
+    loss.load_state_dict(loss.state_dict() | state["loss_buffers"])
+    optim.load_state_dict(state["optimizer"])
+    torch.set_rng_state(state["rng"]["torch"])
+    np.random.set_state(("MT19937", np.array(state["rng"]["numpy"], dtype=np.uint32), 624, 0, 0.0))
+    random.setstate((3, tuple(state["rng"]["python"]), None))
+    # (train_seconds 0: a checkpoint older than this field)
+    return RunPosition(state["epoch"], state["step"], state["batch_in_epoch"], float(state.get("train_seconds", 0.0)))
+
+
+def _global_losses(losses: TensorDictBase, world: int) -> TensorDictBase:
+    """The global batch's scalar loss terms, averaged over the ``world`` processes (each holds a shard's share)."""
+    if world == 1:
+        return losses
+    terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
+    dist.all_reduce(terms)
+    losses = losses.clone()
+    for k, v in zip([k for k, v in losses.items() if v.numel() == 1], terms / world):
+        losses[k] = v
+    return losses
+
+
+def _log_scalars(loggers: list, losses: TensorDictBase, total: float, rate: float, epoch: int, step: int) -> None:
+    for lg in loggers:
+        lg.log_scalar("train/loss", total, step=step)
+        lg.log_scalar("train/samples_per_s", rate, step=step)
+        lg.log_scalar("train/epoch", epoch, step=step)
+        for k, v in losses.items():
+            if v.numel() == 1:
+                lg.log_scalar(f"train/{k}", v.item(), step=step)
+
+
+def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
+    """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside).
+
+    ``threads``: asked for the torch threads at the start and at every log step, for runs that
+    take over cores other jobs leave idle (``wldm reproduce ... share_idle_cores=true``);
+    else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
+    """
+    import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
+    device, autocast_dtype, rank, world, started = _runtime(cfg, threads)
     main = rank == 0
     run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "last.pt"
@@ -176,55 +230,42 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
         model = DDP(loss, device_ids=[device.index] if device.type == "cuda" else None)
     step_fn = torch.compile(model) if cfg.get("compile") else model
     sampler = window_sampler(cfg, data)
-
-    epoch, step, batch_in_epoch, seconds_before = 0, 0, 0, 0.0
-    if state is not None:
-        if state["dataset_hash"] != data.hash:
-            raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
-        parts.modules().load_state_dict(state["model"])
-        loss.load_state_dict(loss.state_dict() | state["loss_buffers"])
-        optim.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["rng"]["torch"])
-        np.random.set_state(("MT19937", np.array(state["rng"]["numpy"], dtype=np.uint32), 624, 0, 0.0))
-        random.setstate((3, tuple(state["rng"]["python"]), None))
-        epoch, step, batch_in_epoch = state["epoch"], state["step"], state["batch_in_epoch"]
-        seconds_before = float(state.get("train_seconds", 0.0))  # (0: a checkpoint older than this field)
+    at = _resume(state, ckpt_path, data, parts, loss, optim) if state is not None else RunPosition()
 
     def checkpoint() -> None:
-        if not main:
-            return
-        save_checkpoint(ckpt_path, cfg=cfg, parts=parts, loss=loss, optim=optim, epoch=epoch, step=step,
-                        batch_in_epoch=batch_in_epoch, dataset_hash=data.hash,
-                        train_seconds=seconds_before + time.perf_counter() - t0)
+        if main:
+            save_checkpoint(ckpt_path, cfg=cfg, parts=parts, loss=loss, optim=optim, epoch=at.epoch, step=at.step,
+                            batch_in_epoch=at.batch_in_epoch, dataset_hash=data.hash,
+                            train_seconds=at.seconds_before + time.perf_counter() - t0)
 
     loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}") if main else []
     max_steps = cfg.max_steps
     every_ckpt = cfg.get("checkpoint_every")
     planned = cfg.epochs * len(sampler)
     total_steps = min(max_steps or planned, planned)
-    bar = tqdm(total=total_steps, initial=step, desc=cfg.method.name, unit="step",
+    bar = tqdm(total=total_steps, initial=at.step, desc=cfg.method.name, unit="step",
                disable=not (cfg.log.progress and main))
-    t0, seen, first_step = time.perf_counter(), 0, step
+    t0, seen, first_step = time.perf_counter(), 0, at.step
 
     def report_progress(phase: str) -> None:
         """``progress.json``: where the run is, for whoever watches it (``wldm reproduce --jobs N`` status lines)."""
         if main:
             elapsed = time.perf_counter() - t0
             write_json_atomic(run_dir / PROGRESS_FILE, {
-                "phase": phase, "step": step, "steps": total_steps, "epoch": epoch,
-                "steps_per_s": (step - first_step) / elapsed if elapsed > 0 else 0.0,
-                "train_seconds": seconds_before + elapsed, "threads": torch.get_num_threads()})
+                "phase": phase, "step": at.step, "steps": total_steps, "epoch": at.epoch,
+                "steps_per_s": (at.step - first_step) / elapsed if elapsed > 0 else 0.0,
+                "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads()})
 
     report_progress("train")
     loss.train()  # dropout on (a policy built from these parts for evaluation switches it off)
-    while epoch < cfg.epochs and (max_steps is None or step < max_steps):
+    while at.epoch < cfg.epochs and (max_steps is None or at.step < max_steps):
         if hasattr(loss, "set_epoch"):
-            loss.set_epoch(epoch)
+            loss.set_epoch(at.epoch)
         shard = (rank, world) if world > 1 else None
-        for batch in sampler.iter_epoch(epoch, skip=batch_in_epoch, shard=shard):
+        for batch in sampler.iter_epoch(at.epoch, skip=at.batch_in_epoch, shard=shard):
             n_global = batch.shape[0]
             if world > 1:  # this process holds rows offset.. of the global batch
-                n_global = min(int(cfg.batch_size), sampler.n_anchors - batch_in_epoch * int(cfg.batch_size))
+                n_global = min(int(cfg.batch_size), sampler.n_anchors - at.batch_in_epoch * int(cfg.batch_size))
                 loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
             # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
             with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
@@ -235,37 +276,26 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
             if cfg.grad_clip:
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), float(cfg.grad_clip))
             optim.step()
-            step += 1
-            batch_in_epoch += 1
+            at.step += 1
+            at.batch_in_epoch += 1
             seen += n_global
-            if step % int(cfg.log.every) == 0 or step == 1:
+            if at.step % int(cfg.log.every) == 0 or at.step == 1:
                 if threads is not None and (n := threads()) != torch.get_num_threads():
                     torch.set_num_threads(n)  # (another job's cores fell idle, or are taken again)
-                if world > 1:  # the global batch's loss terms (each process holds a shard's share)
-                    terms = torch.stack([v.detach() for k, v in losses.items() if v.numel() == 1])
-                    dist.all_reduce(terms)
-                    losses = losses.clone()
-                    scalars = [k for k, v in losses.items() if v.numel() == 1]
-                    for k, v in zip(scalars, terms / world):
-                        losses[k] = v
+                if world > 1:
+                    losses = _global_losses(losses, world)
                     total = sum(v for k, v in losses.items() if k.startswith("loss_"))
                 rate = seen / (time.perf_counter() - t0)
                 report_progress("train")
                 bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
-                for lg in loggers:
-                    lg.log_scalar("train/loss", total.item(), step=step)
-                    lg.log_scalar("train/samples_per_s", rate, step=step)
-                    lg.log_scalar("train/epoch", epoch, step=step)
-                    for k, v in losses.items():
-                        if v.numel() == 1:
-                            lg.log_scalar(f"train/{k}", v.item(), step=step)
+                _log_scalars(loggers, losses, total.item(), rate, at.epoch, at.step)
             bar.update(1)
-            if every_ckpt and step % int(every_ckpt) == 0:
+            if every_ckpt and at.step % int(every_ckpt) == 0:
                 checkpoint()
-            if max_steps is not None and step >= max_steps:
+            if max_steps is not None and at.step >= max_steps:
                 break
         else:
-            epoch, batch_in_epoch = epoch + 1, 0
+            at.epoch, at.batch_in_epoch = at.epoch + 1, 0
         checkpoint()
     report_progress("trained")
     bar.close()
