@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 import wldm
 from wldm.atomic import atomic_path
 from wldm.config import import_modules
+from wldm.data.storage import file_sha256
 from wldm.data.kmeans import ActionKMeans
 from wldm.modules import PolicyParts, make_policy
 
@@ -73,3 +74,25 @@ def parts_from_checkpoint(state: dict) -> PolicyParts:
     parts = make_policy(cfg.pop("backbone"), kmeans=ActionKMeans(state["kmeans_centers"]), **cfg)
     parts.modules().load_state_dict(state["model"])
     return parts
+
+
+EXECUTION_PARTS = ("encoder", "action_head")  # what a policy runs (the prior and the skill head train only)
+
+
+def export_policy(src: str | Path, dst: str | Path) -> dict:
+    """Write the executable part of checkpoint ``src`` to ``dst``: the encoder and action head, the
+    k-means, the configs and the provenance, without the prior, the skill head, the optimizer or the
+    RNG states (a few times smaller). :func:`parts_from_checkpoint` rebuilds its policy. Returns the
+    exported state."""
+    state = load_checkpoint(src)
+    policy_config = dict(state["policy_config"], prior=None, skill_head=False)
+    model = {k: v for k, v in state["model"].items() if k.split(".", 1)[0] in EXECUTION_PARTS}
+    keep = ("format", "wldm_version", "config", "method", "seed", "dataset_hash", "epoch", "step", "train_seconds",
+            "kmeans_centers")
+    exported = {k: state[k] for k in keep} | {"policy_config": policy_config, "model": model,
+                                             "exported_from": {"sha256": file_sha256(Path(src))}}
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(dst) as tmp:
+        torch.save(exported, tmp)
+    return exported

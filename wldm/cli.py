@@ -20,6 +20,9 @@ def _main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
     q.add_argument("overrides", nargs="*", help="config overrides, e.g. seed=1 out_dir=outputs/qs")
+    q.add_argument("--export", metavar="RUNS", default=None,
+                   help="instead: export RUNS/{wldm,vbet}/last.pt (a quick reproduce runs folder) as the committed "
+                        "policies of wldm/assets/quickstart")
     tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw method=vbet epochs=2)")
     tr.add_argument("overrides", nargs="*")
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
@@ -77,8 +80,11 @@ def _main(argv: list[str] | None = None) -> int:
 
     if args.command == "quickstart":
         from wldm.config import load_config
-        from wldm.quickstart import run
+        from wldm.quickstart import export_pretrained, run
 
+        if args.export:
+            print(f"exported: {export_pretrained(args.export)}")
+            return 0
         run(load_config("quickstart", args.overrides))
         return 0
     if args.command == "train":
