@@ -53,6 +53,42 @@ def test_sampler_shards_are_the_global_batch(tiny):
         assert torch.equal(torch.cat([p[key] for p in parts]), full[key]), key
 
 
+def _run(cmd: list[str], timeout: int = 300) -> None:
+    """``cmd`` in its own process group (on a timeout the torchrun ranks go too, not only torchrun)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail(f"{cmd[:6]} did not finish in {timeout} s:\n" + out[-3000:] + err[-3000:])
+    assert proc.returncode == 0, out[-3000:] + err[-3000:]
+
+
+@pytest.mark.parametrize("method", ["wldm", "vbet"])
+def test_two_gloo_processes_give_the_gradient_of_one_unclipped(tiny, tmp_path, method):
+    """The first backward's gradients, no optimizer and no clipping in between: two DDP processes, each on its
+    shard, give the single process's gradient of the same global batch (a wrong scale would show here; Adam
+    and clipping hide it in the weights)."""
+    args = overrides(tiny, tmp_path, method)
+    _run([sys.executable, str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "one.pt"), *args])
+    _run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+          str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "two.pt"), *args])
+    one, two = torch.load(tmp_path / "one.pt"), torch.load(tmp_path / "two.pt")
+    assert one.keys() == two.keys() and len(one) > 10
+    norms = []
+    def error(a: torch.Tensor, b: torch.Tensor) -> float:  # the largest difference, relative to b's scale
+        return float((a - b).abs().max() / b.abs().max().clamp_min(1e-12))
+
+    for name, grad in one.items():
+        assert error(two[name], grad) < 1e-5, (name, error(two[name], grad))  # float rounding: ~1e-6 seen
+        norms.append(grad.norm())
+    assert sum(norms) > 1e-3  # gradients that are there to compare
+    assert all(error(g / 2, one[k]) > 0.4 for k, g in two.items() if one[k].abs().max() > 0)  # a wrong scale fails
+
+
 @pytest.mark.parametrize("method", ["wldm", "vbet"])
 def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
     """``torchrun --nproc_per_node 2`` gives the parameters of a single process with the same global batch."""

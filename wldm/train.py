@@ -126,6 +126,14 @@ def window_sampler(cfg: DictConfig, data):
     return data.train.sampler(int(cfg.batch_size), spec=spec, seed=int(cfg.seed))
 
 
+def set_batch_shard(loss, sampler, batch_in_epoch: int, batch_size: int, rank: int, world: int) -> int:
+    """Data parallelism: tell ``loss`` which rows of the epoch's batch ``batch_in_epoch`` this process holds
+    (``loss.set_shard``; the sampler's ``shard=(rank, world)`` gives them); returns the global batch's size."""
+    n_global = min(batch_size, sampler.n_anchors - batch_in_epoch * batch_size)
+    loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
+    return n_global
+
+
 def planned_steps(cfg: DictConfig, data) -> int:
     """The optimizer steps a run of ``cfg`` on ``data`` takes: its epochs, or ``cfg.max_steps`` if fewer."""
     planned = int(cfg.epochs) * len(window_sampler(cfg, data))
@@ -265,8 +273,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
         for batch in sampler.iter_epoch(at.epoch, skip=at.batch_in_epoch, shard=shard):
             n_global = batch.shape[0]
             if world > 1:  # this process holds rows offset.. of the global batch
-                n_global = min(int(cfg.batch_size), sampler.n_anchors - at.batch_in_epoch * int(cfg.batch_size))
-                loss.set_shard(shard_rows(n_global, rank, world).start, n_global)
+                n_global = set_batch_shard(loss, sampler, at.batch_in_epoch, int(cfg.batch_size), rank, world)
             # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
             with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
                 losses = step_fn(batch.to(device))
