@@ -35,4 +35,5 @@ sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
 if rank == 0:
     torch.save({name: p.grad.clone() for name, p in loss.named_parameters() if p.grad is not None}, out)
 if world > 1:
+    torch.distributed.barrier()  # rank 0 has written before any process tears the group down (as train() does)
     torch.distributed.destroy_process_group()
