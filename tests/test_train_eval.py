@@ -422,17 +422,25 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
 
 
 def test_evaluation_agrees_across_env_backends_and_two_worker_processes(tiny, tmp_path):
+    """A policy that completes tasks (make run's committed V-BET), so that episodes differ: the same
+    episodes from the batched, serial and parallel backends and from two worker processes."""
     from wldm.eval.run import evaluate_checkpoint
+    from wldm.quickstart import PRETRAINED_DIR
 
-    run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
-    base = [f"checkpoint={run}/last.pt", "combos=[ODWB,DOWB,BODW]", "videos_per_combo=1", "runs_per_video=2",
-            "max_episode_steps=30", "progress=false"]
+    base = [f"checkpoint={PRETRAINED_DIR / 'vbet.pt'}", f"dataset={tiny}", "allow_other_dataset=true",
+            "combos=[ODWB,DOWB,BODW]", "videos_per_combo=1", "runs_per_video=2", "max_episode_steps=250",
+            "progress=false"]
     batched = evaluate_checkpoint(load_config("eval", base + [f"out_dir={tmp_path / 'a'}"]))
-    serial = evaluate_checkpoint(load_config("eval", base + ["backend=serial", f"out_dir={tmp_path / 'b'}"]))
-    # two local processes of a MultiSyncCollector, 2 + 1 combinations
-    workers = evaluate_checkpoint(load_config("eval", base + ["workers=2", f"out_dir={tmp_path / 'c'}"]))
     assert len(batched.episodes) == 6
-    assert batched.episodes == serial.episodes == workers.episodes
+    outcomes = {(e["ordered"], e["steps"]) for e in batched.episodes}
+    assert len(outcomes) > 1 and max(e["ordered"] for e in batched.episodes) >= 1, batched.episodes
+    serial = evaluate_checkpoint(load_config("eval", base + ["backend=serial", f"out_dir={tmp_path / 'b'}"]))
+    parallel = evaluate_checkpoint(load_config("eval", base + ["backend=parallel", f"out_dir={tmp_path / 'c'}"]))
+    # two local processes of a MultiSyncCollector, 2 + 1 combinations
+    workers = evaluate_checkpoint(load_config("eval", base + ["workers=2", f"out_dir={tmp_path / 'd'}"]))
+    assert batched.episodes == serial.episodes == parallel.episodes == workers.episodes
+    again = evaluate_checkpoint(load_config("eval", base + [f"out_dir={tmp_path / 'e'}"]))
+    assert again.episodes == batched.episodes  # and the same again: episodes are fixed by their seeds
 
 
 def test_split_slots_shares_contiguously():
