@@ -443,6 +443,33 @@ def test_evaluation_agrees_across_env_backends_and_two_worker_processes(tiny, tm
     assert again.episodes == batched.episodes  # and the same again: episodes are fixed by their seeds
 
 
+def test_an_evaluation_read_back_is_the_one_run_again_on_episodes_that_differ(tiny, tmp_path):
+    """reproduce's ``reuse_evals``: a stored evaluation read back, and one run again (``reuse=False``), give the
+    same episodes, with a policy that completes tasks (make run's committed V-BET)."""
+    from wldm.quickstart import load_pretrained
+    from wldm.reproduce.rows import stored_evaluation
+
+    parts = parts_from_checkpoint(load_pretrained("vbet"))
+    data = load_dataset(tiny)
+    ev = dict(combos=["ODWB", "DOWB", "BODW"], videos_per_combo=1, runs_per_video=2, max_episode_steps=250,
+              video_frames=parts.config.video_frames, progress=False)
+    calls = []
+
+    def run():
+        calls.append(1)
+        return evaluate(parts.policy(), data, **ev)
+
+    key = {"eval": {"runs_per_video": 2}}
+    first, reused = stored_evaluation(tmp_path / "eval", key, run, reuse=True)
+    assert not reused and len({(e["ordered"], e["steps"]) for e in first.episodes}) > 1
+    back, reused = stored_evaluation(tmp_path / "eval", key, run, reuse=True)
+    assert reused and len(calls) == 1 and back.episodes == first.episodes
+    again, reused = stored_evaluation(tmp_path / "eval", key, run, reuse=False)
+    assert not reused and len(calls) == 2 and again.episodes == first.episodes
+    _, reused = stored_evaluation(tmp_path / "eval", {"eval": {"runs_per_video": 3}}, run, reuse=True)
+    assert not reused and len(calls) == 3  # another protocol: evaluated, not read back
+
+
 def test_split_slots_shares_contiguously():
     from wldm.eval.evaluate import split_slots
 
