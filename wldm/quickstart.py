@@ -3,7 +3,6 @@ and evaluate the quick-profile policies committed in ``wldm/assets/quickstart`` 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -11,16 +10,12 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from wldm.config import load_config
+from wldm.data.storage import content_hash
 
 PRETRAINED_DIR = Path(__file__).resolve().parent / "assets" / "quickstart"
 MANIFEST = "manifest.json"
 EXPORT_COMMAND = ("wldm reproduce table1 --quick --jobs 2 --seeds 3 && "
                   "wldm quickstart --export outputs/reproduce/runs/mw-quick")
-
-
-def config_sha256(config: dict) -> str:
-    """The SHA-256 of a checkpoint's training config (key-sorted JSON)."""
-    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
 
 
 def export_pretrained(runs: str | Path, methods=("wldm", "vbet"), out: str | Path = PRETRAINED_DIR) -> Path:
@@ -36,7 +31,7 @@ def export_pretrained(runs: str | Path, methods=("wldm", "vbet"), out: str | Pat
     for method in methods:
         state = export_policy(Path(runs) / method / "last.pt", out / f"{method}.pt")
         entries[method] = {"file": f"{method}.pt", "sha256": file_sha256(out / f"{method}.pt"),
-                           "config_sha256": config_sha256(state["config"]), "dataset_hash": state["dataset_hash"],
+                           "config_sha256": content_hash(state["config"]), "dataset_hash": state["dataset_hash"],
                            "step": state["step"], "seed": state["seed"], "source_sha256": state["exported_from"]["sha256"]}
     write_json_atomic(out / MANIFEST, {"made_by": EXPORT_COMMAND, **code_stamp(), "policies": entries})
     return out
@@ -57,7 +52,7 @@ def load_pretrained(method: str, directory: str | Path = PRETRAINED_DIR) -> dict
     if file_sha256(path) != entry["sha256"]:
         raise ValueError(f"{path} is not the file its manifest names (SHA-256 differs): made by `{manifest['made_by']}`")
     state = load_checkpoint(path)
-    for what, value in (("config_sha256", config_sha256(state["config"])), ("dataset_hash", state["dataset_hash"])):
+    for what, value in (("config_sha256", content_hash(state["config"])), ("dataset_hash", state["dataset_hash"])):
         if value != entry[what]:
             raise ValueError(f"{path}: its {what} {value[:12]} is not its manifest's {entry[what][:12]}")
     return state

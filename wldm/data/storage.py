@@ -41,15 +41,14 @@ def file_manifest(root: Path, exclude: tuple[str, ...] = (META_FILE,)) -> dict[s
     return manifest
 
 
-def content_hash(manifest: dict[str, dict]) -> str:
-    """One hash of a manifest (paths, sizes and file hashes)."""
-    return hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()
+def content_hash(obj: dict) -> str:
+    """The SHA-256 of ``obj`` as key-sorted JSON: of a manifest (paths, sizes and file hashes), a meta, a config."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
 
 
 def meta_digest(meta: dict) -> str:
     """The SHA-256 of a dataset's ``meta.json`` content, its own ``meta_sha256`` field left out."""
-    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
-    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+    return content_hash({k: v for k, v in meta.items() if k != "meta_sha256"})
 
 
 def write_meta(root: Path, meta: dict) -> None:
