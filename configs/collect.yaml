@@ -11,3 +11,4 @@ max_episode_steps: null # null: the suite's budget (1000 Meta-World, 500 Kitchen
 n_clusters: 32          # action k-means bins (BeT head and skill labels)
 max_passes: null         # null: 4 (Meta-World), 10 (Kitchen: some chains succeed ~60% of the time)
 frames_per_batch: 200
+expert: {}              # settings of the suite's expert to change (KitchenExpertConfig / ExpertConfig), e.g. expert.dart_std=0.1

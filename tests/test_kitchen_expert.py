@@ -3,6 +3,7 @@ TorchRL policy and a tiny Kitchen dataset."""
 
 import numpy as np
 import pytest
+import torch
 
 from wldm.envs.kitchen_control import FRONT, KitchenKinematics, PoseController, orientation_error
 from wldm.envs.kitchen_expert import KitchenExpert
@@ -193,3 +194,78 @@ def test_reproduce_refuses_rows_whose_alpha_never_switches_on_before_collecting(
     with pytest.raises(ValueError, match=r"row 'wldmm': unknown method 'wldmm' for suite 'kitchen'; expected one of"):
         reproduce("typo", cfg)
     assert not data.exists() and not (tmp_path / "out").exists()  # refused before collecting or writing
+
+
+@pytest.fixture(scope="module")
+def perturbed_kitchen(tmp_path_factory):
+    """One training combination, one demonstration, collected with DART perturbations."""
+    from wldm.data.collect import CollectConfig, collect
+
+    cfg = CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=1, workers=1, expert={"dart_std": 0.02})
+    return collect(cfg, tmp_path_factory.mktemp("data") / "kitchen_dart", progress=False)
+
+
+def test_labels_are_the_clean_expert_actions_and_the_executed_ones_carry_the_perturbation(perturbed_kitchen):
+    """The stored ``action`` is the expert's clean action of each recorded state, ``executed_action`` what the
+    env ran: a fresh expert of the episode's seed, fed the recorded states, gives both again."""
+    from wldm.data import load_dataset
+    from wldm.envs.kitchen_expert import KitchenExpert, KitchenExpertConfig
+
+    data = load_dataset(perturbed_kitchen)
+    assert data.meta["expert"]["dart_std"] == 0.02 and data.meta["expert"]["clean_labels"] is True
+    episode = data.train.episode(0)
+    seed = int(data.train.episodes["seed"][0])
+    expert = KitchenExpert("KBTL", seed=np.random.SeedSequence([0, seed]), config=KitchenExpertConfig(dart_std=0.02))
+    obs, done = episode["observation"].double().numpy(), episode["next", "task_completed"].numpy()
+    executed, labels = [], []
+    for t in range(len(obs)):
+        executed.append(expert.act(obs[t], done[t - 1] if t else np.zeros(7, dtype=bool)))
+        labels.append(expert.label)
+    np.testing.assert_allclose(np.array(labels), episode["action"].numpy(), atol=1e-6)
+    np.testing.assert_allclose(np.array(executed), episode["executed_action"].numpy(), atol=1e-6)
+    gap = (episode["executed_action"] - episode["action"]).abs()
+    # the arm's free-space moves were perturbed (mean gap 0.14; 0.01 from the transit noise alone) ...
+    assert gap[:, :7].mean() > 0.05
+    assert (gap[:, :7].amax(-1) == 0).float().mean() > 0.2  # ... not its grasps and articulations (46% of steps)
+    assert gap[:, 7:].max() == 0  # ... and never the gripper
+
+
+def test_a_collected_episode_replays_from_its_seed_to_the_same_states(perturbed_kitchen):
+    """Resetting the env with the episode's seed and executing the stored ``executed_action`` reproduces
+    every recorded observation and the task completions."""
+    from wldm.data import load_dataset
+    from wldm.envs import make_env
+
+    data = load_dataset(perturbed_kitchen)
+    episode = data.train.episode(0)
+    seed = int(data.train.episodes["seed"][0])
+    env = make_env(suite="kitchen", tasks="KBTL", episode_plan=[("KBTL", seed)], max_episode_steps=500)
+    td = env.reset()
+    for t in range(episode.shape[0]):
+        assert torch.equal(td["observation"], episode["observation"][t]), f"step {t} differs"
+        td["action"] = episode["executed_action"][t]
+        td = env.step(td)
+        assert torch.equal(td["next", "task_completed"], episode["next", "task_completed"][t])
+        td = td["next"]
+    env.close()
+    # the labels alone do not replay: the perturbation changed the states
+    env_labels = make_env(suite="kitchen", tasks="KBTL", episode_plan=[("KBTL", seed)], max_episode_steps=500)
+    td = env_labels.reset()
+    for t in range(50):
+        td["action"] = episode["action"][t]
+        td = env_labels.step(td)["next"]
+    assert not torch.equal(td["observation"], episode["observation"][50])
+    env_labels.close()
+
+
+def test_unknown_expert_settings_are_refused_with_the_known_ones():
+    from wldm.data.collect import CollectConfig
+    from wldm.envs import expert_policy
+
+    with pytest.raises(ValueError, match=r"\['dart_sdt'\] are not settings of the kitchen expert.*'dart_std'"):
+        expert_policy("kitchen", config={"dart_sdt": 0.1})
+    with pytest.raises(ValueError, match="not settings of the kitchen expert"):
+        CollectConfig(suite="kitchen", expert={"dart_sdt": 0.1}).validate()
+    with pytest.raises(ValueError, match="dart_scope must be 'free' or 'all'"):
+        KitchenExpert("MKBT", seed=0, config=expert_policy("kitchen", config={"dart_scope": "some"}).config)
+    assert expert_policy("kitchen", config={"speed_range": [0.9, 1.0]}).config.speed_range == (0.9, 1.0)

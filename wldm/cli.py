@@ -16,6 +16,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["floor"] and argv[1:2] not in (["-h"], ["--help"]):  # its own options, all passed on
+        from wldm.floor import main as floor_main
+
+        return floor_main(argv[1:])
     parser = argparse.ArgumentParser(prog="wldm", description="WL-DM on TorchRL")
     sub = parser.add_subparsers(dest="command", required=True)
     q = sub.add_parser("quickstart", help="the small embedded default job (make run)")
@@ -66,6 +70,9 @@ def _main(argv: list[str] | None = None) -> int:
     info.add_argument("--split", default=None, help="one of the suite's other held-out sets (e.g. train15)")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
+    fl = sub.add_parser("floor", help="the imitation floor of a dataset: state-only BC told the task order, run on "
+                                      "the training combinations (--data DIR --out DIR ...)")
+    fl.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.floor")
     # overrides may also follow the options (`wldm reproduce table1 --quick seed=1`)
     args, extra = parser.parse_known_args(argv)
     if extra:
@@ -119,6 +126,10 @@ def _main(argv: list[str] | None = None) -> int:
         from wldm.envs.check import main as check_main
 
         return check_main(args.rest)
+    if args.command == "floor":
+        from wldm.floor import main as floor_main
+
+        return floor_main([*args.rest, "--help"])
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -18,7 +18,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Iterator
@@ -66,6 +66,13 @@ class CollectConfig:
     n_clusters: int = 32
     max_passes: int | None = None  # rounds of replacement episodes for rejected demonstrations (4; Kitchen 10)
     frames_per_batch: int = 200  # per worker
+    expert: dict = field(default_factory=dict)  # settings of the suite's expert to change, e.g. {"dart_std": 0.1}
+
+    def expert_config(self):
+        """The expert's full settings (the suite's defaults with :attr:`expert` applied)."""
+        from wldm.envs import expert_config
+
+        return expert_config(self.suite, self.expert)
 
     def resolved_combos(self) -> list[str]:
         suite = get_suite(self.suite)
@@ -89,11 +96,15 @@ class CollectConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         self.resolved_combos()
+        self.expert_config()
 
     def fingerprint(self) -> str:
         """What the demonstrations depend on (not ``workers``: results do not)."""
         keys = ("suite", "pixels", "image_size", "camera", "seed", "max_episode_steps")
-        return hashlib.sha256(json.dumps({k: getattr(self, k) for k in keys}).encode()).hexdigest()[:16]
+        record = {k: getattr(self, k) for k in keys}
+        if self.expert:
+            record["expert"] = asdict(self.expert_config())
+        return hashlib.sha256(json.dumps(record).encode()).hexdigest()[:16]
 
 
 def episode_seed(seed: int, combo_index: int, attempt: int, k: int) -> int:
@@ -133,8 +144,9 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
         )
         for chunk in chunks
     ]
-    keys = list(STEP_KEYS) + (["pixels"] if cfg.pixels else []) + ["task_order", "episode_seed"]
-    policy = expert_policy(cfg.suite, seed=cfg.seed)
+    policy = expert_policy(cfg.suite, seed=cfg.seed, config=cfg.expert)
+    labels = ["expert_action"] if "expert_action" in policy.out_keys else []
+    keys = list(STEP_KEYS) + labels + (["pixels"] if cfg.pixels else []) + ["task_order", "episode_seed"]
     if len(makers) > 1:
         env = None
         collector = MultiSyncCollector(
@@ -158,7 +170,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
                     pending[w] = []
                     start = t + 1
                     if finished[w] < len(chunks[w]):
-                        yield chunks[w][finished[w]][2], torch.cat(pieces)
+                        yield chunks[w][finished[w]][2], as_demonstration(torch.cat(pieces))
                     finished[w] += 1
                 if start < batch.shape[1]:
                     pending[w].append(batch[w, start:].select(*keys))
@@ -169,6 +181,17 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
         collector.shutdown()
         if env is not None and not env.is_closed:
             env.close()
+
+
+def as_demonstration(steps: TensorDict) -> TensorDict:
+    """The steps as stored: where the expert labels its steps apart from what it executed
+    (``"expert_action"``), the label becomes ``"action"`` and the executed action ``"executed_action"``."""
+    if "expert_action" not in steps.keys():
+        return steps
+    steps = steps.clone(recurse=False)
+    steps["executed_action"] = steps["action"]
+    steps["action"] = steps.pop("expert_action")
+    return steps
 
 
 def _partial_dir(out: Path) -> Path:
@@ -320,6 +343,7 @@ def _consolidate(cfg: CollectConfig, combos: list[str], shards: Path, out: Path,
             "n_steps": n_steps,
             "frames": ["state"] + (["pixels"] if cfg.pixels else []),
             "config": asdict(cfg) | {"combos": combos},
+            "expert": asdict(cfg.expert_config()),
             "seed": cfg.seed,
             "collection": stats,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

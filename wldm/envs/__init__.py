@@ -32,17 +32,39 @@ def make_batched_env(*args, **kwargs):
     return _make_batched_env(*args, **kwargs)
 
 
-def expert_policy(suite: str, seed: int | None = None):
-    """The scripted expert of ``suite`` as a TorchRL policy (``MetaWorldExpertPolicy`` or ``KitchenExpertPolicy``)."""
+def _expert_classes(suite: str):
+    """``(policy class, config class)`` of ``suite``'s scripted expert."""
     if suite == "metaworld":
-        from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
+        from wldm.envs.metaworld_expert import ExpertConfig, MetaWorldExpertPolicy
 
-        return MetaWorldExpertPolicy(seed=seed)
+        return MetaWorldExpertPolicy, ExpertConfig
     if suite == "kitchen":
-        from wldm.envs.kitchen_expert import KitchenExpertPolicy
+        from wldm.envs.kitchen_expert import KitchenExpertConfig, KitchenExpertPolicy
 
-        return KitchenExpertPolicy(seed=seed)
+        return KitchenExpertPolicy, KitchenExpertConfig
     raise ValueError(f"unknown suite {suite!r}; expected 'metaworld' or 'kitchen'")
+
+
+def expert_config(suite: str, changes: dict | None = None):
+    """The ``suite``'s expert config (``ExpertConfig`` or ``KitchenExpertConfig``) with ``changes``
+    (field: value) applied; an unknown field is an error that lists the known ones."""
+    import dataclasses
+
+    config = _expert_classes(suite)[1]
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    unknown = sorted(set(changes or {}) - set(fields))
+    if unknown:
+        raise ValueError(f"{unknown} are not settings of the {suite} expert; expected some of {sorted(fields)}")
+    # lists from YAML become the tuples the frozen config holds
+    return config(**{k: tuple(v) if isinstance(v, list) else v for k, v in (changes or {}).items()})
+
+
+def expert_policy(suite: str, seed: int | None = None, config: dict | None = None):
+    """The scripted expert of ``suite`` as a TorchRL policy (``MetaWorldExpertPolicy`` or ``KitchenExpertPolicy``).
+
+    ``config``: settings of the suite's expert to change (:func:`expert_config`), e.g. ``{"dart_std": 0.1}``.
+    """
+    return _expert_classes(suite)[0](seed=seed, config=expert_config(suite, config))
 
 
 __all__ = [
@@ -50,6 +72,7 @@ __all__ = [
     "METAWORLD",
     "SUITES",
     "Suite",
+    "expert_config",
     "expert_policy",
     "get_suite",
     "make_batched_env",

@@ -24,13 +24,15 @@ from wldm.envs.metaworld_multi import MetaWorldMultiEnv
 from wldm.envs.tasks import get_suite
 
 
-def _kitchen_expert(combo: str, seed: int):
+def _expert(suite: str, combo: str, seed: int, config: dict | None = None):
+    """One episode's expert of ``suite`` with its settings changed by ``config`` (:func:`wldm.envs.expert_config`)."""
+    from wldm.envs import expert_config
+
+    if suite == "metaworld":
+        return MetaWorldExpert(combo, seed=seed, config=expert_config(suite, config))
     from wldm.envs.kitchen_expert import KitchenExpert
 
-    return KitchenExpert(combo, seed=seed)
-
-
-_EXPERTS = {"metaworld": MetaWorldExpert, "kitchen": _kitchen_expert}
+    return KitchenExpert(combo, seed=seed, config=expert_config(suite, config))
 
 
 @dataclass
@@ -43,10 +45,11 @@ class EpisodeResult:
     object_contact_steps: int
 
 
-def run_expert_episode(env, combo: str, seed: int, render: bool = False) -> EpisodeResult:
-    """One expert episode of ``combo`` with env seed ``seed`` (expert seed derived from it)."""
+def run_expert_episode(env, combo: str, seed: int, render: bool = False, expert: dict | None = None) -> EpisodeResult:
+    """One expert episode of ``combo`` with env seed ``seed`` (expert seed derived from it); ``expert``:
+    settings of the expert to change (what the env executes is the expert's action, noise included)."""
     obs, info = env.reset(seed=seed, options={"tasks": combo})
-    expert = _EXPERTS[env.suite.name](combo, seed=10_000 + seed)
+    expert = _expert(env.suite.name, combo, 10_000 + seed, expert)
     steps = contact_steps = 0
     while True:
         obs, _, terminated, truncated, info = env.step(expert.act(obs, info["task_completed"]))
@@ -100,20 +103,23 @@ class CheckResult:
 def check_suite(
     suite_name: str, episodes: int, combos: list[str], render_episodes: int, image_size: int,
     max_steps: int | None = None, required: float | None = None, required_per_combo: float | None = None,
+    expert: dict | None = None,
 ) -> CheckResult:
-    """Run the suite's expert on ``combos`` x ``episodes`` seeds (0, 1, ...) and print what it did (per
-    combination: episodes that completed all tasks in order, steps per episode and per task; rates)."""
+    """Run the suite's expert (its settings changed by ``expert``) on ``combos`` x ``episodes`` seeds (0, 1, ...)
+    and print what it did (per combination: episodes that completed all tasks in order, steps per episode and
+    per task; rates)."""
     suite = get_suite(suite_name)
     env = _make_env(suite_name, image_size, max_steps)
     results: list[EpisodeResult] = []
     t0 = time.perf_counter()
     for combo in combos:
-        results.extend(run_expert_episode(env, combo, seed) for seed in range(episodes))
+        results.extend(run_expert_episode(env, combo, seed, expert=expert) for seed in range(episodes))
     sim_time = time.perf_counter() - t0
     sim_steps = sum(r.steps for r in results)
 
     t0 = time.perf_counter()
-    rendered = [run_expert_episode(env, combos[i % len(combos)], 1000 + i, render=True) for i in range(render_episodes)]
+    rendered = [run_expert_episode(env, combos[i % len(combos)], 1000 + i, render=True, expert=expert)
+                for i in range(render_episodes)]
     render_time = time.perf_counter() - t0
     render_steps = sum(r.steps for r in rendered)
     env.close()
@@ -175,12 +181,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--render-episodes", type=int, default=3, help="episodes timed with rendering")
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--max-steps", type=int, default=None, help="episode budget (default: the env's)")
+    parser.add_argument("--expert", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="settings of the expert to change, e.g. dart_std=0.05 (values parsed as YAML)")
     args = parser.parse_args(argv)
+    import yaml
+
+    changes = {}
+    for item in args.expert:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--expert takes KEY=VALUE, got {item!r}")
+        changes[key] = yaml.safe_load(value)
     suite = get_suite(args.suite)
     combos = args.combos or list(suite.all_combos())
     for c in combos:
         suite.parse(c)
-    check = check_suite(args.suite, args.episodes, combos, args.render_episodes, args.image_size, args.max_steps)
+    check = check_suite(args.suite, args.episodes, combos, args.render_episodes, args.image_size, args.max_steps,
+                        expert=changes)
     if check.passed:
         print("PASS")
         return 0

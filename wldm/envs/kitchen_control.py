@@ -215,6 +215,13 @@ class PoseController:
         dq = np.where(free, dq, np.clip(dq, lo - q, hi - q))
         return dq
 
+    def velocity_step(self, kin: KitchenKinematics, velocity: np.ndarray) -> np.ndarray:
+        """Joint step ``[7]`` that moves the hand by ``velocity`` ``[3]`` (m per step) without turning it
+        (damped least squares, no null-space motion)."""
+        jac = kin.jacobian()  # [6, 7]
+        twist = np.concatenate([np.asarray(velocity, dtype=np.float64), np.zeros(3)])
+        return jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), twist)
+
     def _secondary(self, q: np.ndarray) -> np.ndarray:
         """``[7]`` null-space joint step: towards the rest posture, and away from joint limits
         within ``limit_zone`` rad of them."""

@@ -23,6 +23,13 @@ initial pose, from which every task's motion works, and passes via points in fro
 of the panel.  The module constants below are the tuned geometry.
 Each episode draws its speed, waypoint offsets, articulation aims and a slowly
 varying action noise from a seeded generator (see :class:`KitchenExpertConfig`).
+
+Labels and perturbations (DART, Laskey et al. 2017): the action executed in the env
+carries the episode's noise (transit targets and, with ``dart_std``, a perturbation of
+the hand's velocity), while :attr:`KitchenExpert.label` is the clean action the expert
+computes from the state it is in. A learner sees only the state, so the noise itself is
+unpredictable and is left out of the label; the states it drives the arm into, from which
+the expert recovers, are what a learner's own errors lead to.
 """
 
 from __future__ import annotations
@@ -71,8 +78,22 @@ class KitchenExpertConfig:
         speed_range: factor on the controller's speed limits, drawn per episode.
         offset_std: std (m) of per-episode offsets of grasp and pre-grasp points.
         aim_jitter: half-width of the uniform jitter of articulation aims (fraction of the motion).
-        noise_std: std (m) of the slowly varying noise added to position targets.
+        noise_std: std (m) of the slowly varying noise added to position targets (transit moves).
         noise_corr: AR(1) correlation of that noise from step to step.
+        dart_std: std (m per step) of the perturbation of the hand's velocity added to the
+            executed command (DART), through the arm's Jacobian: the hand is pushed off its path
+            without turning, and the arm's posture (its null space) is left alone; the gripper is
+            never perturbed.
+        dart_corr: AR(1) correlation of that perturbation from step to step.
+        dart_scope: ``"free"``: perturb only free-space moves (transits, coarse reaches, homing), where
+            the expert recovers before it touches anything; ``"all"``: every step, grasps and
+            articulations included.
+        dart_fade: distances (m) between which the perturbation fades in linearly, measured from
+            the hand to the nearer of the free-space move's target and the last place the hand was
+            unperturbed (the object it just left): none nearer than the first (a perturbed hand
+            knocks the doors, knobs and kettle it is near), in full beyond the second.
+        clean_labels: label each step with the expert's action without noise (``False``: the
+            executed, noisy action, as before DART).
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
@@ -80,6 +101,11 @@ class KitchenExpertConfig:
     aim_jitter: float = 0.05
     noise_std: float = 0.004
     noise_corr: float = 0.9
+    dart_std: float = 0.0
+    dart_corr: float = 0.8
+    dart_scope: str = "free"
+    dart_fade: tuple[float, float] = (0.05, 0.15)
+    clean_labels: bool = True
 
 
 @dataclass
@@ -92,6 +118,7 @@ class Command:
     speed: float = 1.0
     free_axis: int | None = None  # hand axis left free to rotate about
     noisy: bool = False  # add the episode's action noise (transit moves only)
+    perturb: bool = False  # a free-space move that DART may perturb (approaches, transits; not leaving an object)
     joints: np.ndarray | None = None  # joint-space target [7] instead of the pose (homing)
 
 
@@ -113,7 +140,14 @@ class KitchenExpert:
         ids = KITCHEN.parse(tasks if isinstance(tasks, str) else [int(t) for t in tasks], any_length=True)
         self.tasks = np.asarray(ids, dtype=np.int64)
         self.config = config
-        self._rng = np.random.default_rng(seed)
+        sequence = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        self._rng = np.random.default_rng(sequence)
+        # the perturbation's own stream: the episode's plan does not depend on dart_std
+        self._dart_rng = np.random.default_rng(
+            np.random.SeedSequence(sequence.entropy, spawn_key=(*sequence.spawn_key, 1)))
+        self._dart = np.zeros(3)
+        self._left_at: np.ndarray | None = None  # [3] where the hand last moved unperturbed
+        self.label: np.ndarray | None = None  # [9] the clean action of the last step (see the module doc)
         self.speed = float(self._rng.uniform(*config.speed_range))
         self.kin = KitchenKinematics()
         self.controller = PoseController()
@@ -130,7 +164,8 @@ class KitchenExpert:
 
     # ------------------------------------------------------------------ acting
     def act(self, obs: np.ndarray, completed: np.ndarray) -> np.ndarray:
-        """Action ``[9]`` float32 for the 59-d observation ``obs``.
+        """The action ``[9]`` float32 to execute for the 59-d observation ``obs`` (noise included);
+        its label is then :attr:`label`.
 
         Args:
             obs: the env's observation.
@@ -154,14 +189,40 @@ class KitchenExpert:
         self._noise = cfg.noise_corr * self._noise + np.sqrt(1 - cfg.noise_corr**2) * self._rng.normal(
             0.0, cfg.noise_std, 3
         )
+        clean_step = self._joint_step(command, noisy=False)
+        clean = self.controller.action(self.kin, clean_step, command.grip)
+        step = self._joint_step(command, noisy=True) if command.noisy and command.joints is None else clean_step
+        if cfg.dart_std > 0:
+            self._dart = cfg.dart_corr * self._dart + np.sqrt(1 - cfg.dart_corr**2) * self._dart_rng.normal(
+                0.0, cfg.dart_std, 3)
+            share = self._dart_share(command)
+            if share > 0:
+                step = step + self.controller.velocity_step(self.kin, share * self._dart)
+        executed = clean.copy() if step is clean_step else self.controller.action(self.kin, step, command.grip)
+        self.label = clean if cfg.clean_labels else executed.copy()
+        return executed
+
+    def _dart_share(self, command: Command) -> float:
+        """Share of the perturbation that ``command``'s step executes (see ``dart_scope``, ``dart_fade``)."""
+        if self.config.dart_scope == "all":
+            return 1.0
+        hand = self.kin.ee_pose()[0]
+        if not command.perturb and command.joints is None:
+            self._left_at = hand
+            return 0.0
+        distance = np.inf if command.joints is not None else float(np.linalg.norm(command.pos - hand))
+        if self._left_at is not None:
+            distance = min(distance, float(np.linalg.norm(hand - self._left_at)))
+        near, far = self.config.dart_fade
+        return float(np.clip((distance - near) / max(far - near, 1e-9), 0.0, 1.0))
+
+    def _joint_step(self, command: Command, noisy: bool) -> np.ndarray:
+        """``[7]`` joint step realising ``command``, with the episode's target noise if ``noisy``."""
         if command.joints is not None:
-            dq = np.clip(0.6 * (command.joints - self.kin.arm_q), -HOME_STEP * self.speed, HOME_STEP * self.speed)
-        else:
-            dq = self.controller.joint_step(
-                self.kin, command.pos + (self._noise if command.noisy else 0.0), command.rot,
-                command.speed * self.speed, command.free_axis,
-            )
-        return self.controller.action(self.kin, dq, command.grip)
+            return np.clip(0.6 * (command.joints - self.kin.arm_q), -HOME_STEP * self.speed, HOME_STEP * self.speed)
+        noise = self._noise if noisy and command.noisy else 0.0
+        return self.controller.joint_step(self.kin, command.pos + noise, command.rot, command.speed * self.speed,
+                                          command.free_axis)
 
     # --------------------------------------------------------------- primitives
     def _jitter(self, scale: float = 1.0) -> np.ndarray:
@@ -173,9 +234,11 @@ class KitchenExpert:
 
     def _reach(
         self, pos: np.ndarray, rot: np.ndarray, grip: float, tol: float = 0.01, ang_tol: float = 0.08,
-        speed: float = 1.0, max_steps: int = 60, free_axis: int | None = None,
+        speed: float = 1.0, max_steps: int = 60, free_axis: int | None = None, perturb: bool | None = None,
     ) -> Iterator[Command]:
-        """Move to a fixed pose until within ``tol`` (m) and ``ang_tol`` (rad)."""
+        """Move to a fixed pose until within ``tol`` (m) and ``ang_tol`` (rad). ``perturb``: whether DART may
+        perturb the move (default: coarse moves, ``tol`` >= 2 cm)."""
+        perturb = tol >= 0.02 if perturb is None else perturb
         self.phase = "reach"
         best, since_best = np.inf, 0
         for _ in range(max_steps):
@@ -193,7 +256,7 @@ class KitchenExpert:
                 since_best += 1
                 if since_best >= 6:
                     return
-            yield Command(pos, rot, grip, speed, free_axis, noisy=tol >= 0.02)
+            yield Command(pos, rot, grip, speed, free_axis, noisy=tol >= 0.02, perturb=perturb)
 
     def _transit(self, pre: np.ndarray, rot: np.ndarray, grip: float, free_axis: int | None = None) -> Iterator[Command]:
         """Between tasks, pass through a point in front of the cabinets and the stove panel.
@@ -260,7 +323,7 @@ class KitchenExpert:
     def _retreat(self, distance: float, grip: float = OPEN, free_axis: int | None = None) -> Iterator[Command]:
         """Back off along the hand's approach axis."""
         pos, rot = self.kin.ee_pose()
-        yield from self._reach(pos - rot[:, 2] * distance, rot, grip, tol=0.02, ang_tol=0.3, max_steps=15,
+        yield from self._reach(pos - rot[:, 2] * distance, rot, grip, tol=0.02, ang_tol=0.3, max_steps=15, perturb=False,
                                free_axis=free_axis)
 
     def _articulate(
@@ -390,7 +453,7 @@ class KitchenExpert:
         yield from self._hold(OPEN, 2)
         yield from self._retreat(0.08)
         hand, _ = kin.ee_pose()  # clear of the knob: untwist the wrist before the next task
-        yield from self._reach(hand, rot, OPEN, tol=0.03, ang_tol=0.25, max_steps=12)
+        yield from self._reach(hand, rot, OPEN, tol=0.03, ang_tol=0.25, max_steps=12, perturb=False)
 
     def _light(self) -> Iterator[Command]:
         kin = self.kin
@@ -437,14 +500,16 @@ class KitchenExpert:
         yield from self._hold(OPEN, 2)
         yield from self._retreat(0.12)
         hand, _ = kin.ee_pose()  # clear the kettle's handle before the arm moves on
-        yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12)
+        yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12, perturb=False)
 
 
 class KitchenExpertPolicy(ScriptedExpertPolicy):
-    """The Kitchen expert as a TorchRL policy (``td -> td`` writing ``"action"`` [9] and
-    ``"current_task"``): keys, seeding and per-episode resets as :class:`~wldm.envs.scripted.ScriptedExpertPolicy`."""
+    """The Kitchen expert as a TorchRL policy (``td -> td`` writing the executed ``"action"`` [9], its clean
+    label ``"expert_action"`` [9] and ``"current_task"``): keys, seeding and per-episode resets as
+    :class:`~wldm.envs.scripted.ScriptedExpertPolicy`."""
 
     action_dim = 9
+    separate_labels = True
 
     def __init__(self, seed: int | None = None, config: KitchenExpertConfig | None = None) -> None:
         super().__init__(seed=seed, config=KitchenExpertConfig() if config is None else config)

@@ -25,14 +25,23 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
     expert of an episode is then seeded by ``(seed, episode_seed)``, so a
     demonstration is reproduced by its combination and episode seed alone.
 
+    Experts whose executed action carries noise that their label leaves out (the Kitchen
+    expert's DART perturbations: ``separate_labels = True``) also write ``"expert_action"``,
+    the clean action of the state (their ``label``); collection stores it as the
+    demonstration's ``"action"`` and the executed one as ``"executed_action"``.
+
     Args:
         seed: seed of the per-episode seeds.
         config: the expert's randomness.
     """
 
     in_keys = ["observation", "task_completed", "task_order", "is_init", "episode_seed"]
-    out_keys = ["action", "current_task"]
     action_dim: int
+    separate_labels: bool = False
+
+    @property
+    def out_keys(self) -> list[str]:
+        return ["action", "expert_action", "current_task"] if self.separate_labels else ["action", "current_task"]
 
     def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence):
         """A fresh one-episode expert (with ``act(obs, completed)`` and ``current_task``) for ``order``."""
@@ -58,6 +67,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         if len(self._experts) != obs.shape[0]:
             self._experts = [None] * obs.shape[0]
         actions = np.empty((obs.shape[0], self.action_dim), dtype=np.float32)
+        labels = np.empty_like(actions)
         current = np.empty(obs.shape[0], dtype=np.int64)
         for i in range(obs.shape[0]):
             if is_init[i] or self._experts[i] is None:
@@ -67,8 +77,11 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
                     seed = int(self._seeds.integers(2**31))
                 self._experts[i] = self.make_expert(order[i], seed)
             actions[i] = self._experts[i].act(obs[i], completed[i])
+            labels[i] = self._experts[i].label if self.separate_labels else actions[i]
             current[i] = self._experts[i].current_task
         device = tensordict.device
         tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, self.action_dim))
+        if self.separate_labels:
+            tensordict.set("expert_action", torch.as_tensor(labels, device=device).reshape(*batch, self.action_dim))
         tensordict.set("current_task", torch.as_tensor(current, device=device).reshape(batch))
         return tensordict

@@ -1,0 +1,75 @@
+"""The state-only BC floor: its training windows, its executed policy, and the run that writes floor.json."""
+
+import json
+
+import pytest
+import torch
+
+from wldm.envs.tasks import KITCHEN
+
+
+@pytest.fixture(scope="module")
+def tiny_train_kitchen(tmp_path_factory):
+    """One training combination, one demonstration."""
+    from wldm.data.collect import CollectConfig, collect
+
+    cfg = CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=1, workers=1)
+    return collect(cfg, tmp_path_factory.mktemp("data") / "kitchen", progress=False)
+
+
+def test_history_windows_hold_the_last_observations_clamped_at_the_episode_start(tiny_train_kitchen):
+    from wldm.data import load_dataset
+    from wldm.floor import history_windows
+
+    data = load_dataset(tiny_train_kitchen)
+    obs, order, action = history_windows(data.train, history=4)
+    episode = data.train.episode(0)
+    T = episode.shape[0]
+    assert obs.shape == (T, 4, 59) and order.shape == (T, 4) and action.shape == (T, 9)
+    assert torch.equal(obs[10], episode["observation"][7:11])  # o_7 .. o_10, the newest last
+    assert torch.equal(obs[1], episode["observation"][[0, 0, 0, 1]])  # before the start: the first one repeated
+    assert torch.equal(action[10], episode["action"][10])
+    assert order[0].tolist() == [KITCHEN.letters.index(c) for c in "KBTL"]
+
+
+def test_the_executed_policy_sees_the_training_windows(tiny_train_kitchen):
+    """Acting step by step over a demonstration, the policy's actions are those of the net on the training
+    windows of the same steps: its history is the training input (restarted where ``is_init`` is set)."""
+    from tensordict import TensorDict
+
+    from wldm.data import load_dataset
+    from wldm.floor import FloorConfig, build_floor, history_windows
+    from wldm.modules.state_bc import StateBCPolicy
+
+    data = load_dataset(tiny_train_kitchen)
+    torch.manual_seed(0)
+    net, head = build_floor(data, FloorConfig(history=3, hidden=32))
+    obs, order, _ = history_windows(data.train, history=3)
+    expected = head.act(net(obs, order))  # [T, 9]
+    policy = StateBCPolicy(net, head)
+    episode = data.train.episode(0)
+    acted = []
+    for start in (True, False):  # a second episode after the first: the history restarts at is_init
+        for t in range(30):
+            td = TensorDict({"observation": episode["observation"][t][None], "task_order": order[t][None],
+                             "is_init": torch.tensor([t == 0])}, batch_size=[1])
+            acted.append(policy(td)["action"][0])
+    acted = torch.stack(acted)
+    torch.testing.assert_close(acted[:30], expected[:30].clamp(-1, 1))
+    torch.testing.assert_close(acted[30:], expected[:30].clamp(-1, 1))
+
+
+def test_run_floor_fits_and_writes_its_record(tiny_train_kitchen, tmp_path):
+    """A short fit of one demonstration lowers the loss several-fold; the closed-loop run on the training
+    combination writes floor.json with the success counts, the first-task rate and the fit."""
+    from wldm.floor import FloorConfig, run_floor
+
+    cfg = FloorConfig(steps=300, batch_size=128, hidden=64, runs_per_video=1, max_episode_steps=30)
+    record = run_floor(tiny_train_kitchen, tmp_path, cfg, progress=False)
+    saved = json.loads((tmp_path / "floor.json").read_text())
+    assert saved["summary"] == record["summary"] and list(saved["per_combo"]) == ["KBTL"]
+    assert len(saved["episodes"]) == 1 and saved["episodes"][0]["steps"] == 30
+    assert 0.0 <= saved["first_task_rate"] <= 1.0 and saved["dataset_hash"]
+    curve = saved["fit"]["curve"]
+    assert curve[0]["step"] == 1 and curve[-1]["step"] == 300
+    assert curve[-1]["loss_bc"] < 0.3 * curve[0]["loss_bc"], curve

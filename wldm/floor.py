@@ -1,0 +1,201 @@
+"""The imitation floor of a dataset: state-only BC told the task order, trained and run on the training combinations.
+
+``wldm floor --data data/kitchen --out outputs/floor/kitchen`` trains
+:class:`~wldm.modules.state_bc.StateBCNet` with C-BeT's BeT loss on every step of the
+training split, then runs it closed loop on the training combinations (TorchRL collectors,
+:func:`wldm.eval.evaluate`) and writes ``floor.json``: the success counts, how often the first
+task is done, and the fit. No video is involved, so a dataset whose floor cannot complete the
+first task cannot be imitated by a video-conditioned policy either.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from wldm.atomic import write_json_atomic
+from wldm.data import load_dataset
+from wldm.data.dataset import DemoSplit
+from wldm.envs.tasks import get_suite
+from wldm.modules.heads import BeTHead
+from wldm.modules.state_bc import StateBCNet, StateBCPolicy
+from wldm.objectives.state_bc import StateBCLoss
+from wldm.provenance import code_stamp
+
+
+@dataclass
+class FloorConfig:
+    """Settings of the floor: model, training and the closed-loop evaluation."""
+
+    history: int = 4  # observations per input, the newest last
+    hidden: int = 256
+    layers: int = 2
+    steps: int = 20000
+    batch_size: int = 512
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    offset_loss_scale: float = 1000.0
+    seed: int = 0
+    videos_per_combo: int = 1  # the policy ignores the video: each run is one episode seed
+    runs_per_video: int = 4
+    max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
+
+
+def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Every step of ``split`` as ``(observations [S, K, obs_dim], task order [S, N], action [S, A])``.
+
+    Steps before an episode's first are its first observation repeated, as the policy
+    fills its history at an episode's start.
+    """
+    obs_all, act_all = split.steps["observation"], split.steps["action"]
+    index, orders = [], []
+    for start, length, tasks in zip(split.episodes["start"].tolist(), split.episodes["length"].tolist(),
+                                    split.episodes["tasks"]):
+        t = torch.arange(start, start + length)  # [T]
+        lags = torch.arange(history - 1, -1, -1)  # [K]: oldest first
+        index.append((t[:, None] - lags).clamp_min(start))  # [T, K]
+        orders.append(tasks.expand(length, -1))
+    index = torch.cat(index)
+    return obs_all[index.flatten()].reshape(*index.shape, -1).float(), torch.cat(orders), act_all[index[:, -1]].float()
+
+
+def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int = 0) -> dict:
+    """How differently the data labels nearby states: for sampled steps, the nearest step (standardised
+    observation) of another demonstration of the same combination, and how far apart their actions are.
+
+    Returns the median observation distance of those pairs and, over the closer half of them,
+    the mean action distance (L2 over the arm's dimensions, the gripper's excluded where it has
+    two: it flips between +-1) and the share of pairs whose labels differ by more than 0.5 on
+    some dimension. Labels a state cannot predict (noise, hidden phase) make close states
+    differ.
+    """
+    g = torch.Generator().manual_seed(seed)
+    obs_all, act_all = split.steps["observation"], split.steps["action"]
+    episodes = split.episodes
+    scale = None
+    obs_d, act_d, jump = [], [], []
+    for combo in sorted(set(episodes["combo"].tolist())):
+        rows = (episodes["combo"] == combo).nonzero().flatten().tolist()
+        if len(rows) < 2:
+            continue
+        index = torch.cat([torch.arange(int(episodes["start"][r]), int(episodes["start"][r] + episodes["length"][r]))
+                           for r in rows])
+        owner = torch.cat([torch.full((int(episodes["length"][r]),), r) for r in rows])
+        obs, act = obs_all[index].float(), act_all[index].float()
+        if scale is None:
+            scale = obs.std(0).clamp_min(1e-3)
+        z = obs / scale
+        q = torch.randperm(len(index), generator=g)[:queries_per_combo]
+        dist = torch.cdist(z[q], z)  # [Q, S]
+        dist[owner[q][:, None] == owner[None, :]] = float("inf")  # another demonstration only
+        d, nn = dist.min(1)
+        arm = act.shape[-1] - 2 if act.shape[-1] > 4 else act.shape[-1]
+        obs_d.append(d)
+        act_d.append((act[q, :arm] - act[nn, :arm]).norm(dim=-1))
+        jump.append((act[q, :arm] - act[nn, :arm]).abs().amax(-1) > 0.5)
+    if not obs_d:  # no combination with two demonstrations
+        return {"pairs": 0}
+    obs_d, act_d, jump = torch.cat(obs_d), torch.cat(act_d), torch.cat(jump)
+    close = obs_d <= obs_d.median()
+    return {"pairs": int(obs_d.numel()), "median_obs_distance": float(obs_d.median()),
+            "close_action_distance": float(act_d[close].mean()), "close_label_jump_rate": float(jump[close].float().mean()),
+            "action_distance": float(act_d.mean())}
+
+
+def build_floor(dataset, cfg: FloorConfig) -> tuple[StateBCNet, BeTHead]:
+    """The untrained floor for ``dataset``: standardised by its training observations, binned by its k-means."""
+    suite = get_suite(dataset.suite)
+    obs = dataset.train.steps["observation"]
+    train_obs = obs[torch.cat([torch.arange(s, s + n) for s, n in zip(dataset.train.episodes["start"].tolist(),
+                                                                      dataset.train.episodes["length"].tolist())])]
+    net = StateBCNet(dataset.obs_dim, len(suite.task_names), suite.combo_length, cfg.history, cfg.hidden,
+                     cfg.layers, train_obs.float().mean(0), train_obs.float().std(0))
+    return net, BeTHead(cfg.hidden, dataset.kmeans)
+
+
+def train_floor(dataset, cfg: FloorConfig, log_every: int = 1000) -> tuple[StateBCPolicy, dict]:
+    """Train the floor on every step of the training split; returns the policy and the fit's record."""
+    torch.manual_seed(cfg.seed)
+    net, head = build_floor(dataset, cfg)
+    loss_fn = StateBCLoss(net, head, offset_loss_scale=cfg.offset_loss_scale)
+    obs, order, action = history_windows(dataset.train, cfg.history)
+    optim = torch.optim.AdamW(loss_fn.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optim, cfg.steps)
+    g = torch.Generator().manual_seed(cfg.seed)
+    curve, t0 = [], time.perf_counter()
+    for step in range(cfg.steps):
+        rows = torch.randint(obs.shape[0], (cfg.batch_size,), generator=g)
+        batch = TensorDict({"observation": obs[rows], "task_order": order[rows], "action": action[rows]},
+                           batch_size=[cfg.batch_size])
+        out = loss_fn(batch)
+        optim.zero_grad(set_to_none=True)
+        out["loss_bc"].backward()
+        optim.step()
+        schedule.step()
+        if step == 0 or (step + 1) % log_every == 0 or step + 1 == cfg.steps:
+            curve.append({"step": step + 1, **{k: v.item() for k, v in out.items()}})
+    fit = {"train_steps": int(obs.shape[0]), "seconds": time.perf_counter() - t0, "curve": curve,
+           "final": curve[-1] if curve else {}}
+    return StateBCPolicy(net.eval(), head.eval()), fit
+
+
+def run_floor(data: str | Path, out: str | Path, cfg: FloorConfig, progress: bool = True) -> dict:
+    """Train the floor on ``data``'s training split, run it on the training combinations, write ``out/floor.json``."""
+    from wldm.eval import evaluate
+
+    dataset = load_dataset(data)
+    suite = get_suite(dataset.suite)
+    consistency = label_consistency(dataset.train, seed=cfg.seed)
+    policy, fit = train_floor(dataset, cfg)
+    budget = cfg.max_episode_steps or {"metaworld": 1000, "kitchen": 500}[dataset.suite]
+    report = evaluate(policy, dataset, suite=dataset.suite, combos="train", videos_per_combo=cfg.videos_per_combo,
+                      runs_per_video=cfg.runs_per_video, max_episode_steps=budget, seed=cfg.seed,
+                      progress=progress, label="state BC floor")
+    ordered = np.array([e["ordered"] for e in report.episodes])
+    record = {
+        "dataset": str(data),
+        "dataset_hash": dataset.hash,
+        "dataset_config": dataset.meta.get("config", {}),
+        "config": asdict(cfg),
+        "fit": fit,
+        "label_consistency": consistency,
+        "summary": report.summary(),
+        "first_task_rate": float((ordered >= 1).mean()),
+        "all_tasks_rate": float((ordered >= suite.combo_length).mean()),
+        "per_combo": report.per_combo(),
+        "episodes": report.episodes,
+        "eval_seconds": report.seconds,
+        "code": code_stamp(),
+    }
+    Path(out).mkdir(parents=True, exist_ok=True)
+    write_json_atomic(Path(out) / "floor.json", record)
+    return record
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="wldm floor", description=__doc__.split("\n")[0])
+    parser.add_argument("--data", required=True, help="dataset directory")
+    parser.add_argument("--out", required=True, help="folder of floor.json")
+    parser.add_argument("--no-progress", action="store_true")
+    for name, field in FloorConfig.__dataclass_fields__.items():
+        kind = int if field.type in ("int", "int | None") else float
+        parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=field.default)
+    args = parser.parse_args(argv)
+    cfg = FloorConfig(**{k: getattr(args, k) for k in FloorConfig.__dataclass_fields__})
+    record = run_floor(args.data, args.out, cfg, progress=not args.no_progress)
+    s = record["summary"]
+    print(f"floor on the training combinations of {args.data}: ordered {s['ordered_mean']:.2f} ± "
+          f"{s['ordered_std']:.2f}, set {s['set_mean']:.2f}, first task {record['first_task_rate']:.2f}, "
+          f"all tasks {record['all_tasks_rate']:.2f} (fit: bin accuracy {record['fit']['final'].get('bin_accuracy', 0):.2f}, "
+          f"offset MSE {record['fit']['final'].get('offset_mse', 0):.4f}); {Path(args.out) / 'floor.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
