@@ -267,5 +267,5 @@ def test_unknown_expert_settings_are_refused_with_the_known_ones():
     with pytest.raises(ValueError, match="not settings of the kitchen expert"):
         CollectConfig(suite="kitchen", expert={"dart_sdt": 0.1}).validate()
     with pytest.raises(ValueError, match="dart_scope must be 'free' or 'all'"):
-        KitchenExpert("MKBT", seed=0, config=expert_policy("kitchen", config={"dart_scope": "some"}).config)
+        expert_policy("kitchen", config={"dart_scope": "some"})
     assert expert_policy("kitchen", config={"speed_range": [0.9, 1.0]}).config.speed_range == (0.9, 1.0)

@@ -105,6 +105,12 @@ class KitchenExpertConfig:
     dart_corr: float = 0.8
     dart_scope: str = "free"
     dart_fade: tuple[float, float] = (0.05, 0.15)
+
+    def __post_init__(self) -> None:
+        if self.dart_scope not in ("free", "all"):
+            raise ValueError(f"dart_scope must be 'free' or 'all', got {self.dart_scope!r}")
+        if self.dart_std < 0 or not 0 <= self.dart_corr < 1:
+            raise ValueError(f"dart_std must be >= 0 and dart_corr in [0, 1), got {self.dart_std}, {self.dart_corr}")
     clean_labels: bool = True
 
 
