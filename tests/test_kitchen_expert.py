@@ -198,11 +198,13 @@ def test_reproduce_refuses_rows_whose_alpha_never_switches_on_before_collecting(
 
 @pytest.fixture(scope="module")
 def perturbed_kitchen(tmp_path_factory):
-    """One training combination, one demonstration, collected with DART perturbations."""
-    from wldm.data.collect import CollectConfig, collect
+    """One training combination, one demonstration, collected with DART perturbations (by the command line)."""
+    from wldm.cli import main
 
-    cfg = CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=1, workers=1, expert={"dart_std": 0.02})
-    return collect(cfg, tmp_path_factory.mktemp("data") / "kitchen_dart", progress=False)
+    out = tmp_path_factory.mktemp("data") / "kitchen_dart"
+    assert main(["collect", "--suite", "kitchen", "--out", str(out), "--combos", "KBTL", "--demos-per-combo", "1",
+                 "--workers", "1", "--no-progress", "expert.dart_std=0.02"]) == 0
+    return out
 
 
 def test_labels_are_the_clean_expert_actions_and_the_executed_ones_carry_the_perturbation(perturbed_kitchen):

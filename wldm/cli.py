@@ -143,7 +143,9 @@ def _collect(args: argparse.Namespace) -> int:
     from wldm.data.collect import CollectConfig, collect
     from wldm.data.storage import read_meta
 
-    cfg = OmegaConf.to_container(load_config("collect", args.overrides), resolve=True)
+    # the expert's settings are the suite's (no fixed schema): `expert.dart_std=0.02` adds the key
+    overrides = [f"+{o}" if o.startswith("expert.") else o for o in args.overrides]
+    cfg = OmegaConf.to_container(load_config("collect", overrides), resolve=True)
     flags = {
         "suite": args.suite,
         "combos": args.combos,
