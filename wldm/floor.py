@@ -34,6 +34,7 @@ class FloorConfig:
     """Settings of the floor: model, training and the closed-loop evaluation."""
 
     history: int = 4  # observations per input, the newest last
+    standardise: int = 1  # 1: observations standardised by the training data's mean and std; 0: raw
     hidden: int = 256
     layers: int = 2
     steps: int = 20000
@@ -114,8 +115,9 @@ def build_floor(dataset, cfg: FloorConfig) -> tuple[StateBCNet, BeTHead]:
     obs = dataset.train.steps["observation"]
     train_obs = obs[torch.cat([torch.arange(s, s + n) for s, n in zip(dataset.train.episodes["start"].tolist(),
                                                                       dataset.train.episodes["length"].tolist())])]
+    mean, std = (train_obs.float().mean(0), train_obs.float().std(0)) if cfg.standardise else (None, None)
     net = StateBCNet(dataset.obs_dim, len(suite.task_names), suite.combo_length, cfg.history, cfg.hidden,
-                     cfg.layers, train_obs.float().mean(0), train_obs.float().std(0))
+                     cfg.layers, mean, std)
     return net, BeTHead(cfg.hidden, dataset.kmeans)
 
 

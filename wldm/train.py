@@ -205,6 +205,63 @@ def _log_scalars(loggers: list, losses: TensorDictBase, total: float, rate: floa
                 lg.log_scalar(f"train/{k}", v.item(), step=step)
 
 
+def _optimiser(cfg: DictConfig, loss, device: torch.device, world: int):
+    """``(AdamW over the loss's parameters, the module a step calls)``: DDP-wrapped over several processes,
+    compiled with ``compile=true``."""
+    # fused: one kernel per step for all parameters (CPU and CUDA), instead of a loop over them
+    optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay),
+                              fused=device.type in ("cpu", "cuda"))
+    model = loss
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel as DDP
+
+        model = DDP(loss, device_ids=[device.index] if device.type == "cuda" else None)
+    return optim, torch.compile(model) if cfg.get("compile") else model
+
+
+def _optimisation_step(step_fn, loss, optim, batch: TensorDictBase, device: torch.device,
+                       autocast_dtype: torch.dtype | None, grad_clip: float | None) -> TensorDictBase:
+    """One gradient step on ``batch``; returns the loss's output (its ``loss_*`` entries sum to what was minimised)."""
+    # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
+    with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
+        losses = step_fn(batch.to(device))
+    total = sum(v for k, v in losses.items() if k.startswith("loss_"))
+    optim.zero_grad(set_to_none=True)
+    total.backward()
+    if grad_clip:
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), float(grad_clip))
+    optim.step()
+    return losses
+
+
+class _ProgressFile:
+    """``progress.json``: where the run is, for whoever watches it (``wldm reproduce --jobs N`` status lines)."""
+
+    def __init__(self, run_dir: Path, at: RunPosition, total_steps: int, enabled: bool) -> None:
+        self.path, self.at, self.total_steps, self.enabled = run_dir / PROGRESS_FILE, at, total_steps, enabled
+        self.t0, self.first_step = time.perf_counter(), at.step
+
+    def write(self, phase: str) -> None:
+        if self.enabled:
+            at, elapsed = self.at, time.perf_counter() - self.t0
+            write_json_atomic(self.path, {
+                "phase": phase, "step": at.step, "steps": self.total_steps, "epoch": at.epoch,
+                "steps_per_s": (at.step - self.first_step) / elapsed if elapsed > 0 else 0.0,
+                "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads()})
+
+
+def _finish(loggers: list, loss, world: int, started: bool) -> None:
+    """Close the loggers and, over several processes, wait for rank 0's last checkpoint."""
+    for lg in loggers:
+        if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
+            lg.experiment.finish()
+    if world > 1:
+        loss.set_shard(None)
+        dist.barrier()  # rank 0's last checkpoint is on disk for everyone
+        if started:
+            dist.destroy_process_group()
+
+
 def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside).
 
@@ -228,15 +285,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     data = load_dataset(cfg.dataset, split=cfg.get("split"))
     parts, loss = build(cfg, data)
     loss = loss.to(device)
-    # fused: one kernel per step for all parameters (CPU and CUDA), instead of a loop over them
-    optim = torch.optim.AdamW(loss.parameters(), lr=float(cfg.lr), weight_decay=float(cfg.weight_decay),
-                              fused=device.type in ("cpu", "cuda"))
-    model = loss
-    if world > 1:
-        from torch.nn.parallel import DistributedDataParallel as DDP
-
-        model = DDP(loss, device_ids=[device.index] if device.type == "cuda" else None)
-    step_fn = torch.compile(model) if cfg.get("compile") else model
+    optim, step_fn = _optimiser(cfg, loss, device, world)
     sampler = window_sampler(cfg, data)
     at = _resume(state, ckpt_path, data, parts, loss, optim) if state is not None else RunPosition()
 
@@ -247,53 +296,32 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
                             train_seconds=at.seconds_before + time.perf_counter() - t0)
 
     loggers = _loggers(cfg, run_dir, f"{cfg.method.name}-seed{cfg.seed}") if main else []
-    max_steps = cfg.max_steps
-    every_ckpt = cfg.get("checkpoint_every")
+    max_steps, every_ckpt = cfg.max_steps, cfg.get("checkpoint_every")
     planned = cfg.epochs * len(sampler)
     total_steps = min(max_steps or planned, planned)
     bar = tqdm(total=total_steps, initial=at.step, desc=cfg.method.name, unit="step",
                disable=not (cfg.log.progress and main))
-    t0, seen, first_step = time.perf_counter(), 0, at.step
-
-    def report_progress(phase: str) -> None:
-        """``progress.json``: where the run is, for whoever watches it (``wldm reproduce --jobs N`` status lines)."""
-        if main:
-            elapsed = time.perf_counter() - t0
-            write_json_atomic(run_dir / PROGRESS_FILE, {
-                "phase": phase, "step": at.step, "steps": total_steps, "epoch": at.epoch,
-                "steps_per_s": (at.step - first_step) / elapsed if elapsed > 0 else 0.0,
-                "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads()})
-
-    report_progress("train")
+    t0, seen = time.perf_counter(), 0
+    progress = _ProgressFile(run_dir, at, total_steps, main)
+    progress.write("train")
     loss.train()  # dropout on (a policy built from these parts for evaluation switches it off)
     while at.epoch < cfg.epochs and (max_steps is None or at.step < max_steps):
         if hasattr(loss, "set_epoch"):
             loss.set_epoch(at.epoch)
-        shard = (rank, world) if world > 1 else None
-        for batch in sampler.iter_epoch(at.epoch, skip=at.batch_in_epoch, shard=shard):
+        for batch in sampler.iter_epoch(at.epoch, skip=at.batch_in_epoch, shard=(rank, world) if world > 1 else None):
             n_global = batch.shape[0]
             if world > 1:  # this process holds rows offset.. of the global batch
                 n_global = set_batch_shard(loss, sampler, at.batch_in_epoch, int(cfg.batch_size), rank, world)
-            # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
-            with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
-                losses = step_fn(batch.to(device))
-            total = sum(v for k, v in losses.items() if k.startswith("loss_"))
-            optim.zero_grad(set_to_none=True)
-            total.backward()
-            if cfg.grad_clip:
-                torch.nn.utils.clip_grad_norm_(loss.parameters(), float(cfg.grad_clip))
-            optim.step()
-            at.step += 1
-            at.batch_in_epoch += 1
-            seen += n_global
+            losses = _optimisation_step(step_fn, loss, optim, batch, device, autocast_dtype, cfg.grad_clip)
+            at.step, at.batch_in_epoch, seen = at.step + 1, at.batch_in_epoch + 1, seen + n_global
             if at.step % int(cfg.log.every) == 0 or at.step == 1:
                 if threads is not None and (n := threads()) != torch.get_num_threads():
                     torch.set_num_threads(n)  # (another job's cores fell idle, or are taken again)
                 if world > 1:
                     losses = _global_losses(losses, world)
-                    total = sum(v for k, v in losses.items() if k.startswith("loss_"))
+                total = sum(v for k, v in losses.items() if k.startswith("loss_"))
                 rate = seen / (time.perf_counter() - t0)
-                report_progress("train")
+                progress.write("train")
                 bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
                 _log_scalars(loggers, losses, total.item(), rate, at.epoch, at.step)
             bar.update(1)
@@ -304,14 +332,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
         else:
             at.epoch, at.batch_in_epoch = at.epoch + 1, 0
         checkpoint()
-    report_progress("trained")
+    progress.write("trained")
     bar.close()
-    for lg in loggers:
-        if hasattr(lg, "experiment") and hasattr(lg.experiment, "finish"):
-            lg.experiment.finish()
-    if world > 1:
-        loss.set_shard(None)
-        dist.barrier()  # rank 0's last checkpoint is on disk for everyone
-        if started:
-            dist.destroy_process_group()
+    _finish(loggers, loss, world, started)
     return run_dir
