@@ -52,7 +52,7 @@ def test_a_hyperparameter_set_in_the_config_reaches_the_loss_and_one_missing_is_
                                 "method.ib_positions=all"])
     parts, loss = build(cfg, shapes())
     assert loss.alpha2 == 0.5 and loss.ib_positions == "all"  # the override wins over the suite's alpha2
-    method = OmegaConf.to_container(cfg.method)
+    method = OmegaConf.to_container(cfg.method, resolve=True)
     del method["ib_positions"]
     with pytest.raises(ValueError, match=r"method 'wldm' sets no \['ib_positions'\] of its loss WLDMLoss"):
         build_loss(OmegaConf.create(method), parts)
@@ -69,3 +69,22 @@ def test_a_suite_composes_with_any_method_and_the_ib_weights_are_the_suites():
     assert OmegaConf.to_container(load_config("train", ["method=wldm_no_mi_plus"]).method.alpha1) == {
         "kind": "delayed", "value": 1e-3, "start": 10}  # Meta-World's, the default experiment
     assert not (CONFIG_DIR / "experiment" / "mw").exists()  # one file per suite, not per (suite, method)
+
+
+def test_a_method_config_is_typed_and_what_it_cannot_mean_is_refused():
+    from wldm.methods import MethodSpec
+
+    cfg = load_config("train", ["experiment=kitchen", "method=wldm_state_prior"])
+    spec = MethodSpec.from_config(cfg.method)
+    assert (spec.backbone, spec.loss, spec.prior, spec.mi_minus, spec.mi_plus) == ("gpt", "wldm", "state_only", True, True)
+    assert spec.loss_kwargs["alpha2"] == 0.1 and set(spec.loss_kwargs) == set(loss_hyperparameters(WLDMLoss))
+    method = OmegaConf.to_container(cfg.method, resolve=True)
+    with pytest.raises(ValueError, match=r"\['alpah1'\] are neither fields of a method .* nor hyper-parameters of "
+                                         r"its loss WLDMLoss"):
+        MethodSpec.from_config(method | {"alpah1": 0.1})  # a typo is not silently ignored
+    with pytest.raises(ValueError, match=r"'mi_plus' must be true or false, got 'yes'"):
+        MethodSpec.from_config(method | {"mi_plus": "yes"})
+    with pytest.raises(ValueError, match=r"prior must be one of \['video', 'state_only'\] or null, got 'pixels'"):
+        MethodSpec.from_config(method | {"prior": "pixels"})
+    with pytest.raises(ValueError, match=r"unknown backbone 'gtp'; registered: \[.*'gpt'.*imports="):
+        MethodSpec.from_config(method | {"backbone": "gtp"})

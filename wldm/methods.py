@@ -3,12 +3,17 @@
 A method is one YAML of ``configs/method/``: its ``backbone`` (a registered trunk), its ``loss``
 (a key of :data:`LOSSES`) and that loss's hyper-parameters, by the names of the loss's keyword
 arguments (:func:`loss_hyperparameters`). The suite's paper settings come from
-``configs/experiment/<mw|kitchen>.yaml``, composed with any method.
+``configs/experiment/<mw|kitchen>.yaml``, composed with any method. :meth:`MethodSpec.from_config`
+reads it into a typed record and refuses what the method cannot mean: an unknown loss or
+backbone, a field of the wrong type, a key that is no field and no hyper-parameter of its loss
+(a typo), a hyper-parameter the config lacks.
 """
 
 from __future__ import annotations
 
 import inspect
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import LossModule
@@ -40,9 +45,69 @@ def loss_modules(loss_class: type[LossModule]) -> list[str]:
     return [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD]
 
 
+PRIORS = ("video", "state_only")
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A method, typed: what one ``configs/method/*.yaml`` (composed with ``train.yaml``'s ``method:``) holds.
+
+    Attributes:
+        name: the method's name (run folders, tables).
+        backbone: a trunk registered with :func:`~wldm.modules.trunks.register_trunk`.
+        loss: a key of :data:`LOSSES`.
+        prior: the prior encoder's input (``"video"``, ``"state_only"``) or ``None`` (no prior).
+        mi_minus: build the prior encoder (its KL is the loss's ``mi_minus``).
+        mi_plus: build the skill head (the loss's ``mi_plus``).
+        deterministic: ``h_v`` without noise (the baselines).
+        loss_kwargs: every hyper-parameter of ``loss``, by its keyword name.
+    """
+
+    name: str
+    backbone: str
+    loss: str
+    prior: str | None = None
+    mi_minus: bool = False
+    mi_plus: bool = False
+    deterministic: bool = False
+    loss_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_config(cls, method: DictConfig | dict) -> "MethodSpec":
+        """The typed method of a composed ``method`` config; a clear error for what it cannot mean."""
+        from wldm.modules.trunks import TRUNKS
+
+        raw = OmegaConf.to_container(method, resolve=True) if OmegaConf.is_config(method) else dict(method)
+        name = raw.get("name")
+        for key in ("name", "backbone", "loss"):
+            if not isinstance(raw.get(key), str):
+                raise ValueError(f"method {name!r}: {key!r} must be a string, got {raw.get(key)!r}")
+        if raw["loss"] not in LOSSES:
+            raise ValueError(f"unknown loss {raw['loss']!r}; expected one of {sorted(LOSSES)}")
+        if raw["backbone"] not in TRUNKS:
+            raise ValueError(f"method {name!r}: unknown backbone {raw['backbone']!r}; registered: {sorted(TRUNKS)} "
+                             f"(a trunk of your own: imports=[your.module])")
+        if raw.get("prior") not in (None, *PRIORS):
+            raise ValueError(f"method {name!r}: prior must be one of {list(PRIORS)} or null, got {raw['prior']!r}")
+        for key in ("mi_minus", "mi_plus", "deterministic"):
+            if not isinstance(raw.get(key, False), bool):
+                raise ValueError(f"method {name!r}: {key!r} must be true or false, got {raw[key]!r}")
+        loss_class = LOSSES[raw["loss"]]
+        names = loss_hyperparameters(loss_class)
+        own = {f.name for f in fields(cls)} - {"loss_kwargs"}
+        unknown = sorted(set(raw) - own - set(names))
+        if unknown:
+            raise ValueError(f"method {name!r}: {unknown} are neither fields of a method ({sorted(own)}) nor "
+                             f"hyper-parameters of its loss {loss_class.__name__} ({names})")
+        missing = [n for n in names if n not in raw]
+        if missing:
+            raise ValueError(f"method {name!r} sets no {missing} of its loss {loss_class.__name__}")
+        return cls(**{k: raw[k] for k in own if k in raw}, loss_kwargs={n: raw[n] for n in names})
+
+
 def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
     """The networks of ``cfg.method`` for ``dataset``, at ``cfg.model``'s size and ``cfg.windows``' lengths."""
-    method, model, windows = cfg.method, cfg.model, cfg.windows
+    method, model, windows = MethodSpec.from_config(cfg.method), cfg.model, cfg.windows
     frames = cfg.get("frames", "state")
     image_size = int(dataset.meta["config"]["image_size"]) if frames == "pixels" else 64
     return make_policy(
@@ -58,25 +123,19 @@ def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
         video_frames=int(windows.video_frames),
         future_max=int(windows.future_max),
         skill_horizon=int(windows.skill_max),
-        prior=method.get("prior") if method.get("mi_minus", False) else None,
-        skill_head=bool(method.get("mi_plus", False)),
-        deterministic=bool(method.get("deterministic", False)),
+        prior=method.prior if method.mi_minus else None,
+        skill_head=method.mi_plus,
+        deterministic=method.deterministic,
         dropout=float(model.dropout),
     )
 
 
-def build_loss(method: DictConfig, parts: PolicyParts) -> LossModule:
-    """The loss ``method.loss`` over ``parts``, with every hyper-parameter read from ``method`` (one
-    default each, in the configs); a method config that lacks one is an error that names it."""
-    if method.loss not in LOSSES:
-        raise ValueError(f"unknown loss {method.loss!r}; expected one of {sorted(LOSSES)}")
-    loss_class = LOSSES[method.loss]
-    names = loss_hyperparameters(loss_class)
-    missing = [n for n in names if n not in method]
-    if missing:
-        raise ValueError(f"method {method.get('name')!r} sets no {missing} of its loss {loss_class.__name__}")
-    kwargs = {n: OmegaConf.to_container(method[n]) if OmegaConf.is_config(method[n]) else method[n] for n in names}
-    return loss_class(*(getattr(parts, name) for name in loss_modules(loss_class)), **kwargs)
+def build_loss(method: DictConfig | MethodSpec, parts: PolicyParts) -> LossModule:
+    """The loss of ``method`` over ``parts``, with every hyper-parameter read from ``method`` (one default each,
+    in the configs); a method config that lacks one, or sets a key its loss does not have, is an error that names it."""
+    spec = method if isinstance(method, MethodSpec) else MethodSpec.from_config(method)
+    loss_class = LOSSES[spec.loss]
+    return loss_class(*(getattr(parts, name) for name in loss_modules(loss_class)), **spec.loss_kwargs)
 
 
 def build(cfg: DictConfig, dataset) -> tuple[PolicyParts, LossModule]:
