@@ -88,3 +88,23 @@ def test_a_method_config_is_typed_and_what_it_cannot_mean_is_refused():
         MethodSpec.from_config(method | {"prior": "pixels"})
     with pytest.raises(ValueError, match=r"unknown backbone 'gtp'; registered: \[.*'gpt'.*imports="):
         MethodSpec.from_config(method | {"backbone": "gtp"})
+
+
+def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past_actions():
+    """``method.trunk.action_dropout=1`` reaches the dt trunk: in training its features no longer depend on the
+    past actions (each hidden), in evaluation they do."""
+    cfg = load_config("train", ["experiment=mw", "method=vdt", *SMALL, "method.trunk.action_dropout=1.0",
+                                "model.dropout=0.0"])
+    parts, _ = build(cfg, shapes())
+    encoder = parts.encoder.module
+    assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0}
+    torch.manual_seed(1)
+    obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
+    video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
+    a1, a2 = torch.randn(3, 5, 4), torch.randn(3, 5, 4)
+    encoder.train()
+    torch.testing.assert_close(encoder(obs, mask, video, video_mask, a1)[0], encoder(obs, mask, video, video_mask, a2)[0])
+    encoder.eval()
+    assert not torch.allclose(encoder(obs, mask, video, video_mask, a1)[0], encoder(obs, mask, video, video_mask, a2)[0])
+    with pytest.raises(ValueError, match="action_dropout must be in"):
+        build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())

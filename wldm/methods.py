@@ -60,6 +60,7 @@ class MethodSpec:
         mi_minus: build the prior encoder (its KL is the loss's ``mi_minus``).
         mi_plus: build the skill head (the loss's ``mi_plus``).
         deterministic: ``h_v`` without noise (the baselines).
+        trunk: the trunk's own keyword arguments (e.g. ``dt``'s ``action_dropout``).
         loss_kwargs: every hyper-parameter of ``loss``, by its keyword name.
     """
 
@@ -70,6 +71,7 @@ class MethodSpec:
     mi_minus: bool = False
     mi_plus: bool = False
     deterministic: bool = False
+    trunk: dict[str, Any] = field(default_factory=dict)
     loss_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -89,6 +91,8 @@ class MethodSpec:
                              f"(a trunk of your own: imports=[your.module])")
         if raw.get("prior") not in (None, *PRIORS):
             raise ValueError(f"method {name!r}: prior must be one of {list(PRIORS)} or null, got {raw['prior']!r}")
+        if not isinstance(raw.get("trunk", {}), dict):
+            raise ValueError(f"method {name!r}: 'trunk' must be a mapping of the trunk's arguments, got {raw['trunk']!r}")
         for key in ("mi_minus", "mi_plus", "deterministic"):
             if not isinstance(raw.get(key, False), bool):
                 raise ValueError(f"method {name!r}: {key!r} must be true or false, got {raw[key]!r}")
@@ -127,6 +131,7 @@ def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
         skill_head=method.mi_plus,
         deterministic=method.deterministic,
         dropout=float(model.dropout),
+        trunk_kwargs=dict(method.trunk),
     )
 
 

@@ -6,3 +6,5 @@ prior: null
 mi_minus: false
 mi_plus: false
 deterministic: true
+trunk:
+  action_dropout: 0.0    # share of past-action tokens hidden in training (against copying a_{t-1})

@@ -21,6 +21,7 @@ class VideoStateEncoder(nn.Module):
         sees_video: ``False`` for the ``state_only`` prior (no video tokens at all).
         hidden, layers, heads: trunk size; ``repr_dim`` the size of ``h_v``.
         deterministic: zero-scale representation (baselines).
+        trunk_kwargs: the trunk's own keyword arguments (beyond the shared sizes and dropout).
     """
 
     def __init__(
@@ -40,12 +41,13 @@ class VideoStateEncoder(nn.Module):
         max_video: int = 128,
         max_window: int = 64,
         dropout: float = 0.0,
+        trunk_kwargs: dict | None = None,
     ) -> None:
         super().__init__()
         self.backbone, self.sees_video = backbone, sees_video
         self.trunk = make_trunk(
             backbone, hidden=hidden, layers=layers, heads=heads, max_video=max_video, max_window=max_window,
-            dropout=dropout,
+            dropout=dropout, **(trunk_kwargs or {}),
         )
         self.obs_tokenizer = StateTokenizer(obs_dim, hidden)
         self.frame_tokenizer = make_frame_tokenizer(frames, frame_dim or obs_dim, hidden, image_size) if sees_video else None

@@ -7,7 +7,7 @@ exist for training only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -49,6 +49,7 @@ class PolicyConfig:
     skill_head: bool = True
     deterministic: bool = False
     dropout: float = 0.0
+    trunk_kwargs: dict = field(default_factory=dict)  # the trunk's own keyword arguments (e.g. dt's action_dropout)
 
     def __post_init__(self) -> None:
         if self.backbone not in TRUNKS:
@@ -133,7 +134,7 @@ def make_policy(
     common = dict(
         obs_dim=cfg.obs_dim, act_dim=cfg.act_dim, frames=cfg.frames, frame_dim=cfg.frame_dim,
         image_size=cfg.image_size, hidden=cfg.hidden, layers=cfg.layers, heads=cfg.heads,
-        repr_dim=cfg.repr_dim, max_window=max(cfg.window, 1), dropout=cfg.dropout,
+        repr_dim=cfg.repr_dim, max_window=max(cfg.window, 1), dropout=cfg.dropout, trunk_kwargs=cfg.trunk_kwargs,
     )
     encoder = VideoStateEncoder(
         backbone, deterministic=cfg.deterministic, max_video=max(cfg.video_frames, 1), **common

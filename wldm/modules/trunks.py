@@ -237,18 +237,30 @@ class GPTTrunk(Trunk):
 
 @register_trunk("dt")
 class DTTrunk(Trunk):
-    """V-DT: causal self-attention over ``[video, o_1, a_1, o_2, a_2, ...]``; features at the ``o_t``."""
+    """V-DT: causal self-attention over ``[video, o_1, a_1, o_2, a_2, ...]``; features at the ``o_t``.
+
+    ``action_dropout``: in training, the share of action tokens replaced by zeros (each window step
+    drawn apart). Behaviour cloned from a window of past actions learns to copy ``a_{t-1}``, which
+    predicts ``a_t`` well in the data and nothing in a rollout (the copycat problem); hiding past
+    actions at random makes the observations and the video carry the prediction.
+    """
 
     uses_actions = True
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, action_dropout: float = 0.0, **kwargs) -> None:
         super().__init__(**kwargs)
+        if not 0.0 <= action_dropout <= 1.0:
+            raise ValueError(f"action_dropout must be in [0, 1], got {action_dropout}")
+        self.action_dropout = float(action_dropout)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         if actions is None:
             raise ValueError("the dt trunk needs action tokens")
         B, W, H = obs.shape
+        if self.training and self.action_dropout > 0:
+            keep = torch.rand(B, W, 1, device=actions.device) >= self.action_dropout  # [B, W, 1]
+            actions = actions * keep.to(actions.dtype)
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
         traj_mask = obs_mask.repeat_interleave(2, dim=1)
         x = self.drop(traj)  # [B, 2W, H]
