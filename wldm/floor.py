@@ -46,6 +46,7 @@ class FloorConfig:
     videos_per_combo: int = 1  # the policy ignores the video: each run is one episode seed
     runs_per_video: int = 4
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
+    long_budget: int = 0  # > 0: also run the same episodes with this many steps (is the budget what stops it?)
 
 
 def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -160,6 +161,13 @@ def run_floor(data: str | Path, out: str | Path, cfg: FloorConfig, progress: boo
                       runs_per_video=cfg.runs_per_video, max_episode_steps=budget, seed=cfg.seed,
                       progress=progress, label="state BC floor")
     ordered = np.array([e["ordered"] for e in report.episodes])
+    longer = None
+    if cfg.long_budget > 0:
+        policy.reset()
+        long = evaluate(policy, dataset, suite=dataset.suite, combos="train", videos_per_combo=cfg.videos_per_combo,
+                        runs_per_video=cfg.runs_per_video, max_episode_steps=cfg.long_budget, seed=cfg.seed,
+                        progress=progress, label=f"state BC floor, {cfg.long_budget} steps")
+        longer = {"max_episode_steps": cfg.long_budget, "summary": long.summary(), "episodes": long.episodes}
     record = {
         "dataset": str(data),
         "dataset_hash": dataset.hash,
@@ -173,6 +181,8 @@ def run_floor(data: str | Path, out: str | Path, cfg: FloorConfig, progress: boo
         "per_combo": report.per_combo(),
         "episodes": report.episodes,
         "eval_seconds": report.seconds,
+        "max_episode_steps": budget,
+        "longer_budget": longer,
         "code": code_stamp(),
     }
     Path(out).mkdir(parents=True, exist_ok=True)
