@@ -53,8 +53,20 @@ def test_sampler_shards_are_the_global_batch(tiny):
         assert torch.equal(torch.cat([p[key] for p in parts]), full[key]), key
 
 
-def _run(cmd: list[str], timeout: int = 300) -> None:
-    """``cmd`` in its own process group (on a timeout the torchrun ranks go too, not only torchrun)."""
+def _kill_processes_naming(marker: str) -> None:
+    """SIGKILL every process whose command line holds ``marker`` (torchrun starts each rank in a session of
+    its own, so killing torchrun's process group can leave a rank behind, holding the output pipes)."""
+    for proc_dir in Path("/proc").glob("[0-9]*"):
+        try:
+            if marker in (proc_dir / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"):
+                os.kill(int(proc_dir.name), signal.SIGKILL)
+        except (OSError, ValueError):
+            continue
+
+
+def _run(cmd: list[str], marker: Path, timeout: int = 300) -> str:
+    """``cmd`` in its own process group; on a timeout it and every process naming ``marker`` (the test's own
+    folder: the ranks) are killed and the test fails with their output. Returns stdout."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -62,9 +74,11 @@ def _run(cmd: list[str], timeout: int = 300) -> None:
         out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
+        _kill_processes_naming(str(marker))
+        out, err = proc.communicate(timeout=60)
         pytest.fail(f"{cmd[:6]} did not finish in {timeout} s:\n" + out[-3000:] + err[-3000:])
     assert proc.returncode == 0, out[-3000:] + err[-3000:]
+    return out
 
 
 @pytest.mark.parametrize("method", ["wldm", "vbet"])
@@ -73,9 +87,9 @@ def test_two_gloo_processes_give_the_gradient_of_one_unclipped(tiny, tmp_path, m
     shard, give the single process's gradient of the same global batch (a wrong scale would show here; Adam
     and clipping hide it in the weights)."""
     args = overrides(tiny, tmp_path, method)
-    _run([sys.executable, str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "one.pt"), *args])
+    _run([sys.executable, str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "one.pt"), *args], tmp_path)
     _run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-          str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "two.pt"), *args])
+          str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "two.pt"), *args], tmp_path)
     one, two = torch.load(tmp_path / "one.pt"), torch.load(tmp_path / "two.pt")
     assert one.keys() == two.keys() and len(one) > 10
     norms = []
@@ -93,19 +107,8 @@ def test_two_gloo_processes_give_the_gradient_of_one_unclipped(tiny, tmp_path, m
 def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
     """``torchrun --nproc_per_node 2`` gives the parameters of a single process with the same global batch."""
     single = train(load_config("train", overrides(tiny, tmp_path / "single", method)))
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-           "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)]
-    # own process group: on a timeout the ranks go too, not only torchrun
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    try:
-        out, err = proc.communicate(timeout=300)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, err = proc.communicate()
-        pytest.fail("torchrun did not finish in 300 s:\n" + out[-3000:] + err[-3000:])
-    assert proc.returncode == 0, out[-3000:] + err[-3000:]
+    _run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+          "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)], tmp_path)
     a, b = load_checkpoint(Path(single) / "last.pt"), load_checkpoint(tmp_path / "ddp" / "last.pt")
     assert a["step"] == b["step"] == 3
     for key, value in a["model"].items():

@@ -75,7 +75,7 @@ class MethodSpec:
     loss_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_config(cls, method: DictConfig | dict) -> "MethodSpec":
+    def from_config(cls, method: DictConfig | dict) -> MethodSpec:
         """The typed method of a composed ``method`` config; a clear error for what it cannot mean."""
         from wldm.modules.trunks import TRUNKS
 

@@ -89,7 +89,7 @@ class StateBCPolicy(TensorDictModuleBase):
     def out_keys(self) -> list[NestedKey]:
         return [self.tensor_keys.action]
 
-    def set_keys(self, **keys: NestedKey) -> "StateBCPolicy":
+    def set_keys(self, **keys: NestedKey) -> StateBCPolicy:
         """Read and write other keys (the fields of ``_AcceptedKeys``); returns the policy."""
         self.tensor_keys = replace(self.tensor_keys, **keys)
         return self
