@@ -67,7 +67,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         if len(self._experts) != obs.shape[0]:
             self._experts = [None] * obs.shape[0]
         actions = np.empty((obs.shape[0], self.action_dim), dtype=np.float32)
-        labels = np.empty_like(actions)
+        labels = np.empty_like(actions) if self.separate_labels else None
         current = np.empty(obs.shape[0], dtype=np.int64)
         for i in range(obs.shape[0]):
             if is_init[i] or self._experts[i] is None:
@@ -77,11 +77,12 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
                     seed = int(self._seeds.integers(2**31))
                 self._experts[i] = self.make_expert(order[i], seed)
             actions[i] = self._experts[i].act(obs[i], completed[i])
-            labels[i] = self._experts[i].label if self.separate_labels else actions[i]
+            if labels is not None:
+                labels[i] = self._experts[i].label
             current[i] = self._experts[i].current_task
         device = tensordict.device
         tensordict.set("action", torch.as_tensor(actions, device=device).reshape(*batch, self.action_dim))
-        if self.separate_labels:
+        if labels is not None:
             tensordict.set("expert_action", torch.as_tensor(labels, device=device).reshape(*batch, self.action_dim))
         tensordict.set("current_task", torch.as_tensor(current, device=device).reshape(batch))
         return tensordict
