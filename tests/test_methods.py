@@ -6,9 +6,10 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from wldm import methods
 from wldm.config import CONFIG_DIR, load_config
 from wldm.data import ActionKMeans
-from wldm.methods import LOSSES, build, build_loss, loss_hyperparameters
+from wldm.methods import LOSSES, build, build_loss, loss_hyperparameters, register_loss
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
 METHODS = sorted(p.stem for p in (CONFIG_DIR / "method").glob("*.yaml"))
@@ -108,3 +109,30 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
     assert not torch.allclose(encoder(obs, mask, video, video_mask, a1)[0], encoder(obs, mask, video, video_mask, a2)[0])
     with pytest.raises(ValueError, match="action_dropout must be in"):
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())
+
+
+def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_own_hyperparameters(monkeypatch):
+    monkeypatch.setattr(methods, "LOSSES", dict(LOSSES))  # the registry as it was, after the test
+
+    @register_loss("smoothed_bc")
+    class SmoothedBC(VideoBCLoss):
+        def __init__(self, encoder, action_head, *, smoothing: float, **kwargs) -> None:
+            super().__init__(encoder, action_head, **kwargs)
+            self.smoothing = smoothing
+
+    base = ["experiment=mw", "method=vbet", *SMALL, "method.loss=smoothed_bc"]
+    _, loss = build(load_config("train", [*base, "+method.smoothing=0.1", "method.offset_loss_scale=7"]), shapes())
+    assert type(loss) is SmoothedBC and loss.smoothing == 0.1 and loss.offset_loss_scale == 7
+    with pytest.raises(ValueError, match=r"method 'vbet' sets no \['smoothing'\] of its loss SmoothedBC"):
+        build(load_config("train", base), shapes())
+    with pytest.raises(ValueError, match="'bc' is already registered"):
+        register_loss("bc")(SmoothedBC)
+    with pytest.raises(TypeError, match="expected a torchrl LossModule subclass"):
+        register_loss("not_a_loss")(torch.nn.Module)
+
+    class Positional(VideoBCLoss):
+        def __init__(self, encoder, action_head, smoothing: float = 0.0, **kwargs) -> None:
+            super().__init__(encoder, action_head, **kwargs)
+
+    with pytest.raises(ValueError, match=r"\['smoothing'\] are no PolicyParts fields"):
+        register_loss("positional")(Positional)

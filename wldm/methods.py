@@ -1,7 +1,7 @@
 """A method, from its config to its networks and loss: ``build(cfg, dataset) -> (parts, loss)``.
 
 A method is one YAML of ``configs/method/``: its ``backbone`` (a registered trunk), its ``loss``
-(a key of :data:`LOSSES`) and that loss's hyper-parameters, by the names of the loss's keyword
+(a loss registered with :func:`register_loss`; wldm's are :data:`LOSSES`) and that loss's hyper-parameters, by the names of the loss's keyword
 arguments (:func:`loss_hyperparameters`). The suite's paper settings come from
 ``configs/experiment/<mw|kitchen>.yaml``, composed with any method. :meth:`MethodSpec.from_config`
 reads it into a typed record and refuses what the method cannot mean: an unknown loss or
@@ -12,6 +12,7 @@ backbone, a field of the wrong type, a key that is no field and no hyper-paramet
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -23,6 +24,28 @@ from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
 LOSSES: dict[str, type[LossModule]] = {"wldm": WLDMLoss, "bc": VideoBCLoss, "vip": ViPLoss}
 NOT_HYPERPARAMETERS = frozenset({"reduction"})  # how a loss is reported, not what it learns
+
+
+def register_loss(name: str) -> Callable[[type[LossModule]], type[LossModule]]:
+    """Class decorator: make a ``LossModule`` available to method configs as ``loss: name``.
+
+    Its networks are the ``__init__`` arguments named after ``PolicyParts`` fields (``encoder``,
+    ``action_head``, ...); its keyword-only arguments are the hyper-parameters the method config sets."""
+
+    def deco(cls: type[LossModule]) -> type[LossModule]:
+        if not (isinstance(cls, type) and issubclass(cls, LossModule)):
+            raise TypeError(f"loss {name!r}: expected a torchrl LossModule subclass, got {cls!r}")
+        if name in LOSSES and LOSSES[name] is not cls:
+            raise ValueError(f"loss {name!r} is already registered ({LOSSES[name].__name__})")
+        parts = {f.name for f in fields(PolicyParts)}
+        unknown = [n for n in loss_modules(cls) if n not in parts]
+        if unknown:
+            raise ValueError(f"loss {name!r}: {unknown} are no PolicyParts fields ({sorted(parts)}); "
+                             f"make hyper-parameters keyword-only (after `*`)")
+        LOSSES[name] = cls
+        return cls
+
+    return deco
 
 
 def loss_hyperparameters(loss_class: type[LossModule]) -> list[str]:
@@ -55,7 +78,7 @@ class MethodSpec:
     Attributes:
         name: the method's name (run folders, tables).
         backbone: a trunk registered with :func:`~wldm.modules.trunks.register_trunk`.
-        loss: a key of :data:`LOSSES`.
+        loss: a loss registered with :func:`register_loss` (a key of :data:`LOSSES`).
         prior: the prior encoder's input (``"video"``, ``"state_only"``) or ``None`` (no prior).
         mi_minus: build the prior encoder (its KL is the loss's ``mi_minus``).
         mi_plus: build the skill head (the loss's ``mi_plus``).
@@ -85,7 +108,8 @@ class MethodSpec:
             if not isinstance(raw.get(key), str):
                 raise ValueError(f"method {name!r}: {key!r} must be a string, got {raw.get(key)!r}")
         if raw["loss"] not in LOSSES:
-            raise ValueError(f"unknown loss {raw['loss']!r}; expected one of {sorted(LOSSES)}")
+            raise ValueError(f"unknown loss {raw['loss']!r}; expected one of {sorted(LOSSES)} "
+                             f"(a loss of your own: register_loss, and imports=[your.module])")
         if raw["backbone"] not in TRUNKS:
             raise ValueError(f"method {name!r}: unknown backbone {raw['backbone']!r}; registered: {sorted(TRUNKS)} "
                              f"(a trunk of your own: imports=[your.module])")
