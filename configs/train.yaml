@@ -12,6 +12,7 @@ method:                  # C-BeT's action decoder (jeffacce/play-to-policy), sha
   positions: all         # window steps that carry the BC loss: all | last
 model:
   dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
+  standardise_obs: false # true: observations and state video frames standardised by the training split's mean, std
 
 imports: []              # the user's modules, imported first: trunks they register become backbones
                          # (with --config-dir for their method YAML; README "Add a backbone")

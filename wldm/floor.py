@@ -113,10 +113,7 @@ def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int 
 def build_floor(dataset, cfg: FloorConfig) -> tuple[StateBCNet, BeTHead]:
     """The untrained floor for ``dataset``: standardised by its training observations, binned by its k-means."""
     suite = get_suite(dataset.suite)
-    obs = dataset.train.steps["observation"]
-    train_obs = obs[torch.cat([torch.arange(s, s + n) for s, n in zip(dataset.train.episodes["start"].tolist(),
-                                                                      dataset.train.episodes["length"].tolist())])]
-    mean, std = (train_obs.float().mean(0), train_obs.float().std(0)) if cfg.standardise else (None, None)
+    mean, std = dataset.train.observation_statistics() if cfg.standardise else (None, None)
     net = StateBCNet(dataset.obs_dim, len(suite.task_names), suite.combo_length, cfg.history, cfg.hidden,
                      cfg.layers, mean, std)
     return net, BeTHead(cfg.hidden, dataset.kmeans)

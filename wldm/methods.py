@@ -156,6 +156,7 @@ def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
         deterministic=method.deterministic,
         dropout=float(model.dropout),
         trunk_kwargs=dict(method.trunk),
+        standardise_obs=bool(model.get("standardise_obs", False)),
     )
 
 

@@ -53,6 +53,13 @@ class DemoSplit:
     def n_steps(self) -> int:
         return int(self.episodes["length"].sum())
 
+    def observation_statistics(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, std)`` ``[obs_dim]`` float32 of the split's observations (every step of every demonstration)."""
+        index = torch.cat([torch.arange(s, s + n) for s, n in zip(self.episodes["start"].tolist(),
+                                                                  self.episodes["length"].tolist())])
+        obs = self.steps["observation"][index].float()  # [n_steps, obs_dim]
+        return obs.mean(0), obs.std(0)
+
     def episode(self, i: int) -> TensorDict:
         """The whole ``i``-th demonstration of the split, ``[T]`` (read from disk)."""
         start, length = int(self.episodes["start"][i]), int(self.episodes["length"][i])

@@ -22,6 +22,8 @@ class VideoStateEncoder(nn.Module):
         hidden, layers, heads: trunk size; ``repr_dim`` the size of ``h_v``.
         deterministic: zero-scale representation (baselines).
         trunk_kwargs: the trunk's own keyword arguments (beyond the shared sizes and dropout).
+        standardise_obs: standardise observations and state video frames by statistics set with
+            :meth:`set_observation_statistics` (video frames are observations of the demonstration).
     """
 
     def __init__(
@@ -42,6 +44,7 @@ class VideoStateEncoder(nn.Module):
         max_window: int = 64,
         dropout: float = 0.0,
         trunk_kwargs: dict | None = None,
+        standardise_obs: bool = False,
     ) -> None:
         super().__init__()
         self.backbone, self.sees_video = backbone, sees_video
@@ -49,10 +52,18 @@ class VideoStateEncoder(nn.Module):
             backbone, hidden=hidden, layers=layers, heads=heads, max_video=max_video, max_window=max_window,
             dropout=dropout, **(trunk_kwargs or {}),
         )
-        self.obs_tokenizer = StateTokenizer(obs_dim, hidden)
-        self.frame_tokenizer = make_frame_tokenizer(frames, frame_dim or obs_dim, hidden, image_size) if sees_video else None
+        self.obs_tokenizer = StateTokenizer(obs_dim, hidden, standardise_obs)
+        self.frame_tokenizer = (make_frame_tokenizer(frames, frame_dim or obs_dim, hidden, image_size, standardise_obs)
+                                if sees_video else None)
         self.action_tokenizer = StateTokenizer(act_dim, hidden) if self.trunk.uses_actions else None
         self.head = GaussianHead(hidden, repr_dim or hidden, deterministic=deterministic)
+
+    def set_observation_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Standardise observations (and state video frames) by ``mean``, ``std`` ``[obs_dim]``; needs
+        ``standardise_obs=True``."""
+        self.obs_tokenizer.set_statistics(mean, std)
+        if isinstance(self.frame_tokenizer, StateTokenizer):
+            self.frame_tokenizer.set_statistics(mean, std)
 
     @property
     def uses_actions(self) -> bool:

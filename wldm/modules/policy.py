@@ -50,6 +50,7 @@ class PolicyConfig:
     deterministic: bool = False
     dropout: float = 0.0
     trunk_kwargs: dict = field(default_factory=dict)  # the trunk's own keyword arguments (e.g. dt's action_dropout)
+    standardise_obs: bool = False  # observations and state frames standardised by the training split's statistics
 
     def __post_init__(self) -> None:
         if self.backbone not in TRUNKS:
@@ -121,7 +122,8 @@ def make_policy(
     Args:
         backbone: ``"gpt"`` (WL-DM / V-BET), ``"dt"``, ``"vima"`` or ``"vip"``.
         dataset: a :class:`~wldm.data.DemoDataset`; gives ``obs_dim``, ``act_dim`` and
-            the k-means (otherwise pass ``kmeans`` and the sizes).
+            the k-means (otherwise pass ``kmeans`` and the sizes) and, with ``standardise_obs``,
+            its training split's observation statistics.
         **config: fields of :class:`PolicyConfig`.
     """
     if dataset is not None:
@@ -135,6 +137,7 @@ def make_policy(
         obs_dim=cfg.obs_dim, act_dim=cfg.act_dim, frames=cfg.frames, frame_dim=cfg.frame_dim,
         image_size=cfg.image_size, hidden=cfg.hidden, layers=cfg.layers, heads=cfg.heads,
         repr_dim=cfg.repr_dim, max_window=max(cfg.window, 1), dropout=cfg.dropout, trunk_kwargs=cfg.trunk_kwargs,
+        standardise_obs=cfg.standardise_obs,
     )
     encoder = VideoStateEncoder(
         backbone, deterministic=cfg.deterministic, max_video=max(cfg.video_frames, 1), **common
@@ -154,6 +157,11 @@ def make_policy(
         parts.prior_action_head = BeTHead(repr_dim, kmeans)
     if cfg.skill_head:
         parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon)
+    if cfg.standardise_obs and dataset is not None:  # (without a dataset: the statistics come with the weights)
+        stats = dataset.train.observation_statistics()
+        for module in (parts.encoder, parts.prior):
+            if module is not None:
+                module.module.set_observation_statistics(*stats)
     return parts
 
 

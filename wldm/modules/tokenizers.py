@@ -6,18 +6,39 @@ import torch
 from torch import nn
 
 
-class StateTokenizer(nn.Module):
-    """``[*B, in_dim]`` float -> ``[*B, hidden]`` with a two-layer MLP."""
+STD_FLOOR = 1e-3  # a dimension that barely moves in the data is scaled by at most 1 / STD_FLOOR
 
-    def __init__(self, in_dim: int, hidden: int) -> None:
+
+class StateTokenizer(nn.Module):
+    """``[*B, in_dim]`` float -> ``[*B, hidden]`` with a two-layer MLP.
+
+    With ``standardise=True`` the input is first standardised, ``(x - mean) / std``, by the buffers
+    ``mean`` and ``std`` ``[in_dim]`` (set with :meth:`set_statistics`; saved with the weights)."""
+
+    def __init__(self, in_dim: int, hidden: int, standardise: bool = False) -> None:
         super().__init__()
-        self.in_dim = in_dim
+        self.in_dim, self.standardise = in_dim, standardise
+        if standardise:
+            self.register_buffer("mean", torch.zeros(in_dim))
+            self.register_buffer("std", torch.ones(in_dim))
         self.net = nn.Sequential(nn.Linear(in_dim, hidden), nn.GELU(), nn.Linear(hidden, hidden))
+
+    def set_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Standardise inputs by ``mean`` and ``std`` ``[in_dim]`` (``std`` floored at :data:`STD_FLOOR`)."""
+        if not self.standardise:
+            raise ValueError("this tokenizer was built with standardise=False")
+        if mean.shape != (self.in_dim,) or std.shape != (self.in_dim,):
+            raise ValueError(f"statistics must be [{self.in_dim}], got mean {list(mean.shape)}, std {list(std.shape)}")
+        self.mean.copy_(mean)
+        self.std.copy_(std.clamp_min(STD_FLOOR))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[-1] != self.in_dim:
             raise ValueError(f"StateTokenizer expects [..., {self.in_dim}] frames, got {tuple(x.shape)}")
-        return self.net(x.to(self.net[0].weight.dtype))
+        x = x.to(self.net[0].weight.dtype)
+        if self.standardise:
+            x = (x - self.mean) / self.std
+        return self.net(x)
 
 
 class PixelTokenizer(nn.Module):
@@ -45,12 +66,14 @@ class PixelTokenizer(nn.Module):
         return self.proj(y).reshape(*batch, -1)
 
 
-def make_frame_tokenizer(frames: str, frame_dim: int | None, hidden: int, image_size: int = 64) -> nn.Module:
-    """The video-frame tokenizer for ``frames="state"`` (needs ``frame_dim``) or ``"pixels"``."""
+def make_frame_tokenizer(frames: str, frame_dim: int | None, hidden: int, image_size: int = 64,
+                         standardise: bool = False) -> nn.Module:
+    """The video-frame tokenizer for ``frames="state"`` (needs ``frame_dim``; ``standardise``: see
+    :class:`StateTokenizer`) or ``"pixels"``."""
     if frames == "state":
         if frame_dim is None:
             raise ValueError("state frames need frame_dim")
-        return StateTokenizer(frame_dim, hidden)
+        return StateTokenizer(frame_dim, hidden, standardise)
     if frames == "pixels":
         return PixelTokenizer(hidden, image_size)
     raise ValueError(f"frames must be 'state' or 'pixels', got {frames!r}")
