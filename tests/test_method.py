@@ -561,3 +561,39 @@ def test_episode_uniform_is_splitmix64_of_seed_step_and_policy_seed():
         assert got.tolist() == [reference(e, k, s) for e, k in zip(seeds.tolist(), steps.tolist())]
     u = episode_uniform(torch.arange(20000), torch.zeros(20000, dtype=torch.long))
     assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.01 and abs(u.std() - 12 ** -0.5) < 0.01
+
+
+def test_standardised_observations_make_the_encoder_blind_to_the_observations_units(kmeans):
+    """With ``standardise_obs`` an affine change of units, applied to the data and its statistics alike,
+    leaves every feature unchanged; without it, it does not (so the test can fail)."""
+    batch = synthetic_batch()
+    g = torch.Generator().manual_seed(3)
+    scale, shift = torch.rand(20, generator=g) * 50 + 0.01, torch.randn(20, generator=g) * 10
+    mean, std = torch.randn(20, generator=g), torch.rand(20, generator=g) + 0.5
+
+    def features(standardise: bool, units: bool) -> torch.Tensor:
+        torch.manual_seed(0)
+        enc = make_policy("gpt", kmeans=kmeans, standardise_obs=standardise, **SMALL).encoder.module.eval()
+        obs, video = batch["observation"], batch["demo", "video"]
+        if standardise:
+            enc.set_observation_statistics(mean * scale + shift if units else mean, std * scale if units else std)
+        if units:
+            obs, video = obs * scale + shift, video * scale + shift
+        return enc.features(obs, batch["mask"], video, batch["demo", "mask"])
+
+    torch.testing.assert_close(features(True, True), features(True, False), atol=1e-4, rtol=1e-4)
+    assert (features(False, True) - features(False, False)).abs().max() > 1e-1
+    with pytest.raises(ValueError, match="statistics must be \\[20\\]"):
+        make_policy("gpt", kmeans=kmeans, standardise_obs=True, **SMALL).encoder.module.set_observation_statistics(
+            mean[:4], std[:4])
+    with pytest.raises(ValueError, match="built with standardise=False"):
+        make_policy("gpt", kmeans=kmeans, **SMALL).encoder.module.set_observation_statistics(mean, std)
+
+
+def test_observation_statistics_are_buffers_only_when_asked_for(kmeans):
+    plain = make_policy("gpt", kmeans=kmeans, **SMALL).modules().state_dict()
+    assert not any(k.endswith(("tokenizer.mean", "tokenizer.std")) for k in plain)  # old checkpoints load as before
+    std = make_policy("gpt", kmeans=kmeans, standardise_obs=True, **SMALL).modules().state_dict()
+    extra = sorted(set(std) - set(plain))
+    assert extra == sorted(f"{p}.module.{t}_tokenizer.{s}" for p in ("encoder", "prior") for t in ("obs", "frame")
+                           for s in ("mean", "std"))

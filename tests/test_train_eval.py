@@ -806,3 +806,21 @@ def test_report_averages_per_combination_then_over_combinations():
     s = report.summary()  # the paper's Avg: mean +- (population) std over the combinations' means
     assert s["ordered_mean"] == 2.0 and s["ordered_std"] == 0.0
     assert s["set_mean"] == pytest.approx(8 / 3) and s["set_std"] == pytest.approx(1 / 3)
+
+
+def test_standardised_observations_come_from_the_training_split_and_travel_with_the_checkpoint(tiny, tmp_path):
+    run = train(small_cfg(tiny, tmp_path / "std", "max_steps=2", "model.standardise_obs=true"))
+    state = load_checkpoint(Path(run) / "last.pt")
+    data = load_dataset(tiny)
+    mean, std = data.train.observation_statistics()
+    index = torch.cat([torch.arange(s, s + n) for s, n in zip(data.train.episodes["start"].tolist(),
+                                                              data.train.episodes["length"].tolist())])
+    train_obs = data.steps["observation"][index]
+    torch.testing.assert_close(mean, train_obs.mean(0))
+    assert not torch.allclose(mean, data.steps["observation"].float().mean(0))  # the test split is left out
+    for name in ("encoder.module.obs_tokenizer", "encoder.module.frame_tokenizer", "prior.module.obs_tokenizer"):
+        assert torch.equal(state["model"][f"{name}.mean"], mean)
+        assert torch.equal(state["model"][f"{name}.std"], std.clamp_min(1e-3))
+    parts = parts_from_checkpoint(state)  # rebuilt without the dataset: the statistics come with the weights
+    assert state["policy_config"]["standardise_obs"] is True
+    assert torch.equal(parts.encoder.module.obs_tokenizer.mean, mean)
