@@ -73,3 +73,22 @@ def test_run_floor_fits_and_writes_its_record(tiny_train_kitchen, tmp_path):
     curve = saved["fit"]["curve"]
     assert curve[0]["step"] == 1 and curve[-1]["step"] == 300
     assert curve[-1]["loss_bc"] < 0.3 * curve[0]["loss_bc"], curve
+
+
+def test_hidden_observation_dims_do_not_reach_the_floor(tiny_train_kitchen):
+    from wldm.data import load_dataset
+    from wldm.floor import FloorConfig, build_floor, history_windows
+
+    data = load_dataset(tiny_train_kitchen)
+    obs, order, _ = history_windows(data.train, history=4)
+    obs = obs[:16]
+    changed = obs.clone()
+    changed[..., 9:18] += torch.randn_like(changed[..., 9:18]) * 5
+    for hide, same in (("9:18,39:59", True), ("", False)):
+        torch.manual_seed(0)
+        net, _ = build_floor(data, FloorConfig(hide_dims=hide))
+        assert torch.equal(net(obs, order[:16]), net(changed, order[:16])) is same
+    with pytest.raises(ValueError, match="outside the 59 observation dims"):
+        build_floor(data, FloorConfig(hide_dims="50:60"))
+    with pytest.raises(ValueError, match="expected ranges 'a:b'"):
+        build_floor(data, FloorConfig(hide_dims="9-18"))

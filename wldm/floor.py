@@ -47,6 +47,7 @@ class FloorConfig:
     runs_per_video: int = 4
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     long_budget: int = 0  # > 0: also run the same episodes with this many steps (is the budget what stops it?)
+    hide_dims: str = ""  # observation dims the floor does not see, as "a:b,c:d" (e.g. Kitchen's velocities "9:18,39:59")
 
 
 def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -110,10 +111,29 @@ def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int 
             "action_distance": float(act_d.mean())}
 
 
+def hidden_dims(spec: str, obs_dim: int) -> list[int]:
+    """The observation dims of ``spec`` (``"a:b,c:d"``, half-open ranges), checked against ``obs_dim``."""
+    dims: list[int] = []
+    for part in filter(None, (s.strip() for s in spec.split(","))):
+        try:
+            lo, hi = (int(x) for x in part.split(":"))
+        except ValueError:
+            raise ValueError(f"hide_dims: expected ranges 'a:b' separated by commas, got {part!r}") from None
+        if not 0 <= lo < hi <= obs_dim:
+            raise ValueError(f"hide_dims: range {part!r} is outside the {obs_dim} observation dims")
+        dims += range(lo, hi)
+    return dims
+
+
 def build_floor(dataset, cfg: FloorConfig) -> tuple[StateBCNet, BeTHead]:
     """The untrained floor for ``dataset``: standardised by its training observations, binned by its k-means."""
     suite = get_suite(dataset.suite)
     mean, std = dataset.train.observation_statistics() if cfg.standardise else (None, None)
+    hidden = hidden_dims(cfg.hide_dims, dataset.obs_dim)
+    if hidden:
+        if std is None:
+            raise ValueError("hide_dims needs standardise=1 (a hidden dim is scaled to zero)")
+        std[hidden] = float("inf")  # (x - mean) / inf = 0: the input carries nothing of these dims
     net = StateBCNet(dataset.obs_dim, len(suite.task_names), suite.combo_length, cfg.history, cfg.hidden,
                      cfg.layers, mean, std)
     return net, BeTHead(cfg.hidden, dataset.kmeans)
@@ -193,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="folder of floor.json")
     parser.add_argument("--no-progress", action="store_true")
     for name, field in FloorConfig.__dataclass_fields__.items():
-        kind = int if field.type in ("int", "int | None") else float
+        kind = {"int": int, "int | None": int, "str": str}.get(field.type, float)
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=field.default)
     args = parser.parse_args(argv)
     cfg = FloorConfig(**{k: getattr(args, k) for k in FloorConfig.__dataclass_fields__})
