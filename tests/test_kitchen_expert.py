@@ -166,12 +166,12 @@ def test_reproduce_runs_on_kitchen(tiny_kitchen, tmp_path):
     assert "alpha2: 0.1" in run_config  # the Kitchen experiment's alpha2
 
 
-def test_reproduce_rejects_a_dataset_of_the_other_suite(tiny_kitchen):
+def test_reproduce_rejects_a_dataset_of_the_other_suite(tiny_kitchen, tmp_path):
     from wldm.config import load_config
     from wldm.reproduce import reproduce
 
-    with pytest.raises(ValueError, match="expected suite 'metaworld'"):
-        reproduce("table1", load_config("reproduce", [f"dataset={tiny_kitchen}"]))
+    with pytest.raises(ValueError, match="expected suite 'metaworld'"):  # (out_dir: nothing left in the repository)
+        reproduce("table1", load_config("reproduce", [f"dataset={tiny_kitchen}", f"out_dir={tmp_path}"]))
 
 
 def test_reproduce_refuses_rows_whose_alpha_never_switches_on_before_collecting(tmp_path):

@@ -25,6 +25,7 @@ from wldm.data.dataset import DemoSplit
 from wldm.envs.tasks import get_suite
 from wldm.modules.heads import BeTHead
 from wldm.modules.state_bc import StateBCNet, StateBCPolicy
+from wldm.modules.tokenizers import STD_FLOOR
 from wldm.objectives.state_bc import StateBCLoss
 from wldm.provenance import code_stamp
 
@@ -92,7 +93,7 @@ def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int 
         owner = torch.cat([torch.full((int(episodes["length"][r]),), r) for r in rows])
         obs, act = obs_all[index].float(), act_all[index].float()
         if scale is None:
-            scale = obs.std(0).clamp_min(1e-3)
+            scale = obs.std(0).clamp_min(STD_FLOOR)
         z = obs / scale
         q = torch.randperm(len(index), generator=g)[:queries_per_combo]
         dist = torch.cdist(z[q], z)  # [Q, S]

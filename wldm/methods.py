@@ -1,8 +1,8 @@
 """A method, from its config to its networks and loss: ``build(cfg, dataset) -> (parts, loss)``.
 
 A method is one YAML of ``configs/method/``: its ``backbone`` (a registered trunk), its ``loss``
-(a loss registered with :func:`register_loss`; wldm's are :data:`LOSSES`) and that loss's hyper-parameters, by the names of the loss's keyword
-arguments (:func:`loss_hyperparameters`). The suite's paper settings come from
+(registered with :func:`register_loss`; wldm's are :data:`LOSSES`) and that loss's hyper-parameters,
+by the names of the loss's keyword arguments (:func:`loss_hyperparameters`). The suite's paper settings come from
 ``configs/experiment/<mw|kitchen>.yaml``, composed with any method. :meth:`MethodSpec.from_config`
 reads it into a typed record and refuses what the method cannot mean: an unknown loss or
 backbone, a field of the wrong type, a key that is no field and no hyper-parameter of its loss

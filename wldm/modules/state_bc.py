@@ -18,6 +18,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from wldm.modules.heads import BeTHead
+from wldm.modules.tokenizers import STD_FLOOR
 
 
 class StateBCNet(nn.Module):
@@ -40,7 +41,7 @@ class StateBCNet(nn.Module):
         super().__init__()
         self.obs_dim, self.n_tasks, self.combo_length, self.history = obs_dim, n_tasks, combo_length, history
         self.register_buffer("obs_mean", torch.zeros(obs_dim) if obs_mean is None else obs_mean.float().clone())
-        self.register_buffer("obs_std", torch.ones(obs_dim) if obs_std is None else obs_std.float().clamp_min(1e-3))
+        self.register_buffer("obs_std", torch.ones(obs_dim) if obs_std is None else obs_std.float().clamp_min(STD_FLOOR))
         width = history * obs_dim + combo_length * n_tasks
         mlp: list[nn.Module] = []
         for _ in range(layers):
