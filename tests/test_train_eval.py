@@ -792,6 +792,51 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     assert not (tmp_path / "refused-mw-quick").exists()
 
 
+def test_reproduce_reports_the_floor_per_seed_and_reuses_it(tiny, tmp_path):
+    """With ``floor.enabled`` the table trains the state-only floor once per seed on its dataset; the table
+    JSON's ``floor`` holds each seed's own floor.json values, a rerun reads them back, a changed setting
+    trains again, and an unknown setting is refused before anything is written."""
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce import reproduce
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
+                                    "eval.max_episode_steps=10", "eval.combos=[ODWB]", "seeds=[0,1]",
+                                    "eval.bins=[argmax]", "floor.enabled=true",
+                                    "+floor.settings={steps: 3, batch_size: 8, hidden: 16, runs_per_video: 1, "
+                                    "max_episode_steps: 10}"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
+                       "windows.future_max=24", "windows.skill_max=4", "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    cfg.tables.floored = cfg.tables.refused = ["vbet"]
+    text = reproduce("floored", cfg, quick=True).read_text()
+    runs = tmp_path / "runs" / "mw-quick"
+    floor = json.loads((tmp_path / "results" / "floored-mw-quick.json").read_text())["floor"]
+    assert floor["seeds"] == [0, 1] and floor["runs"] == ["floor_seed0", "floor_seed1"]
+    assert floor["settings"]["steps"] == 3 and "seed" not in floor["settings"]
+    for i in (0, 1):
+        record = json.loads((runs / f"floor_seed{i}" / "floor.json").read_text())
+        assert record["config"]["seed"] == i and record["config"]["hidden"] == 16
+        assert floor["train_ordered"][i] == record["summary"]["ordered_mean"]
+        assert floor["train_set"][i] == record["summary"]["set_mean"]
+        assert floor["first_task"][i] == record["first_task_rate"]
+    assert "Floor (`wldm floor`: state-only BC told the order, MLP 2 x 16, 3 steps of 8" in text
+    stamp = (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns
+    reproduce("floored", cfg, quick=True)
+    assert (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns == stamp  # read back, not trained again
+    cfg.floor.settings.steps = 4
+    reproduce("floored", cfg, quick=True)
+    assert json.loads((runs / "floor_seed1" / "floor.json").read_text())["config"]["steps"] == 4
+    cfg.floor.settings = {"seed": 3}
+    with pytest.raises(ValueError, match=r"floor.settings: unknown \['seed'\].*the seeds are the table's"):
+        reproduce("refused", cfg, quick=True)
+    cfg.floor.settings, cfg.floor.enabled = {}, "yes"
+    with pytest.raises(ValueError, match="floor.enabled must be true or false, got 'yes'"):
+        reproduce("refused", cfg, quick=True)
+    assert not (tmp_path / "refused-mw-quick").exists()
+
+
 def test_report_averages_per_combination_then_over_combinations():
     from wldm.eval.evaluate import EvalReport
 

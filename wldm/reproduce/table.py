@@ -11,6 +11,7 @@ from omegaconf import DictConfig
 
 from wldm.atomic import write_json_atomic, write_text_atomic
 from wldm.config import import_modules, load_config
+from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
 from wldm.reproduce.pool import run_rows
 from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
 from wldm.reproduce.rows import run_row
@@ -61,6 +62,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         if not isinstance(flag, bool):
             raise ValueError(f"{key} must be true or false, got {flag!r}")
     check_rows(table, cfg.suite, entries, extra)
+    floor = floor_config(cfg)
     bins, seeds = table_bins(cfg), table_seeds(cfg)
     started = time.time()
     data_dir = table_data_dir(cfg)
@@ -94,6 +96,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     try:
         results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
                             share_cores=jobs * threads if share and jobs > 1 else 0)
+        floor_entry = (floor_results(floor, data_dir, read_meta(data_dir)["hash"], runs, seeds, reuse=reuse_evals)
+                       if floor else None)
     finally:
         clock.tick()
     rows = [r.report for r in results]
@@ -116,6 +120,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         lines += grid + [""]
     if validation:
         lines += validation_lines(results, validation) + [""]
+    if floor_entry:
+        lines += floor_lines(floor_entry) + [""]
     resumed = len(clock.commands) > 1
     lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
                  f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
@@ -124,6 +130,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                     if resumed else ""))
     summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
         "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
+    if floor_entry:
+        summary["floor"] = floor_entry
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "results.json", summary)
     if cfg.get("results_dir"):
