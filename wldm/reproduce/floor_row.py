@@ -63,9 +63,10 @@ def floor_lines(entry: dict) -> list[str]:
 
     ordered = entry["train_ordered"]
     s = entry["settings"]
-    return [f"Floor (`wldm floor`: state-only BC told the order, MLP {s['layers']} x {s['hidden']}, "
+    line = (f"Floor (`wldm floor`: state-only BC told the order, MLP {s['layers']} x {s['hidden']}, "
             f"{s['steps']} steps of {s['batch_size']} at lr {s['lr']:g}; training combinations, "
             f"{s['videos_per_combo'] * s['runs_per_video']} episodes each): ordered "
             f"{np.mean(ordered):.2f} ± {np.std(ordered):.2f} over seeds "
             f"({' / '.join(f'{v:.2f}' for v in ordered)}), first task "
-            f"{' / '.join(f'{v:.2f}' for v in entry['first_task'])}."]
+            f"{' / '.join(f'{v:.2f}' for v in entry['first_task'])}.")
+    return [line]
