@@ -92,3 +92,26 @@ def test_hidden_observation_dims_do_not_reach_the_floor(tiny_train_kitchen):
         build_floor(data, FloorConfig(hide_dims="50:60"))
     with pytest.raises(ValueError, match="expected ranges 'a:b'"):
         build_floor(data, FloorConfig(hide_dims="9-18"))
+
+
+def test_label_consistency_sees_labels_that_nearby_states_do_not_predict(tmp_path_factory):
+    """Two demonstrations of one combination: as collected their close states carry close labels; with one
+    demonstration's arm actions negated, the same close pairs carry labels far apart."""
+    from dataclasses import replace
+
+    from wldm.data import load_dataset
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.floor import label_consistency
+
+    path = collect(CollectConfig(suite="kitchen", combos=["KBTL"], demos_per_combo=2, workers=1),
+                   tmp_path_factory.mktemp("data") / "kitchen2", progress=False)
+    split = load_dataset(path).train
+    clean = label_consistency(split, queries_per_combo=100)
+    steps = split.steps.clone()
+    second = slice(int(split.episodes["start"][1]), int(split.episodes["start"][1] + split.episodes["length"][1]))
+    steps["action"][second, :7] = -steps["action"][second, :7]
+    flipped = label_consistency(replace(split, steps=steps), queries_per_combo=100)
+    assert clean["pairs"] == flipped["pairs"] == 100
+    assert clean["median_obs_distance"] == flipped["median_obs_distance"]  # the same pairs: only labels changed
+    assert clean["close_label_jump_rate"] < 0.2, clean
+    assert flipped["close_action_distance"] > 3 * clean["close_action_distance"], (clean, flipped)

@@ -70,8 +70,8 @@ def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch
 
 
 def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int = 0) -> dict:
-    """How differently the data labels nearby states: for sampled steps, the nearest step (standardised
-    observation) of another demonstration of the same combination, and how far apart their actions are.
+    """How differently the data labels nearby states: for sampled steps, the nearest step (observations
+    standardised by the split's std) of another demonstration of the same combination, and how far apart their actions are.
 
     Returns the median observation distance of those pairs and, over the closer half of them,
     the mean action distance (L2 over the arm's dimensions, the gripper's excluded where it has
@@ -82,7 +82,7 @@ def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int 
     g = torch.Generator().manual_seed(seed)
     obs_all, act_all = split.steps["observation"], split.steps["action"]
     episodes = split.episodes
-    scale = None
+    scale = split.observation_statistics()[1].clamp_min(STD_FLOOR)  # [obs_dim]: one metric for every combination
     obs_d, act_d, jump = [], [], []
     for combo in sorted(set(episodes["combo"].tolist())):
         rows = (episodes["combo"] == combo).nonzero().flatten().tolist()
@@ -92,8 +92,6 @@ def label_consistency(split: DemoSplit, queries_per_combo: int = 200, seed: int 
                            for r in rows])
         owner = torch.cat([torch.full((int(episodes["length"][r]),), r) for r in rows])
         obs, act = obs_all[index].float(), act_all[index].float()
-        if scale is None:
-            scale = obs.std(0).clamp_min(STD_FLOOR)
         z = obs / scale
         q = torch.randperm(len(index), generator=g)[:queries_per_combo]
         dist = torch.cdist(z[q], z)  # [Q, S]
