@@ -715,7 +715,10 @@ def test_every_method_trains_with_cbets_decoder_dropout_and_no_weight_decay(tiny
     for method in METHODS:
         cfg = load_config("train", [f"experiment={suite}", f"method={method}"])
         assert cfg.method.offset_loss_scale == 1000.0 and cfg.method.focal_gamma == 2.0, method
-        assert cfg.model.dropout == 0.1 and cfg.weight_decay == 0.0, method
+        assert cfg.weight_decay == 0.0, method
+        # Kitchen's measured departures (configs/experiment/kitchen.yaml); Meta-World keeps C-BeT's and the paper's
+        assert (cfg.model.dropout, cfg.lr) == ((0.1, 3.0e-4) if suite == "mw" else (0.0, 1.0e-3)), method
+        assert (cfg.model.hidden, cfg.model.layers, cfg.model.heads) == ((120, 6, 6) if suite == "mw" else (60, 3, 3))
     cfg = load_config("train", ["experiment=mw", "method=vbet", f"dataset={tiny}", "model.hidden=32", "model.layers=1",
                                 "model.heads=2", "method.offset_loss_scale=500"])
     data = load_dataset(tiny)

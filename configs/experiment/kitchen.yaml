@@ -6,6 +6,12 @@ defaults:
   - override /model: kitchen
 dataset: data/kitchen
 epochs: 10
+# Measured on the training combinations (results/README.md, "Franka Kitchen: the video policy against the
+# floor"): at 3 x 3 x 60 and the paper's 10 epochs, C-BeT's dropout 0.1 leaves V-BET at 0.24 of 4 tasks, 0.0 at
+# 0.77; the paper's lr 3e-4 leaves the state-only floor at 0.86, 1e-3 at 2.18 (2 seeds).
+lr: 1.0e-3
+model:
+  dropout: 0.0
 ib_alphas:               # the weights of WL-DM's information bottleneck here (every method with the IB reads them)
   alpha1: 1.0e-2
   alpha2: 1.0e-1
