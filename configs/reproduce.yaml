@@ -90,8 +90,8 @@ validation:                 # test-free model selection: each row also evaluated
   runs_per_video: 4
 floor:                      # the dataset's imitation floor (`wldm floor`: state-only BC told the order), trained once
   enabled: false            # per seed and run on the training combinations; the table and its JSON ("floor") report it
-  settings: {}              # `wldm floor` settings (FloorConfig, docs/data.md) but the seed, e.g. {steps: 23020,
-                            # batch_size: 64}; {}: its defaults (20,000 x 512 at lr 1e-3, 1 x 4 runs per combination)
+  settings: null            # `wldm floor` settings (FloorConfig, docs/data.md) but the seed, e.g. {steps: 23020,
+                            # batch_size: 64}; null: its defaults (20,000 x 512 at lr 1e-3, 1 x 4 runs per combination)
 quick:                      # --quick: the paper's evaluation protocol, fewer epochs of a smaller model
   train: [epochs=3, model.hidden=64, model.layers=3, model.heads=4]
   eval: {videos_per_combo: 3, runs_per_video: 10}  # evaluation is ~20 s per 42 episodes here: the paper's 210

@@ -806,7 +806,7 @@ def test_reproduce_reports_the_floor_per_seed_and_reuses_it(tiny, tmp_path):
     cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={tmp_path}", f"results_dir={tmp_path / 'results'}",
                                     "eval.max_episode_steps=10", "eval.combos=[ODWB]", "seeds=[0,1]",
                                     "eval.bins=[argmax]", "floor.enabled=true",
-                                    "+floor.settings={steps: 3, batch_size: 8, hidden: 16, runs_per_video: 1, "
+                                    "floor.settings={steps: 3, batch_size: 8, hidden: 16, runs_per_video: 1, "
                                     "max_episode_steps: 10}"])
     OmegaConf.set_struct(cfg, False)
     cfg.quick.train = ["max_steps=1", "model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16",
