@@ -29,6 +29,8 @@ from wldm.modules.tokenizers import STD_FLOOR
 from wldm.objectives.state_bc import StateBCLoss
 from wldm.provenance import code_stamp
 
+FLOOR_FILE = "floor.json"  # the record run_floor writes into its out folder
+
 
 @dataclass
 class FloorConfig:
@@ -202,7 +204,7 @@ def run_floor(data: str | Path, out: str | Path, cfg: FloorConfig, progress: boo
         "code": code_stamp(),
     }
     Path(out).mkdir(parents=True, exist_ok=True)
-    write_json_atomic(Path(out) / "floor.json", record)
+    write_json_atomic(Path(out) / FLOOR_FILE, record)
     return record
 
 
@@ -221,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"floor on the training combinations of {args.data}: ordered {s['ordered_mean']:.2f} ± "
           f"{s['ordered_std']:.2f}, set {s['set_mean']:.2f}, first task {record['first_task_rate']:.2f}, "
           f"all tasks {record['all_tasks_rate']:.2f} (fit: bin accuracy {record['fit']['final'].get('bin_accuracy', 0):.2f}, "
-          f"offset MSE {record['fit']['final'].get('offset_mse', 0):.4f}); {Path(args.out) / 'floor.json'}")
+          f"offset MSE {record['fit']['final'].get('offset_mse', 0):.4f}); {Path(args.out) / FLOOR_FILE}")
     return 0
 
 

@@ -10,9 +10,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from wldm.floor import FloorConfig, run_floor
-
-FLOOR_FILE = "floor.json"
+from wldm.floor import FLOOR_FILE, FloorConfig, run_floor
+from wldm.reproduce.report import spread
 
 
 def floor_config(cfg: DictConfig) -> FloorConfig | None:
@@ -24,7 +23,7 @@ def floor_config(cfg: DictConfig) -> FloorConfig | None:
         raise ValueError(f"floor.enabled must be true or false, got {enabled!r}")
     if not enabled:
         return None
-    settings = OmegaConf.to_container(spec.get("settings") or OmegaConf.create({}), resolve=True)
+    settings = OmegaConf.to_container(spec.settings, resolve=True) if spec.get("settings") else {}
     known = {f.name for f in fields(FloorConfig)} - {"seed"}
     unknown = sorted(set(settings) - known)
     if unknown:
@@ -59,14 +58,12 @@ def floor_results(floor: FloorConfig, data_dir: Path, dataset_hash: str, runs: P
 
 def floor_lines(entry: dict) -> list[str]:
     """The floor's line of a table: its ordered Avg on the training combinations, over seeds and per seed."""
-    import numpy as np
-
     ordered = entry["train_ordered"]
     s = entry["settings"]
     line = (f"Floor (`wldm floor`: state-only BC told the order, MLP {s['layers']} x {s['hidden']}, "
             f"{s['steps']} steps of {s['batch_size']} at lr {s['lr']:g}; training combinations, "
             f"{s['videos_per_combo'] * s['runs_per_video']} episodes each): ordered "
-            f"{np.mean(ordered):.2f} ± {np.std(ordered):.2f} over seeds "
+            f"{spread(ordered)} over seeds "
             f"({' / '.join(f'{v:.2f}' for v in ordered)}), first task "
             f"{' / '.join(f'{v:.2f}' for v in entry['first_task'])}.")
     return [line]

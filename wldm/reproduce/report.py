@@ -51,7 +51,7 @@ def validation_lines(results, validation: dict) -> list[str]:
     return lines
 
 
-def _spread(values: list[float]) -> str:
+def spread(values: list[float]) -> str:
     """``"1.23 ± 0.45"``: mean ± std over seeds (population std, as over combinations; one seed: ± 0.00)."""
     import numpy as np
 
@@ -69,9 +69,9 @@ def seed_lines(by_row: dict[str, list[RowResult]], bins: tuple[str, ...]) -> lis
             held = [r.reports[mode].summary() for r in results]
             train = [r.checks[mode].summary() for r in results if mode in r.checks]
             cells = [label, mode, ", ".join(str(r.seed) for r in results),
-                     _spread([h["ordered_mean"] for h in held]), " / ".join(f"{h['ordered_mean']:.2f}" for h in held),
-                     _spread([h["set_mean"] for h in held]),
-                     _spread([c["ordered_mean"] for c in train]) if train else "",
+                     spread([h["ordered_mean"] for h in held]), " / ".join(f"{h['ordered_mean']:.2f}" for h in held),
+                     spread([h["set_mean"] for h in held]),
+                     spread([c["ordered_mean"] for c in train]) if train else "",
                      " / ".join(f"{c['ordered_mean']:.2f}" for c in train)]
             lines.append("| " + " | ".join(cells) + " |")
     return lines
