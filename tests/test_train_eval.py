@@ -265,6 +265,7 @@ def test_evaluation_of_the_expert_scores_full_success_and_is_repeatable(tiny):
     report = evaluate(MetaWorldExpertPolicy(seed=0), data, **kwargs)
     assert len(report.episodes) == 4
     assert report.per_combo()["ODWB"]["ordered"] == 4.0 and report.summary()["ordered_mean"] == 4.0
+    assert [e["completed"] for e in report.episodes] == ["ODWB", "ODWB", "DOWB", "DOWB"]
     again = evaluate(MetaWorldExpertPolicy(seed=0), suite="metaworld", dataset=str(tiny), **kwargs)
     assert again.episodes == report.episodes
     # each episode is fixed by its seed and video: sharing a combination's plan over 2 env slots changes nothing
@@ -421,6 +422,11 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     assert probe(reps, "current")["accuracy"] == 1.0
 
 
+def is_subsequence(part: str, whole: str) -> bool:
+    letters = iter(whole)
+    return all(c in letters for c in part)
+
+
 def test_evaluation_agrees_across_env_backends_and_two_worker_processes(tiny, tmp_path):
     """A policy that completes tasks (make run's committed V-BET), so that episodes differ: the same
     episodes from the batched, serial and parallel backends and from two worker processes."""
@@ -434,6 +440,9 @@ def test_evaluation_agrees_across_env_backends_and_two_worker_processes(tiny, tm
     assert len(batched.episodes) == 6
     outcomes = {(e["ordered"], e["steps"]) for e in batched.episodes}
     assert len(outcomes) > 1 and max(e["ordered"] for e in batched.episodes) >= 1, batched.episodes
+    for e in batched.episodes:  # the completion order gives both counts back
+        assert e["set"] == len(set(e["completed"]) & set(e["combo"])), e
+        assert e["ordered"] == max(k for k in range(5) if is_subsequence(e["combo"][:k], e["completed"])), e
     serial = evaluate_checkpoint(load_config("eval", base + ["backend=serial", f"out_dir={tmp_path / 'b'}"]))
     parallel = evaluate_checkpoint(load_config("eval", base + ["backend=parallel", f"out_dir={tmp_path / 'c'}"]))
     # two local processes of a MultiSyncCollector, 2 + 1 combinations

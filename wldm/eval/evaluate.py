@@ -33,6 +33,15 @@ def episode_seed(seed: int, combo_index: int, video: int, run: int) -> int:
     return int(np.random.SeedSequence([seed, 7919, combo_index, video, run]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
+def completion_order(completion_step: torch.Tensor, spec) -> str:
+    """The scene's tasks an episode completed, as letters in the order it completed them (``"MKB"``;
+    tasks outside the demonstrated sequence included), from its ``task_completion_step`` ``[n_tasks]``
+    (negative: never). Shows what a policy did instead of the demonstrated order."""
+    steps = completion_step.tolist()
+    done = sorted((s, task) for task, s in enumerate(steps) if s >= 0)
+    return spec.format([task for _, task in done])
+
+
 @dataclass
 class EvalReport:
     """Per-episode results and their per-combination summary."""
@@ -261,6 +270,7 @@ def evaluate(
                 done = batch["next", "done"].reshape(n_slots, -1)  # [slots, T]
                 ordered = batch["next", "success_count"].reshape(n_slots, -1)
                 sets = batch["next", "set_count"].reshape(n_slots, -1)
+                completion = batch["next", "task_completion_step"].reshape(n_slots, done.shape[1], -1)  # [slots, T, tasks]
                 for w in range(n_slots):
                     last = -1
                     for t in done[w].nonzero().flatten().tolist():
@@ -270,7 +280,8 @@ def evaluate(
                             v, r = plans[w][finished[w]]
                             report.episodes.append(
                                 {"combo": slot_combo[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
-                                 "set": int(sets[w, t]), "steps": steps_in_episode[w]}
+                                 "set": int(sets[w, t]), "steps": steps_in_episode[w],
+                                 "completed": completion_order(completion[w, t], spec)}
                             )
                             bar.update(1)
                         finished[w] += 1
