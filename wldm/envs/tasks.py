@@ -134,11 +134,14 @@ KITCHEN = Suite(
     combo_length=4,
     ordered=False,
     test_combos=("MBTH", "MBLS", "MBTL", "KBTH", "MTLH", "KBLS", "KBTS"),
-    # 17 training combinations, chosen once: the first 17 non-test combinations in
-    # canonical (itertools.combinations) order; 24 combinations in all, as in the paper.
+    # The paper's 24 combinations are those of the human demonstrations it distils (Gupta et al.'s
+    # kitchen_demos_multitask: one folder per task set, e.g. friday_kettle_bottomknob_hinge_slide = KBSH),
+    # and its 17 training combinations the 24 minus the 7 held out: 10 start with the microwave,
+    # 5 with the kettle, 2 with the bottom burner, so the kettle-first held-out orders have
+    # kettle-first training orders beside them.
     fixed_train_combos=(
-        "MKBT", "MKBL", "MKBS", "MKBH", "MKTL", "MKTS", "MKTH", "MKLS", "MKLH",
-        "MKSH", "MBTS", "MBLH", "MBSH", "MTLS", "MTSH", "MLSH", "KBTL",
+        "MKBH", "MKBS", "MKTH", "MKTL", "MKLS", "MKLH", "MKSH", "MBTS", "MBSH", "MLSH",
+        "KBTL", "KBLH", "KBSH", "KTLS", "KLSH", "BTLS", "BTSH",
     ),
 )
 
