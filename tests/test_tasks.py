@@ -22,6 +22,35 @@ def test_kitchen_split_is_17_fixed_train_and_7_test_in_canonical_order():
     assert METAWORLD.dataset_combos() == METAWORLD.all_combos()
 
 
+# The folders of Gupta et al.'s kitchen_demos_multitask (the human demonstrations the paper distils),
+# one per task set and order; postcorl_microwave_bottomknob_switch_slide repeats a friday set.
+RELAY_FOLDERS = (
+    "friday_kettle_bottomknob_hinge_slide", "friday_kettle_bottomknob_switch_slide", "friday_kettle_switch_hinge_slide",
+    "friday_kettle_topknob_bottomknob_slide", "friday_kettle_topknob_switch_slide",
+    "friday_microwave_bottomknob_hinge_slide", "friday_microwave_bottomknob_switch_slide",
+    "friday_microwave_kettle_bottomknob_hinge", "friday_microwave_kettle_bottomknob_slide",
+    "friday_microwave_kettle_hinge_slide", "friday_microwave_kettle_switch_slide",
+    "friday_microwave_kettle_topknob_hinge", "friday_microwave_kettle_topknob_switch",
+    "friday_microwave_topknob_bottomknob_hinge", "friday_microwave_topknob_bottomknob_slide",
+    "friday_topknob_bottomknob_hinge_slide", "friday_topknob_bottomknob_switch_slide",
+    "postcorl_kettle_bottomknob_switch_hinge", "postcorl_kettle_topknob_bottomknob_hinge",
+    "postcorl_kettle_topknob_bottomknob_switch", "postcorl_microwave_bottomknob_switch_slide",
+    "postcorl_microwave_kettle_switch_hinge", "postcorl_microwave_switch_hinge_slide",
+    "postcorl_microwave_topknob_bottomknob_switch", "postcorl_microwave_topknob_switch_hinge",
+)
+RELAY_NAMES = {"microwave": "M", "kettle": "K", "bottomknob": "B", "topknob": "T", "switch": "L", "slide": "S",
+               "hinge": "H"}
+
+
+def test_kitchen_combinations_are_the_task_sets_of_the_human_demonstrations():
+    sets = {"".join(sorted((RELAY_NAMES[w] for w in f.split("_")[1:]), key=KITCHEN.letters.index))
+            for f in RELAY_FOLDERS}
+    assert len(sets) == 24 and set(KITCHEN.dataset_combos()) == sets
+    assert set(KITCHEN.train_combos()) == sets - set(KITCHEN.test_combos)
+    # every first task of a held-out order starts training orders too
+    assert {c[0] for c in KITCHEN.test_combos} <= {c[0] for c in KITCHEN.train_combos()}
+
+
 @pytest.mark.parametrize(
     "combo, message",
     [("DOBX", "unknown task letter"), ("DOBD", "repeats"), ("DOB", "has 3 tasks"), ("MKBT", "unknown")],

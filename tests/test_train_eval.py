@@ -422,6 +422,26 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     assert probe(reps, "current")["accuracy"] == 1.0
 
 
+def test_video_dependence_tells_a_policy_that_reads_its_video_from_one_that_cannot(tiny):
+    """make run's committed V-BET acts on its video from the first step (all episodes start from one pose);
+    the same weights with the video tokens left out cannot, and the measure says so."""
+    import copy
+
+    from wldm.eval.diagnostics import video_dependence
+    from wldm.quickstart import PRETRAINED_DIR
+
+    parts = parts_from_checkpoint(load_checkpoint(PRETRAINED_DIR / "vbet.pt"))
+    train = load_dataset(tiny).train  # DOWB and BODW: two first tasks
+    seen = video_dependence(parts, train, steps=(0, 30))
+    assert set(seen) == {"D", "B"} and all(v[t]["demos"] == 1 for v in seen.values() for t in (0, 30))
+    assert all(task[0]["change"] > 1e-2 for task in seen.values()), seen
+    assert seen["D"][0]["own_mse"] < seen["D"][0]["swapped_mse"]  # shown DOWB, it starts on the drawer
+    blind = copy.deepcopy(parts)
+    blind.encoder.module.sees_video = False
+    for task in video_dependence(blind, train, steps=(0, 30)).values():
+        assert task[0]["change"] == task[30]["change"] == 0.0 and task[0]["own_mse"] == task[0]["swapped_mse"]
+
+
 def is_subsequence(part: str, whole: str) -> bool:
     letters = iter(whole)
     return all(c in letters for c in part)

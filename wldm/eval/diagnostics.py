@@ -48,6 +48,51 @@ def representations(encoder, split, *, window: int, video_frames: int, frames: s
             "t": np.concatenate(ts)}
 
 
+@torch.no_grad()
+def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max_demos: int | None = None) -> dict:
+    """Does the policy act on its video? At each step of ``steps``, every demonstration of ``split`` is
+    acted on (argmax bins, as evaluated) twice: with its own video, and with the video of a demonstration
+    whose order starts with another task. Per first task of the demonstrations (a letter) and step:
+    ``own_mse`` and ``swapped_mse``, the actions' squared error against the labels (mean over
+    demonstrations and action dimensions), and ``change``, the squared distance between the two actions.
+
+    At step 0 all demonstrations start from one pose, so only the video says which task comes first:
+    a policy that ignores it has ``change`` 0 there and does one first task whatever it is shown.
+    """
+    from wldm.envs.tasks import get_suite
+
+    cfg = parts.config
+    encoder, head = parts.encoder.module.eval(), parts.action_head.eval()
+    spec = WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames)
+    sampler = split.sampler(1, spec=spec)
+    first = split.episodes["tasks"][:, 0]  # [E]
+    letters = get_suite(split.suite_name).letters
+    out: dict[str, dict[int, dict[str, float]]] = {}
+    for task in first.unique().tolist():
+        own = (first == task).nonzero().flatten()[:max_demos]  # [n]
+        others = (first != task).nonzero().flatten()
+        if not len(others):
+            continue
+        swap = others[torch.arange(len(own)) % len(others)]  # [n]
+        per_step = {}
+        for t in steps:
+            at = own.new_full(own.shape, t).minimum(split.episodes["length"][own] - 1)  # [n]
+            b = sampler.gather(own, at, torch.Generator().manual_seed(0))
+            video = sampler.gather(swap, at.minimum(split.episodes["length"][swap] - 1),
+                                   torch.Generator().manual_seed(0))["demo"]
+            acts = []
+            for demo in (b["demo"], video):
+                loc, _ = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
+                                 demo["mask"] if encoder.sees_video else None, b["action"])
+                acts.append(head.act(loc[:, -1]))  # [n, A]
+            label = b["action"][:, -1]  # [n, A]
+            per_step[int(t)] = {"own_mse": float((acts[0] - label).pow(2).mean()),
+                                "swapped_mse": float((acts[1] - label).pow(2).mean()),
+                                "change": float((acts[0] - acts[1]).pow(2).mean()), "demos": len(own)}
+        out[letters[task]] = per_step
+    return out
+
+
 def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str = "h") -> dict[str, float]:
     """Accuracy of a logistic-regression probe ``features -> target`` on held-out demonstrations.
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from wldm.atomic import write_json_atomic
 from wldm.config import import_modules
 from wldm.data import load_dataset
 from wldm.data.storage import file_sha256
@@ -78,12 +79,16 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
             side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
     probes = None
     if cfg.get("diagnostics"):
-        from wldm.eval.diagnostics import hv_diagnostics
+        from wldm.eval.diagnostics import hv_diagnostics, video_dependence
 
         probes = hv_diagnostics(parts, dataset, out)
         print("h_v linear probes (held-out demos): " + ", ".join(
             f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f})"
             for k, v in probes.items()))
+        dependence = video_dependence(parts, dataset.test)
+        write_json_atomic(out / "video_dependence.json", dependence)
+        print("first action's change under another first task's video (held-out demos): " + ", ".join(
+            f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
     log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
 
