@@ -26,14 +26,14 @@ import torch
 from tqdm.auto import tqdm
 
 from wldm.atomic import atomic_path, write_json_atomic, write_text_atomic
-from wldm.envs.tasks import get_suite
+from wldm.envs.tasks import Suite, get_suite
 
 
 def episode_seed(seed: int, combo_index: int, video: int, run: int) -> int:
     return int(np.random.SeedSequence([seed, 7919, combo_index, video, run]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def completion_order(completion_step: torch.Tensor, spec) -> str:
+def completion_order(completion_step: torch.Tensor, spec: Suite) -> str:
     """The scene's tasks an episode completed, as letters in the order it completed them (``"MKB"``;
     tasks outside the demonstrated sequence included), from its ``task_completion_step`` ``[n_tasks]``
     (negative: never). Shows what a policy did instead of the demonstrated order."""
