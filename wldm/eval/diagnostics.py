@@ -74,12 +74,12 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
         if not len(others):
             continue
         swap = others[torch.arange(len(own)) % len(others)]  # [n]
+        # the whole demonstration video, whatever the step it is gathered at
+        video = sampler.gather(swap, torch.zeros_like(swap), torch.Generator().manual_seed(0))["demo"]
         per_step = {}
         for t in steps:
             at = own.new_full(own.shape, t).minimum(split.episodes["length"][own] - 1)  # [n]
             b = sampler.gather(own, at, torch.Generator().manual_seed(0))
-            video = sampler.gather(swap, at.minimum(split.episodes["length"][swap] - 1),
-                                   torch.Generator().manual_seed(0))["demo"]
             acts = []
             for demo in (b["demo"], video):
                 loc, _ = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
