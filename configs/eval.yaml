@@ -14,6 +14,7 @@ parallel: false          # true: shorthand for backend=parallel (one process per
 workers: 1               # >1: a MultiSyncCollector of this many processes shares the combinations
 envs_per_combo: null     # env slots per combination sharing its episodes (null: one per video, 21 envs for 7 x 3)
 sample: false            # false: the argmax bin; true: drawn from its logits as C-BeT acts (seeded by the episode)
+history: null            # observations the policy keeps when acting (null: its training window; C-BeT runs Kitchen with 3)
 threads: null
 out_dir: null            # default: <checkpoint dir>/eval
 progress: true

@@ -348,6 +348,35 @@ def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans
     assert torch.equal(cached._mask, full._mask)
 
 
+@pytest.mark.parametrize("backbone", sorted(TRUNKS))
+def test_a_shorter_history_acts_as_the_trunk_at_that_window_position(backbone, kmeans):
+    """``policy(history=3)`` after 10 steps: the full forward over only the last 3 observations, read at
+    their last position (as training reads position 2 of a window); the training window's policy acts otherwise."""
+    from tensordict import TensorDict
+
+    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    short, whole, uncached = parts.policy(history=3), parts.policy(), parts.policy(history=3, cache_video=False)
+    g = torch.Generator().manual_seed(1)
+    video, video_mask = torch.randn(2, 16, 20, generator=g), torch.ones(2, 16, dtype=torch.bool)
+    obs = torch.randn(10, 2, 20, generator=g)  # [T, N, obs_dim]
+    for t in range(10):
+        taken = None if uncached._act is None else uncached._act.clone()  # [N, 3, act_dim]: up to step t - 1
+        td = TensorDict({"observation": obs[t], "is_init": torch.full((2, 1), t == 0),
+                         "demo": {"video": video, "mask": video_mask}}, [2])
+        a, b = short(td.clone())["action"], whole(td.clone())["action"]
+        uncached(td.clone())
+    assert short._mask.shape == (2, 3) and bool(short._mask.all())
+    actions = torch.cat([taken[:, 1:], torch.zeros_like(taken[:, :1])], 1)  # a_7, a_8 and the unseen a_9
+    with torch.no_grad():
+        loc, _ = parts.encoder.module.eval()(obs[7:].transpose(0, 1), torch.ones(2, 3, dtype=torch.bool),
+                                             video, video_mask, actions)
+    torch.testing.assert_close(a, parts.action_head.act(loc[:, -1]).clamp(-1, 1), rtol=1e-5, atol=1e-5)
+    assert (a - b).abs().max() > 1e-4, "3 observations must act otherwise than the training window's 8"
+    for bad in (0, 9, 2.5, True):
+        with pytest.raises(ValueError, match="history must be a number of observations from 1 to the training window 8"):
+            parts.policy(history=bad)
+
+
 def test_overfits_a_handful_of_windows(kmeans):
     """On 16 fixed windows, loss_bc falls by a large factor within a few hundred CPU steps."""
     torch.manual_seed(0)

@@ -280,8 +280,9 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     from wldm.eval.run import evaluate_checkpoint
 
     run = train(small_cfg(tiny, tmp_path / "r", "max_steps=2"))
-    cfg = load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1",
-                               "runs_per_video=2", "max_episode_steps=40", "progress=false"])
+    base = [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=2",
+            "max_episode_steps=40", "progress=false"]
+    cfg = load_config("eval", base)
     report = evaluate_checkpoint(cfg)
     again = evaluate_checkpoint(cfg)
     assert report.episodes == again.episodes and len(report.episodes) == 2
@@ -303,11 +304,17 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert made["checkpoint_sha256"] == file_sha256(Path(run) / "last.pt")
     assert made["dataset_hash"] == made["trained_dataset_hash"] == data.hash
     assert made["train_config"] == load_checkpoint(Path(run) / "last.pt")["config"] and made["seed"] == 0
+    window = made["train_config"]["windows"]["window"]
     assert made["protocol"] == {"combos": ["ODWB"], "videos_per_combo": 1, "runs_per_video": 2,
-                                "max_episode_steps": 40, "bins": "argmax"}
+                                "max_episode_steps": 40, "bins": "argmax", "history": window}
     assert made["version"] == wldm.__version__ and made["commit"] == git_commit() != "unknown"
     assert "torch" in made["machine"] and made["date"][:4].isdigit()
     assert EvalReport.load(out).provenance == made
+    # a shorter history when acting, recorded with the protocol; out of range, refused by name
+    short = evaluate_checkpoint(load_config("eval", [*base, "history=2", f"out_dir={tmp_path / 'h2'}"]))
+    assert short.provenance["protocol"]["history"] == 2 and len(short.episodes) == 2
+    with pytest.raises(ValueError, match=f"history must be a number of observations from 1 to the training window {window}"):
+        evaluate_checkpoint(load_config("eval", [*base, f"history={window + 1}"]))
 
 
 def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_unread(tiny, tmp_path):

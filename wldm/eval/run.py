@@ -39,11 +39,13 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
+    history = cfg.get("history")  # observations the acting policy keeps (checked by parts.policy)
+    history = parts.config.window if history is None else history
     protocol = {"combos": combos, "videos_per_combo": int(cfg.videos_per_combo),
                 "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
-                "bins": "sampled" if cfg.sample else "argmax"}
+                "bins": "sampled" if cfg.sample else "argmax", "history": history}
     report = evaluate(
-        parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed)),
+        parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history),
         dataset,
         suite=dataset.suite,
         combos=combos,
@@ -71,7 +73,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
 
         for combo in report.combos[: int(cfg.record_videos)]:
             split, index = first_demo(dataset, combo)
-            policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed))
+            policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history)
             ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
                                 size=int(cfg.video_size), video_frames=parts.config.video_frames,
                                 frames=parts.config.frames)

@@ -103,10 +103,23 @@ class PolicyParts:
                 parts[name] = getattr(self, name)
         return nn.ModuleDict(parts)
 
-    def policy(self, sample: bool = False, cache_video: bool = True, seed: int = 0) -> "VideoConditionedPolicy":
+    def policy(self, sample: bool = False, cache_video: bool = True, seed: int = 0,
+               history: int | None = None) -> "VideoConditionedPolicy":
         """The executable policy, in eval mode (no dropout): encoder + action head only (``sample``,
-        ``cache_video``, ``seed``: see :class:`VideoConditionedPolicy`)."""
-        return VideoConditionedPolicy(self.encoder.module, self.action_head, self.config.window, sample=sample,
+        ``cache_video``, ``seed``: see :class:`VideoConditionedPolicy`).
+
+        ``history``: the observations it keeps, at most the training window (``None``: the window).
+        A shorter history is what the trunks saw at the window's early positions in training (they are
+        causal along the window), so it stays in the training distribution; C-BeT executes its Kitchen
+        policies with 3 observations of the 10 it trains on.
+        """
+        window = self.config.window
+        if history is None:
+            history = window
+        if isinstance(history, bool) or not isinstance(history, int) or not 1 <= history <= window:
+            raise ValueError(f"history must be a number of observations from 1 to the training window {window}, "
+                             f"got {history!r}")
+        return VideoConditionedPolicy(self.encoder.module, self.action_head, history, sample=sample,
                                       cache_video=cache_video, seed=seed).eval()
 
 
