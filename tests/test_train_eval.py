@@ -908,3 +908,14 @@ def test_standardised_observations_come_from_the_training_split_and_travel_with_
     parts = parts_from_checkpoint(state)  # rebuilt without the dataset: the statistics come with the weights
     assert state["policy_config"]["standardise_obs"] is True
     assert torch.equal(parts.encoder.module.obs_tokenizer.mean, mean)
+
+
+def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
+    from wldm.eval.orders import second_task_choices
+
+    episodes = [{"combo": "MBTH", "completed": c} for c in ("MK", "MKB", "MB", "M", "", "KM", "MS")]
+    choices = second_task_choices(episodes)
+    assert choices == {"episodes": 7, "first_done": 5, "right_second": 1, "other_second": 3, "nothing_more": 1,
+                       "pairs": {"MB -> MK": 2, "MB -> MB": 1, "MB -> MS": 1}}
+    with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
+        second_task_choices([{"combo": "MBTH", "ordered": 1}])
