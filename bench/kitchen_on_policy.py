@@ -1,7 +1,7 @@
-"""Where does a Kitchen policy leave the expert? ``python bench/kitchen_on_policy.py DATA COMBO STEPS CKPT...``.
+"""Where does a Kitchen policy leave the expert? ``python bench/kitchen_on_policy.py DATA COMBO STEPS CKPT... [--split train]``.
 
 Runs each checkpoint's policy (argmax bins) for ``STEPS`` steps on ``COMBO``, conditioned on the
-first held-out demonstration of it in ``DATA``, then feeds its states, in order, to a fresh
+first demonstration of it in ``DATA``'s held-out split (``--split train``: its training split), then feeds its states, in order, to a fresh
 scripted expert of the same combination (DAgger-style relabelling: the expert's phase machine
 follows the states it is shown) and prints the policy's squared action error against those labels
 (mean over dimensions), averaged over blocks of 10 steps. An error that grows while the expert is
@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 
-def on_policy_errors(checkpoint: Path, data_dir: Path, combo: str, steps: int) -> np.ndarray:
+def on_policy_errors(checkpoint: Path, data_dir: Path, combo: str, steps: int, split: str = "test") -> np.ndarray:
     """``[T]`` squared action error of the policy against the expert's labels of its own states."""
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
     from wldm.data import load_dataset
@@ -25,8 +25,12 @@ def on_policy_errors(checkpoint: Path, data_dir: Path, combo: str, steps: int) -
     from wldm.envs.kitchen_expert import KitchenExpert
     from wldm.envs.tasks import KITCHEN
 
-    split = load_dataset(data_dir).test
-    index = next(i for i in range(len(split)) if KITCHEN.format(split.episodes["tasks"][i].tolist()) == combo)
+    data = load_dataset(data_dir)
+    split = data.test if split == "test" else data.train
+    index = next((i for i in range(len(split)) if KITCHEN.format(split.episodes["tasks"][i].tolist()) == combo), None)
+    if index is None:
+        raise ValueError(f"no demonstration of {combo} in the {split.name!r} split of {data_dir} "
+                         f"(its combinations: {', '.join(split.combos)})")
     parts = parts_from_checkpoint(load_checkpoint(checkpoint))
     env = make_env(suite="kitchen", tasks=combo, seed=0, demos=[split.demo_videos(frames="state")[index]],
                    demo_frames=parts.config.video_frames, max_episode_steps=steps)
@@ -50,10 +54,11 @@ def main() -> None:
     parser.add_argument("combo")
     parser.add_argument("steps", type=int)
     parser.add_argument("checkpoints", type=Path, nargs="+")
+    parser.add_argument("--split", choices=("test", "train"), default="test", help="the split whose first demonstration of COMBO is shown")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for ckpt in args.checkpoints:
-        err = on_policy_errors(ckpt, args.data, args.combo, args.steps)
+        err = on_policy_errors(ckpt, args.data, args.combo, args.steps, args.split)
         blocks = err[: len(err) // 10 * 10].reshape(-1, 10).mean(1)
         print(f"{ckpt}: {' '.join(f'{e:.3f}' for e in blocks)}")
 
