@@ -109,9 +109,10 @@ class PolicyParts:
         ``cache_video``, ``seed``: see :class:`VideoConditionedPolicy`).
 
         ``history``: the observations it keeps, at most the training window (``None``: the window).
-        A shorter history is what the trunks saw at the window's early positions in training (they are
-        causal along the window), so it stays in the training distribution; C-BeT executes its Kitchen
-        policies with 3 observations of the 10 it trains on.
+        The trunks are causal along the window, so a history of ``n`` is what training read at a
+        window's position ``n - 1``, which the BC loss covers with ``method.positions: all`` (the
+        default) and not with ``last``. C-BeT executes its Kitchen policies with 3 observations of the
+        10 it trains on.
         """
         window = self.config.window
         if history is None:
