@@ -39,13 +39,13 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
-    history = cfg.get("history")  # observations the acting policy keeps (checked by parts.policy)
-    history = parts.config.window if history is None else history
+    policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=cfg.get("history"))
+    history = policy.window  # observations it keeps (null: the training window)
     protocol = {"combos": combos, "videos_per_combo": int(cfg.videos_per_combo),
                 "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
                 "bins": "sampled" if cfg.sample else "argmax", "history": history}
     report = evaluate(
-        parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history),
+        policy,
         dataset,
         suite=dataset.suite,
         combos=combos,
