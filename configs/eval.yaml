@@ -21,7 +21,7 @@ progress: true
 record_videos: 0         # rollout videos (demo beside rollout) for this many combinations
 video_size: 128
 video_format: gif        # gif | mp4 (mp4 needs imageio-ffmpeg)
-diagnostics: false       # h_v probes (current / next / previous task) and PCA plot
+diagnostics: false       # h_v probes (current / next / previous task), PCA plot, video dependence, bottleneck noise
 log:
   csv: true              # the scalars (summary, per combination, probes) under <out_dir>/logs
   wandb: false           # an offline wandb run in <out_dir> with the scalars, the table, rollout videos, h_v plot

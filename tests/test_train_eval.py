@@ -449,6 +449,34 @@ def test_video_dependence_tells_a_policy_that_reads_its_video_from_one_that_cann
         assert task[0]["change"] == task[30]["change"] == 0.0 and task[0]["own_mse"] == task[0]["swapped_mse"]
 
 
+def test_bottleneck_noise_separates_the_noise_from_what_the_video_says(tiny):
+    """make run's committed WL-DM trains its head under noise, V-BET has none; the first tasks' distance
+    is small for a policy that cannot see its video, and a split of one first task is refused."""
+    import copy
+
+    from wldm.eval.diagnostics import bottleneck_noise
+    from wldm.quickstart import PRETRAINED_DIR
+
+    train = load_dataset(tiny).train  # DOWB and BODW: one demonstration per first task
+    wldm = bottleneck_noise(parts_from_checkpoint(load_checkpoint(PRETRAINED_DIR / "wldm.pt")), train, steps=(0, 30))
+    vbet_parts = parts_from_checkpoint(load_checkpoint(PRETRAINED_DIR / "vbet.pt"))
+    vbet = bottleneck_noise(vbet_parts, train, steps=(0, 30))
+    for t in (0, 30):
+        assert wldm[t]["demos"] == vbet[t]["demos"] == 2
+        assert wldm[t]["scale"] > 1e-3 and wldm[t]["mse_sampled"] != wldm[t]["mse_mean"], wldm
+        assert vbet[t]["scale"] == 0.0 and vbet[t]["mse_sampled"] == vbet[t]["mse_mean"], vbet
+        assert wldm[t]["within"] == vbet[t]["within"] == 0.0  # one demonstration per first task
+        assert wldm[t]["between"] > 1e-2 and vbet[t]["between"] > 1e-2
+    blind = copy.deepcopy(vbet_parts)
+    blind.encoder.module.sees_video = False
+    # the arm starts from one pose and the objects nearly so: without the video the first tasks barely differ
+    assert bottleneck_noise(blind, train, steps=(0,))[0]["between"] < 0.25 * vbet[0]["between"]
+    one_first_task = copy.copy(train)
+    one_first_task.episodes = train.episodes[:1]
+    with pytest.raises(ValueError, match="at least two first tasks"):
+        bottleneck_noise(vbet_parts, one_first_task)
+
+
 def is_subsequence(part: str, whole: str) -> bool:
     letters = iter(whole)
     return all(c in letters for c in part)

@@ -93,6 +93,55 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
     return out
 
 
+@torch.no_grad()
+def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: int = 4, seed: int = 0) -> dict:
+    """How much of ``h_v`` the noise of the information bottleneck hides, per step of ``steps``.
+
+    Every demonstration of ``split`` is encoded with its own video at step ``t`` (clipped to its
+    length). In the units of ``h_v`` (means over its dimensions):
+
+    - ``scale``: the posterior's std, the noise BC trains the action head under;
+    - ``between``: the RMS distance between the mean ``loc`` of demonstrations that start with one
+      task and of those that start with another (mean over pairs of first tasks), i.e. what the
+      video says about the order's first task;
+    - ``within``: the std of ``loc`` among demonstrations of one first task (what tells them apart);
+
+    and the actions' squared error against the labels, acting on ``loc`` (``mse_mean``, as evaluated)
+    and on ``draws`` samples ``loc + scale * eps`` (``mse_sampled``, as trained). A deterministic
+    representation has ``scale`` 0 and equal errors. ``between`` at step 0 is small for a policy that
+    does not read its video (every episode starts from one arm pose, the objects nearly at one place).
+    """
+    cfg = parts.config
+    encoder, head = parts.encoder.module.eval(), parts.action_head.eval()
+    sampler = split.sampler(1, spec=WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames))
+    first = split.episodes["tasks"][:, 0]  # [E]
+    groups = first.unique()
+    if len(groups) < 2:
+        raise ValueError(f"bottleneck_noise needs demonstrations of at least two first tasks; the {split.name!r} split "
+                         f"starts every order with task {int(groups[0])}")
+    demos = torch.arange(len(first))
+    noise = torch.Generator().manual_seed(seed)
+    out: dict[int, dict[str, float]] = {}
+    for t in steps:
+        at = demos.new_full(demos.shape, t).minimum(split.episodes["length"] - 1)  # [E]
+        b = sampler.gather(demos, at, torch.Generator().manual_seed(0))
+        video = b["demo"]["video"] if encoder.sees_video else None
+        video_mask = b["demo"]["mask"] if encoder.sees_video else None
+        loc, scale = encoder(b["observation"], b["mask"], video, video_mask, b["action"])
+        loc, scale = loc[:, -1], scale[:, -1]  # [E, D]
+        label = b["action"][:, -1]  # [E, A]
+        means = torch.stack([loc[first == g].mean(0) for g in groups])  # [G, D]
+        pairs = torch.combinations(torch.arange(len(groups)))  # [P, 2]
+        between = (means[pairs[:, 0]] - means[pairs[:, 1]]).pow(2).mean(-1).sqrt().mean()
+        within = torch.cat([loc[first == g] - means[i] for i, g in enumerate(groups)]).pow(2).mean(0).sqrt().mean()
+        sampled = [(head.act(loc + scale * torch.randn(loc.shape, generator=noise)) - label).pow(2).mean()
+                   for _ in range(draws)]
+        out[int(t)] = {"scale": float(scale.mean()), "between": float(between), "within": float(within),
+                       "mse_mean": float((head.act(loc) - label).pow(2).mean()),
+                       "mse_sampled": float(torch.stack(sampled).mean()), "demos": len(demos)}
+    return out
+
+
 def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str = "h") -> dict[str, float]:
     """Accuracy of a logistic-regression probe ``features -> target`` on held-out demonstrations.
 

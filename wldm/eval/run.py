@@ -81,7 +81,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
             side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
     probes = None
     if cfg.get("diagnostics"):
-        from wldm.eval.diagnostics import hv_diagnostics, video_dependence
+        from wldm.eval.diagnostics import bottleneck_noise, hv_diagnostics, video_dependence
 
         probes = hv_diagnostics(parts, dataset, out)
         print("h_v linear probes (held-out demos): " + ", ".join(
@@ -91,6 +91,11 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         write_json_atomic(out / "video_dependence.json", dependence)
         print("first action's change under another first task's video (held-out demos): " + ", ".join(
             f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
+        if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
+            noise = bottleneck_noise(parts, dataset.test)
+            write_json_atomic(out / "bottleneck_noise.json", noise)
+            print("h_v at step 0 (held-out demos): posterior std " f"{noise[0]['scale']:.3f}, first tasks apart by "
+                  f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
     log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
 
