@@ -938,6 +938,17 @@ def test_standardised_observations_come_from_the_training_split_and_travel_with_
     assert torch.equal(parts.encoder.module.obs_tokenizer.mean, mean)
 
 
+def test_by_first_task_groups_the_episodes_by_the_demanded_first_task():
+    from wldm.eval.orders import by_first_task
+
+    episodes = [{"combo": "MBTH", "completed": "MB", "ordered": 2}, {"combo": "MKBS", "completed": "K", "ordered": 0},
+                {"combo": "MKBS", "completed": "", "ordered": 0}, {"combo": "KBTH", "completed": "KBT", "ordered": 3}]
+    assert by_first_task(episodes) == {"M": {"episodes": 3, "ordered": 2 / 3, "first_done": 1 / 3},
+                                       "K": {"episodes": 1, "ordered": 3.0, "first_done": 1.0}}
+    with pytest.raises(KeyError, match="'combo', 'completed' and 'ordered'"):
+        by_first_task([{"combo": "MBTH", "completed": "M"}])
+
+
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
     from wldm.eval.orders import second_task_choices
 

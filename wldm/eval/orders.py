@@ -1,4 +1,4 @@
-"""What episodes did after their first task: the demanded second task, another one, or nothing more.
+"""What episodes did with the order: per demanded first task, and after it (the demanded second task, another one, or nothing more).
 
 A policy can read its video for the first task and then carry on as its training orders
 usually do. The ``completed`` column of an evaluation's episodes (the tasks in the order the
@@ -36,3 +36,22 @@ def second_task_choices(episodes: list[dict]) -> dict:
     return {"episodes": len(episodes), **{k: counts[k] for k in ("first_done", "right_second", "other_second",
                                                                  "nothing_more")},
             "pairs": dict(pairs.most_common())}
+
+
+def by_first_task(episodes: list[dict]) -> dict[str, dict]:
+    """Over ``episodes`` (dicts with ``combo``, ``completed`` and ``ordered``, as in ``results.json``),
+    grouped by the demanded first task (a letter, in order of appearance): ``{"episodes", "ordered"
+    (mean ordered count), "first_done" (share whose first completed task is the demanded first)}``.
+
+    One first task a policy never starts shows here as ``first_done`` 0, where the Avg over
+    combinations only shows a low score.
+    """
+    groups: dict[str, list[dict]] = {}
+    for e in episodes:
+        missing = {"combo", "completed", "ordered"} - set(e)
+        if missing:
+            raise KeyError(f"an episode needs 'combo', 'completed' and 'ordered', got keys {sorted(e)}")
+        groups.setdefault(e["combo"][0], []).append(e)
+    return {letter: {"episodes": len(g), "ordered": sum(e["ordered"] for e in g) / len(g),
+                     "first_done": sum(bool(e["completed"]) and e["completed"][0] == letter for e in g) / len(g)}
+            for letter, g in groups.items()}
