@@ -201,3 +201,15 @@ def test_paper_table_6_composes_for_kitchen_with_pixel_frames_and_a_linear_alpha
     row = row_config("kitchen", method, overrides, list(cfg.quick.train))  # 3 quick epochs of Kitchen's 10
     assert row.frames == "pixels" and row.dataset == "data/kitchen-pixels" and row.method.alpha2 == 0.1
     assert row.method.alpha1.kind == "linear" and row.method.alpha1.end_value == 1e-4 and row.method.alpha1.epochs == 3
+
+
+def test_the_kitchen_alpha1_sweep_composes_from_no_kl_to_the_papers():
+    from wldm.reproduce.specs import check_rows, row_config, table_entries
+
+    cfg = load_config("reproduce", ["suite=kitchen"])
+    entries = table_entries(cfg.tables.kitchen_alpha1)
+    check_rows("kitchen_alpha1", "kitchen", entries, [])
+    rows = {label: row_config("kitchen", method, overrides, []) for label, method, overrides in entries}
+    assert not rows["wldm_no_mi_minus"].method.mi_minus
+    assert [rows[k].method.alpha1 for k in ("wldm a1=1e-3", "wldm a1=3e-3", "wldm")] == [1e-3, 3e-3, 1e-2]
+    assert {r.method.alpha2 for r in rows.values()} == {0.1} and {r.epochs for r in rows.values()} == {10}
