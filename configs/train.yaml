@@ -13,6 +13,8 @@ method:                  # C-BeT's action decoder (jeffacce/play-to-policy), sha
 model:
   dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
   standardise_obs: false # true: observations and state video frames standardised by the training split's mean, std
+  decoder_state: false   # true: the action (and prior, skill) decoders read the state token beside h_v, f_theta(a | s_t, h_v)
+                         # (the paper's Eq. 1); false: h_v alone, which then carries the state through the IB's noise
 
 imports: []              # the user's modules, imported first: trunks they register become backbones
                          # (with --config-dir for their method YAML; README "Add a backbone")

@@ -626,3 +626,46 @@ def test_observation_statistics_are_buffers_only_when_asked_for(kmeans):
     extra = sorted(set(std) - set(plain))
     assert extra == sorted(f"{p}.module.{t}_tokenizer.{s}" for p in ("encoder", "prior") for t in ("obs", "frame")
                            for s in ("mean", "std"))
+
+
+def test_a_decoder_that_reads_the_state_gets_the_encoders_state_token_beside_h_v(kmeans):
+    """``decoder_state=True`` (the paper's ``f_theta(a | s_t, h_v)``): every decoder reads the state token; with
+    ``h_v`` held fixed the action still follows the state, which a decoder of ``h_v`` alone cannot; the loss
+    routes the prior BC's gradient into the prior's own tokenizer, and a policy acts with the token of its state."""
+    from tensordict import TensorDict
+
+    parts = make_policy("gpt", kmeans=kmeans, decoder_state=True, **SMALL)
+    assert parts.action_head.state_dim == parts.prior_action_head.state_dim == parts.skill_head.state_dim == 32
+    enc = parts.encoder.module.eval()
+    h = torch.randn(5, 32)
+    states = enc.state_tokens(torch.randn(2, 5, 20))  # [2, 5, hidden]
+    a, b = (parts.action_head.act(h, state=s) for s in states)
+    assert (a - b).abs().max() > 1e-3
+    with pytest.raises(ValueError, match=r"reads the state token beside h_v: expected a state \[5, 32\], got None"):
+        parts.action_head.act(h)
+    plain = make_policy("gpt", kmeans=kmeans, **SMALL).action_head
+    with pytest.raises(ValueError, match="reads h_v alone"):
+        plain.act(h, state=states[0])
+
+    loss = wldm_loss(parts)
+    batch = synthetic_batch()
+    prior_bc = _grads(loss, batch, "loss_prior_bc")
+    assert _reaches(prior_bc, "prior.module.obs_tokenizer.") and not _reaches(prior_bc, "encoder.")
+    bc = _grads(loss, batch, "loss_bc")
+    assert _reaches(bc, "encoder.module.obs_tokenizer.") and _reaches(bc, "action_head.")
+    plus = _grads(loss, batch, "loss_mi_plus")
+    assert _reaches(plus, "skill_head.") and _reaches(plus, "encoder.module.obs_tokenizer.")
+
+    g = torch.Generator().manual_seed(0)
+    video, video_mask = torch.randn(2, 16, 20, generator=g), torch.ones(2, 16, dtype=torch.bool)
+    obs = torch.randn(2, 20, generator=g)
+    for cache_video in (True, False):
+        td = TensorDict({"observation": obs, "is_init": torch.ones(2, 1, dtype=torch.bool),
+                         "demo": {"video": video, "mask": video_mask}}, [2])
+        acted = parts.policy(cache_video=cache_video)(td)["action"]
+        window, valid = torch.zeros(2, 8, 20), torch.zeros(2, 8, dtype=torch.bool)  # the first step: newest at the end
+        window[:, -1], valid[:, -1] = obs, True
+        with torch.no_grad():
+            loc, _ = enc(window, valid, video, video_mask, torch.zeros(2, 8, 4))
+            expected = parts.action_head.act(loc[:, -1], state=enc.state_tokens(obs)).clamp(-1, 1)
+        torch.testing.assert_close(acted, expected, rtol=1e-5, atol=1e-5)

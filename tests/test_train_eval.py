@@ -317,6 +317,26 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
         evaluate_checkpoint(load_config("eval", [*base, f"history={window + 1}"]))
 
 
+def test_a_run_whose_decoders_read_the_state_trains_saves_and_evaluates(tiny, tmp_path):
+    """``model.decoder_state=true``: the checkpoint rebuilds decoders that read the state token (the first layer
+    of the action decoder takes h_v and the token), and its policy acts through them in a collector."""
+    from wldm.eval.run import evaluate_checkpoint
+
+    runs = {flag: train(small_cfg(tiny, tmp_path / flag, "max_steps=2", f"model.decoder_state={flag}"))
+            for flag in ("true", "false")}
+    parts = parts_from_checkpoint(load_checkpoint(Path(runs["true"]) / "last.pt"))
+    assert parts.config.decoder_state and parts.action_head.state_dim == parts.skill_head.state_dim == 32
+    assert parts.prior_action_head.state_dim == 32
+    assert parts_from_checkpoint(load_checkpoint(Path(runs["false"]) / "last.pt")).action_head.state_dim == 0
+    first_layer = {}
+    for flag, run in runs.items():
+        report = evaluate_checkpoint(load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1",
+                                                          "runs_per_video=1", "max_episode_steps=10", "progress=false"]))
+        assert len(report.episodes) == 1
+        first_layer[flag] = parts_from_checkpoint(load_checkpoint(Path(run) / "last.pt")).action_head.mlp[0].weight.shape
+    assert first_layer == {"true": (64, 32 + 32), "false": (64, 32)}
+
+
 def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_unread(tiny, tmp_path):
     marker = tmp_path / "code-ran"
 

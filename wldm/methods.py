@@ -157,6 +157,7 @@ def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
         dropout=float(model.dropout),
         trunk_kwargs=dict(method.trunk),
         standardise_obs=bool(model.get("standardise_obs", False)),
+        decoder_state=bool(model.get("decoder_state", False)),
     )
 
 

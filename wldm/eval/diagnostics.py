@@ -84,13 +84,19 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
             for demo in (b["demo"], video):
                 loc, _ = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
                                  demo["mask"] if encoder.sees_video else None, b["action"])
-                acts.append(head.act(loc[:, -1]))  # [n, A]
+                acts.append(head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"])))  # [n, A]
             label = b["action"][:, -1]  # [n, A]
             per_step[int(t)] = {"own_mse": float((acts[0] - label).pow(2).mean()),
                                 "swapped_mse": float((acts[1] - label).pow(2).mean()),
                                 "change": float((acts[0] - acts[1]).pow(2).mean()), "demos": len(own)}
         out[letters[task]] = per_step
     return out
+
+
+def decoder_state(encoder, head, observation: torch.Tensor) -> torch.Tensor | None:
+    """The state token of the window's newest step ``[n, hidden]`` for a ``head`` that reads the state
+    (``observation`` ``[n, W, obs_dim]``); ``None`` for one that reads ``h_v`` alone."""
+    return encoder.state_tokens(observation[:, -1]) if head.state_dim else None
 
 
 @torch.no_grad()
@@ -130,14 +136,15 @@ def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: 
         loc, scale = encoder(b["observation"], b["mask"], video, video_mask, b["action"])
         loc, scale = loc[:, -1], scale[:, -1]  # [E, D]
         label = b["action"][:, -1]  # [E, A]
+        state = decoder_state(encoder, head, b["observation"])  # [E, hidden] or None
         means = torch.stack([loc[first == g].mean(0) for g in groups])  # [G, D]
         pairs = torch.combinations(torch.arange(len(groups)))  # [P, 2]
         between = (means[pairs[:, 0]] - means[pairs[:, 1]]).pow(2).mean(-1).sqrt().mean()
         within = torch.cat([loc[first == g] - means[i] for i, g in enumerate(groups)]).pow(2).mean(0).sqrt().mean()
-        sampled = [(head.act(loc + scale * torch.randn(loc.shape, generator=noise)) - label).pow(2).mean()
+        sampled = [(head.act(loc + scale * torch.randn(loc.shape, generator=noise), state=state) - label).pow(2).mean()
                    for _ in range(draws)]
         out[int(t)] = {"scale": float(scale.mean()), "between": float(between), "within": float(within),
-                       "mse_mean": float((head.act(loc) - label).pow(2).mean()),
+                       "mse_mean": float((head.act(loc, state=state) - label).pow(2).mean()),
                        "mse_sampled": float(torch.stack(sampled).mean()), "demos": len(demos)}
     return out
 

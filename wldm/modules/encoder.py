@@ -69,6 +69,11 @@ class VideoStateEncoder(nn.Module):
     def uses_actions(self) -> bool:
         return self.trunk.uses_actions
 
+    def state_tokens(self, observation: torch.Tensor) -> torch.Tensor:
+        """``[*B, obs_dim]`` -> ``[*B, hidden]``: the token of each state, as the trunk reads it (what a
+        decoder that reads the state, ``f_theta(a | s_t, h_v)``, gets beside ``h_v``)."""
+        return self.obs_tokenizer(observation)
+
     def features(
         self,
         observation: torch.Tensor,

@@ -51,18 +51,22 @@ class BeTHead(nn.Module):
 
     ``h`` ``[*B, D]`` -> bin logits ``[*B, K]`` and per-bin offsets ``[*B, K, A]``;
     an action is ``centers[bin] + offset[bin]``.  The centres are a frozen buffer.
+
+    ``state_dim > 0``: the decoder also reads the state, ``f_theta(a | s_t, h_v)`` (the paper's
+    Eq. 1), as ``state`` ``[*B, state_dim]`` (the encoder's token of ``s_t``) beside ``h``, so that
+    what it knows of the state does not pass through the noise of a stochastic ``h_v``.
     """
 
-    def __init__(self, repr_dim: int, kmeans: ActionKMeans, hidden: int | None = None) -> None:
+    def __init__(self, repr_dim: int, kmeans: ActionKMeans, hidden: int | None = None, state_dim: int = 0) -> None:
         super().__init__()
         self.kmeans = ActionKMeans(kmeans.centers)  # own copy: a frozen buffer, moved with the head
         K, A = kmeans.centers.shape
         hidden = hidden or max(repr_dim, 64)
-        self.n_bins, self.act_dim = K, A
-        self.mlp = nn.Sequential(nn.Linear(repr_dim, hidden), nn.GELU(), nn.Linear(hidden, K * (1 + A)))
+        self.n_bins, self.act_dim, self.state_dim = K, A, int(state_dim)
+        self.mlp = nn.Sequential(nn.Linear(repr_dim + self.state_dim, hidden), nn.GELU(), nn.Linear(hidden, K * (1 + A)))
 
-    def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.mlp(h)
+    def forward(self, h: torch.Tensor, state: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.mlp(decoder_input(h, state, self.state_dim))
         logits, offsets = out.split([self.n_bins, self.n_bins * self.act_dim], dim=-1)
         return logits, offsets.reshape(*h.shape[:-1], self.n_bins, self.act_dim)
 
@@ -96,14 +100,15 @@ class BeTHead(nn.Module):
         return self.kmeans.centers[bins] + chosen
 
     def act(self, h: torch.Tensor, sample: bool = False, temperature: float = 1.0,
-            uniform: torch.Tensor | None = None) -> torch.Tensor:
+            uniform: torch.Tensor | None = None, state: torch.Tensor | None = None) -> torch.Tensor:
         """An action ``[*B, A]``: the argmax bin, or with ``sample=True`` a bin drawn from
         ``softmax(logits / temperature)`` (C-BeT's ``Categorical(logits=logits).sample()``), plus its offset.
 
         ``uniform`` ``[*B]`` in ``[0, 1)``: the draw's randomness (inverse CDF), for samples that
         depend on the caller's seeds only, not on the batch they sit in; ``None``: torch's generator.
+        ``state``: the state token, for a head built with ``state_dim > 0``.
         """
-        logits, offsets = self(h)
+        logits, offsets = self(h, state)
         if not sample:
             return self.reconstruct(logits.argmax(-1), offsets)
         probs = F.softmax(logits.float() / temperature, dim=-1)  # [*B, K]
@@ -116,12 +121,28 @@ class BeTHead(nn.Module):
 
 
 class SkillHead(nn.Module):
-    """``h_v`` ``[*B, D]`` -> logits ``[*B, M, K]`` of the cluster ids of the next ``M`` actions."""
+    """``h_v`` ``[*B, D]`` -> logits ``[*B, M, K]`` of the cluster ids of the next ``M`` actions.
 
-    def __init__(self, repr_dim: int, n_clusters: int, horizon: int) -> None:
+    ``state_dim > 0``: it also reads the state token ``[*B, state_dim]``, ``f_psi(x_t | s_t, h_v)`` (Eq. 6).
+    """
+
+    def __init__(self, repr_dim: int, n_clusters: int, horizon: int, state_dim: int = 0) -> None:
         super().__init__()
-        self.horizon, self.n_clusters = horizon, n_clusters
-        self.net = nn.Sequential(nn.Linear(repr_dim, repr_dim), nn.GELU(), nn.Linear(repr_dim, horizon * n_clusters))
+        self.horizon, self.n_clusters, self.state_dim = horizon, n_clusters, int(state_dim)
+        self.net = nn.Sequential(nn.Linear(repr_dim + self.state_dim, repr_dim), nn.GELU(),
+                                 nn.Linear(repr_dim, horizon * n_clusters))
 
-    def forward(self, h: torch.Tensor) -> torch.Tensor:
-        return self.net(h).reshape(*h.shape[:-1], self.horizon, self.n_clusters)
+    def forward(self, h: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        return self.net(decoder_input(h, state, self.state_dim)).reshape(*h.shape[:-1], self.horizon, self.n_clusters)
+
+
+def decoder_input(h: torch.Tensor, state: torch.Tensor | None, state_dim: int) -> torch.Tensor:
+    """``h`` ``[*B, D]``, with the state token ``[*B, state_dim]`` after it for a decoder that reads the state."""
+    if not state_dim:
+        if state is not None:
+            raise ValueError("this decoder reads h_v alone (built with state_dim=0); got a state")
+        return h
+    if state is None or state.shape[-1] != state_dim or state.shape[:-1] != h.shape[:-1]:
+        raise ValueError(f"this decoder reads the state token beside h_v: expected a state [{', '.join(map(str, h.shape[:-1]))}, "
+                         f"{state_dim}], got {None if state is None else list(state.shape)}")
+    return torch.cat([h, state.to(h.dtype)], dim=-1)

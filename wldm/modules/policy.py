@@ -51,6 +51,7 @@ class PolicyConfig:
     dropout: float = 0.0
     trunk_kwargs: dict = field(default_factory=dict)  # the trunk's own keyword arguments (e.g. dt's action_dropout)
     standardise_obs: bool = False  # observations and state frames standardised by the training split's statistics
+    decoder_state: bool = False  # the action, prior and skill decoders read s_t beside h_v (the paper's Eq. 1 and 6)
 
     def __post_init__(self) -> None:
         if self.backbone not in TRUNKS:
@@ -157,20 +158,21 @@ def make_policy(
         backbone, deterministic=cfg.deterministic, max_video=max(cfg.video_frames, 1), **common
     )
     repr_dim = cfg.repr_dim or cfg.hidden
+    state_dim = cfg.hidden if cfg.decoder_state else 0  # the encoder's state token
     parts = PolicyParts(
         config=cfg,
         kmeans=kmeans,
         encoder=EncoderModule(encoder, "demo", "repr"),
-        action_head=BeTHead(repr_dim, kmeans),
+        action_head=BeTHead(repr_dim, kmeans, state_dim=state_dim),
     )
     if cfg.prior is not None:
         prior = VideoStateEncoder(
             backbone, sees_video=cfg.prior == "video", max_video=cfg.future_max + 1, **common
         )
         parts.prior = EncoderModule(prior, "future", "prior")
-        parts.prior_action_head = BeTHead(repr_dim, kmeans)
+        parts.prior_action_head = BeTHead(repr_dim, kmeans, state_dim=state_dim)
     if cfg.skill_head:
-        parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon)
+        parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon, state_dim=state_dim)
     if cfg.standardise_obs and dataset is not None:  # (without a dataset: the statistics come with the weights)
         stats = dataset.train.observation_statistics()
         for module in (parts.encoder, parts.prior):
@@ -291,12 +293,14 @@ class VideoConditionedPolicy(TensorDictModuleBase):
                 self._act = self._push(self._act, torch.zeros_like(obs_tok), starts)  # a_t: unseen by o_t
             features = self.encoder.step_features(self._video, self._obs, self._mask, self._act)  # [N, H]
             loc = self.encoder.head.mean(features)  # [N, D]
+            state = obs_tok if self.action_head.state_dim else None  # [N, H]
         else:
             self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
             self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
+            state = self.encoder.state_tokens(obs) if self.action_head.state_dim else None  # [N, H]
         uniform = self._uniform(tensordict.get(k.episode_seed, None), starts, N, device) if self.sample else None
-        action = self.action_head.act(loc, sample=self.sample, uniform=uniform)  # [N, A]
+        action = self.action_head.act(loc, sample=self.sample, uniform=uniform, state=state)  # [N, A]
         if not self.cache_video:
             self._act[:, -1] = action
         elif uses_actions:

@@ -177,10 +177,19 @@ class VideoBCLoss(LossModule):
         last[:, -1] = mask[:, -1]
         return last
 
-    def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor):
-        """``(loss, bin accuracy, offset MSE)``: the BeT loss of ``head`` on ``h`` over the ``mask``ed steps,
-        with the accuracy of its argmax bin and its true bin's offset error (both detached diagnostics)."""
-        logits, offsets = head(h)
+    def _state(self, module: TensorDictModule, td: TensorDictBase, head) -> torch.Tensor | None:
+        """The state tokens ``[B, W, hidden]`` of ``module``'s encoder, for a ``head`` that reads the state
+        (``f_theta(a | s_t, h_v)``); ``None`` for one that reads ``h_v`` alone."""
+        if not head.state_dim:
+            return None
+        return module.module.state_tokens(td.get(self.tensor_keys.observation))
+
+    def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor,
+            state: torch.Tensor | None = None):
+        """``(loss, bin accuracy, offset MSE)``: the BeT loss of ``head`` on ``h`` (and ``state``, for a head
+        that reads it) over the ``mask``ed steps, with the accuracy of its argmax bin and its true bin's
+        offset error (both detached diagnostics)."""
+        logits, offsets = head(h, state)
         focal, offset_error, bins = head.loss_terms(logits, offsets, action, self.focal_gamma)
         per_step = focal + self.offset_loss_scale * offset_error
         accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
@@ -202,7 +211,8 @@ class VideoBCLoss(LossModule):
         k = self.tensor_keys
         mask = self._position_mask(tensordict.get(k.mask), self.positions)
         _, _, h = self._representation(tensordict)
-        loss_bc, acc, offset_mse = self._bc(self.action_head, h, tensordict.get(k.action), mask)
+        loss_bc, acc, offset_mse = self._bc(self.action_head, h, tensordict.get(k.action), mask,
+                                            self._state(self.encoder, tensordict, self.action_head))
         return TensorDict({"loss_bc": loss_bc, "bin_accuracy": acc, "offset_mse": offset_mse}, batch_size=[])
 
 
@@ -319,7 +329,8 @@ class WLDMLoss(VideoBCLoss):
         action = tensordict.get(k.action)
         bc_mask = self._position_mask(window_mask, self.positions)
         loc, scale, h = self._representation(tensordict)  # [B, W, D]
-        loss_bc, bin_acc, offset_mse = self._bc(self.action_head, h, action, bc_mask)
+        state = self._state(self.encoder, tensordict, self.action_head)  # [B, W, hidden] or None
+        loss_bc, bin_acc, offset_mse = self._bc(self.action_head, h, action, bc_mask, state)
         out = {"loss_bc": loss_bc, "bin_accuracy": bin_acc, "offset_mse": offset_mse}
         alpha1, alpha2 = self.alpha1, self.alpha2
         zero = loss_bc.new_zeros(())
@@ -328,7 +339,7 @@ class WLDMLoss(VideoBCLoss):
             ib_mask = self._position_mask(window_mask, self.ib_positions)
             p_loc, p_scale = self._encode(self.prior, tensordict, k.future_video, k.future_mask)
             loss_prior_bc, prior_acc, _ = self._bc(self.prior_action_head, self._rsample(p_loc, p_scale), action,
-                                                   ib_mask)
+                                                   ib_mask, self._state(self.prior, tensordict, self.prior_action_head))
             kl_dims = gaussian_kl(loc, scale, p_loc, p_scale)  # [B, W, D]
             kl = kl_dims.sum(-1)  # [B, W]
             valid = ib_mask[..., None].to(kl_dims.dtype)
@@ -345,7 +356,8 @@ class WLDMLoss(VideoBCLoss):
         if self.mi_plus:
             targets = tensordict.get(k.skill_target)  # [B, M]
             t_mask = tensordict.get(k.skill_target_mask) & (targets != IGNORE_INDEX)
-            logits = self.skill_head(h[:, -1])  # [B, M, K] from h_v at the anchor t
+            skill_state = self._state(self.encoder, tensordict, self.skill_head)
+            logits = self.skill_head(h[:, -1], None if skill_state is None else skill_state[:, -1])  # [B, M, K] at t
             M = min(logits.shape[1], targets.shape[1])
             logits, targets, t_mask = logits[:, :M], targets[:, :M], t_mask[:, :M]
             ce = F.cross_entropy(logits.transpose(1, 2), targets.clamp_min(0), reduction="none")  # [B, M]
