@@ -69,6 +69,12 @@ tables:
     - {label: "wldm a1=0.001 a2=0.1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=0.1"], grid: {row: "alpha1=0.001", col: "alpha2=0.1"}}
     - {label: "wldm a1=0.001 a2=1", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=1.0"], grid: {row: "alpha1=0.001", col: "alpha2=1"}}
     - {label: "wldm a1=0.001 a2=10", method: wldm, overrides: ["method.alpha1={kind: delayed, value: 1.0e-3, start: 10}", "method.alpha2=10.0"], grid: {row: "alpha1=0.001", col: "alpha2=10"}}
+  decoder_state:              # the decoders read s_t beside h_v, f_theta(a | s_t, h_v) (the paper's Eq. 1), against h_v alone
+                              # (the first two rows are table1's)
+    - wldm
+    - vbet
+    - {label: "wldm decoder_state", method: wldm, overrides: [model.decoder_state=true]}
+    - {label: "vbet decoder_state", method: vbet, overrides: [model.decoder_state=true]}
   kitchen_alpha1:             # WL-DM's alpha1 on Kitchen (constant, alpha2 = 0.1, as the paper's 1e-2; `--suite kitchen`),
                               # from none (w/o MI-) to the paper's: choose it with validation.enabled=true, on the training combinations
     - wldm_no_mi_minus

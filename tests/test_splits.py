@@ -213,3 +213,14 @@ def test_the_kitchen_alpha1_sweep_composes_from_no_kl_to_the_papers():
     assert not rows["wldm_no_mi_minus"].method.mi_minus
     assert [rows[k].method.alpha1 for k in ("wldm a1=1e-3", "wldm a1=3e-3", "wldm")] == [1e-3, 3e-3, 1e-2]
     assert {r.method.alpha2 for r in rows.values()} == {0.1} and {r.epochs for r in rows.values()} == {10}
+
+
+def test_the_decoder_state_table_pairs_each_method_with_and_without_the_state():
+    from wldm.reproduce.specs import check_rows, row_config, table_entries
+
+    for suite in ("metaworld", "kitchen"):
+        cfg = load_config("reproduce", [f"suite={suite}"])
+        entries = table_entries(cfg.tables.decoder_state)
+        check_rows("decoder_state", suite, entries, [])
+        flags = {label: row_config(suite, method, overrides, []).model.decoder_state for label, method, overrides in entries}
+        assert flags == {"wldm": False, "vbet": False, "wldm decoder_state": True, "vbet decoder_state": True}
