@@ -94,7 +94,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
             noise = bottleneck_noise(parts, dataset.test)
             write_json_atomic(out / "bottleneck_noise.json", noise)
-            print("h_v at step 0 (held-out demos): posterior std " f"{noise[0]['scale']:.3f}, first tasks apart by "
+            print(f"h_v at step 0 (held-out demos): posterior std {noise[0]['scale']:.3f}, first tasks apart by "
                   f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
     log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
