@@ -337,6 +337,24 @@ def test_a_run_whose_decoders_read_the_state_trains_saves_and_evaluates(tiny, tm
     assert first_layer == {"true": (64, 32 + 32), "false": (64, 32)}
 
 
+def test_eval_diagnostics_write_the_probes_the_video_dependence_and_the_bottleneck_noise(tmp_path):
+    """``wldm eval diagnostics=true`` on a held-out split of two first tasks (ODWB, DOBW) writes every
+    diagnostic, each over the held-out demonstrations."""
+    from wldm.eval.run import evaluate_checkpoint
+
+    data = collect(CollectConfig(combos=["DOWB", "ODWB", "DOBW"], demos_per_combo=1, workers=1, n_clusters=8),
+                   tmp_path / "mw", progress=False)
+    run = train(small_cfg(data, tmp_path / "r", "max_steps=2"))
+    evaluate_checkpoint(load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1",
+                                             "runs_per_video=1", "max_episode_steps=5", "progress=false",
+                                             "diagnostics=true", f"out_dir={tmp_path / 'eval'}"]))
+    out = tmp_path / "eval"
+    assert {"hv_diagnostics.json", "hv_pca.png", "video_dependence.json", "bottleneck_noise.json"} <= {p.name for p in out.iterdir()}
+    assert set(json.loads((out / "video_dependence.json").read_text())) == {"O", "D"}
+    noise = json.loads((out / "bottleneck_noise.json").read_text())
+    assert set(noise) == {"0", "20", "40"} and all(v["demos"] == 2 and v["scale"] > 0 for v in noise.values())
+
+
 def test_a_checkpoint_that_would_run_code_when_loaded_is_refused_unread(tiny, tmp_path):
     marker = tmp_path / "code-ran"
 
