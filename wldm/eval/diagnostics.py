@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from wldm.data.windows import WindowSpec
+from wldm.modules.heads import decoder_state
 
 
 @torch.no_grad()
@@ -84,19 +85,13 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
             for demo in (b["demo"], video):
                 loc, _ = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
                                  demo["mask"] if encoder.sees_video else None, b["action"])
-                acts.append(head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"])))  # [n, A]
+                acts.append(head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"][:, -1])))  # [n, A]
             label = b["action"][:, -1]  # [n, A]
             per_step[int(t)] = {"own_mse": float((acts[0] - label).pow(2).mean()),
                                 "swapped_mse": float((acts[1] - label).pow(2).mean()),
                                 "change": float((acts[0] - acts[1]).pow(2).mean()), "demos": len(own)}
         out[letters[task]] = per_step
     return out
-
-
-def decoder_state(encoder, head, observation: torch.Tensor) -> torch.Tensor | None:
-    """The state token of the window's newest step ``[n, hidden]`` for a ``head`` that reads the state
-    (``observation`` ``[n, W, obs_dim]``); ``None`` for one that reads ``h_v`` alone."""
-    return encoder.state_tokens(observation[:, -1]) if head.state_dim else None
 
 
 @torch.no_grad()
@@ -136,7 +131,7 @@ def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: 
         loc, scale = encoder(b["observation"], b["mask"], video, video_mask, b["action"])
         loc, scale = loc[:, -1], scale[:, -1]  # [E, D]
         label = b["action"][:, -1]  # [E, A]
-        state = decoder_state(encoder, head, b["observation"])  # [E, hidden] or None
+        state = decoder_state(encoder, head, b["observation"][:, -1])  # [E, hidden] or None
         means = torch.stack([loc[first == g].mean(0) for g in groups])  # [G, D]
         pairs = torch.combinations(torch.arange(len(groups)))  # [P, 2]
         between = (means[pairs[:, 0]] - means[pairs[:, 1]]).pow(2).mean(-1).sqrt().mean()

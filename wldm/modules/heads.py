@@ -146,3 +146,10 @@ def decoder_input(h: torch.Tensor, state: torch.Tensor | None, state_dim: int) -
         raise ValueError(f"this decoder reads the state token beside h_v: expected a state [{', '.join(map(str, h.shape[:-1]))}, "
                          f"{state_dim}], got {None if state is None else list(state.shape)}")
     return torch.cat([h, state.to(h.dtype)], dim=-1)
+
+
+def decoder_state(encoder, head: nn.Module, observation: torch.Tensor) -> torch.Tensor | None:
+    """What ``head`` reads beside ``h_v``: the state tokens ``[*B, hidden]`` of ``observation`` ``[*B, obs_dim]``
+    from ``encoder`` (its :meth:`~wldm.modules.VideoStateEncoder.state_tokens`) for a head built with
+    ``state_dim > 0``; ``None`` for one that reads ``h_v`` alone."""
+    return encoder.state_tokens(observation) if head.state_dim else None

@@ -18,7 +18,7 @@ from torch import nn
 
 from wldm.data.kmeans import ActionKMeans
 from wldm.modules.encoder import VideoStateEncoder
-from wldm.modules.heads import BeTHead, SkillHead
+from wldm.modules.heads import BeTHead, SkillHead, decoder_state
 from wldm.modules.trunks import TRUNKS
 
 PRIORS = ("video", "state_only")
@@ -298,7 +298,7 @@ class VideoConditionedPolicy(TensorDictModuleBase):
             self._obs = self._push(self._obs, obs, starts)  # [N, W, obs_dim]
             self._act = self._push(self._act, obs.new_zeros(N, self.action_head.act_dim), starts)  # [N, W, act_dim]
             loc = self.encoder(self._obs, self._mask, video, video_mask, self._act)[0][:, -1]
-            state = self.encoder.state_tokens(obs) if self.action_head.state_dim else None  # [N, H]
+            state = decoder_state(self.encoder, self.action_head, obs)  # [N, H] or None
         uniform = self._uniform(tensordict.get(k.episode_seed, None), starts, N, device) if self.sample else None
         action = self.action_head.act(loc, sample=self.sample, uniform=uniform, state=state)  # [N, A]
         if not self.cache_video:

@@ -19,7 +19,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from wldm.data.windows import IGNORE_INDEX
-from wldm.modules.heads import BeTHead, SkillHead
+from wldm.modules.heads import BeTHead, SkillHead, decoder_state
 from wldm.objectives.schedules import ScheduleLike, as_schedule
 
 Reduction = Literal["mean", "sum", "none"]
@@ -178,11 +178,8 @@ class VideoBCLoss(LossModule):
         return last
 
     def _state(self, module: TensorDictModule, td: TensorDictBase, head) -> torch.Tensor | None:
-        """The state tokens ``[B, W, hidden]`` of ``module``'s encoder, for a ``head`` that reads the state
-        (``f_theta(a | s_t, h_v)``); ``None`` for one that reads ``h_v`` alone."""
-        if not head.state_dim:
-            return None
-        return module.module.state_tokens(td.get(self.tensor_keys.observation))
+        """:func:`~wldm.modules.heads.decoder_state` of ``module``'s encoder on the window ``[B, W, hidden]``."""
+        return decoder_state(module.module, head, td.get(self.tensor_keys.observation))
 
     def _bc(self, head: BeTHead, h: torch.Tensor, action: torch.Tensor, mask: torch.Tensor,
             state: torch.Tensor | None = None):
@@ -356,8 +353,8 @@ class WLDMLoss(VideoBCLoss):
         if self.mi_plus:
             targets = tensordict.get(k.skill_target)  # [B, M]
             t_mask = tensordict.get(k.skill_target_mask) & (targets != IGNORE_INDEX)
-            skill_state = self._state(self.encoder, tensordict, self.skill_head)
-            logits = self.skill_head(h[:, -1], None if skill_state is None else skill_state[:, -1])  # [B, M, K] at t
+            skill_state = decoder_state(self.encoder.module, self.skill_head, tensordict.get(k.observation)[:, -1])
+            logits = self.skill_head(h[:, -1], skill_state)  # [B, M, K] from h_v at the anchor t
             M = min(logits.shape[1], targets.shape[1])
             logits, targets, t_mask = logits[:, :M], targets[:, :M], t_mask[:, :M]
             ce = F.cross_entropy(logits.transpose(1, 2), targets.clamp_min(0), reduction="none")  # [B, M]
