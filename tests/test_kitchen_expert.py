@@ -271,3 +271,31 @@ def test_unknown_expert_settings_are_refused_with_the_known_ones():
     with pytest.raises(ValueError, match="dart_scope must be 'free' or 'all'"):
         expert_policy("kitchen", config={"dart_scope": "some"})
     assert expert_policy("kitchen", config={"speed_range": [0.9, 1.0]}).config.speed_range == (0.9, 1.0)
+
+
+def test_the_door_approaches_leave_no_still_arm_reach_steps():
+    """Farther than 7 cm from the microwave's handle the arm meets its joint limits short of the pre-grasp,
+    and within 1 cm of the hinge cabinet's handle the hand creeps: the expert then pushes on with a still
+    arm until a no-progress count runs out, a wait that the observation does not show. The defaults
+    leave no such step; the earlier distances (8-11 cm, 6 mm) bring the waits back."""
+    from wldm.envs.check import run_expert_episode
+
+    env = KitchenMultiEnv("MKSH")
+    try:
+        now = run_expert_episode(env, "MKSH", 0)
+        before = run_expert_episode(env, "MKSH", 0, expert={"microwave_pregrasp": [0.08, 0.11],
+                                                           "hinge_grasp_tol": 0.006})
+    finally:
+        env.close()
+    assert now.ordered == before.ordered == 4
+    assert now.stalled_steps.tolist() == [0, 0, 0, 0]
+    assert before.stalled_steps[0] >= 5 and before.stalled_steps[3] >= 5, before.stalled_steps  # M, H
+
+
+def test_door_settings_out_of_range_are_refused():
+    from wldm.envs import expert_policy
+
+    with pytest.raises(ValueError, match="microwave_pregrasp must be"):
+        expert_policy("kitchen", config={"microwave_pregrasp": [0.07, 0.05]})
+    with pytest.raises(ValueError, match="hinge_grasp_tol must be > 0"):
+        expert_policy("kitchen", config={"hinge_grasp_tol": 0.0})

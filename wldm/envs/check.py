@@ -43,6 +43,7 @@ class EpisodeResult:
     steps: int
     completion_step: np.ndarray
     object_contact_steps: int
+    stalled_steps: np.ndarray | None = None  # [4] by position in the order (experts that count them, Kitchen's)
 
 
 def run_expert_episode(env, combo: str, seed: int, render: bool = False, expert: dict | None = None) -> EpisodeResult:
@@ -59,8 +60,10 @@ def run_expert_episode(env, combo: str, seed: int, render: bool = False, expert:
             env.render_frame()
         if terminated or truncated:
             break
+    stalled = getattr(expert, "stalled_steps", None)
     return EpisodeResult(
-        combo, seed, env.ordered_success_count(), steps, info["task_completion_step"], contact_steps
+        combo, seed, env.ordered_success_count(), steps, info["task_completion_step"], contact_steps,
+        None if stalled is None else stalled.copy(),
     )
 
 
@@ -98,6 +101,19 @@ class CheckResult:
     @property
     def passed(self) -> bool:
         return self.rate >= self.required and not self.failing_combos
+
+
+def stalled_steps_per_task(results: list[EpisodeResult], suite) -> dict[str, float]:
+    """Mean stalled reach steps (:attr:`~wldm.envs.kitchen_expert.KitchenExpert.stalled_steps`) per
+    episode that has the task, by task letter (those in some combination); ``{}`` if the expert does not
+    count them."""
+    sums: dict[str, list[int]] = {}
+    for r in results:
+        if r.stalled_steps is None:
+            return {}
+        for letter, n in zip(r.combo, r.stalled_steps):
+            sums.setdefault(letter, []).append(int(n))
+    return {letter: float(np.mean(sums[letter])) for letter in suite.letters if letter in sums}
 
 
 def check_suite(
@@ -167,6 +183,10 @@ def check_suite(
             f"episodes in which one task object touched another: {len(touching)}/{len(results)}"
             + (f" (e.g. {touching[0].combo} seed {touching[0].seed})" if touching else "")
         )
+    stalled = stalled_steps_per_task(results, suite)
+    if stalled:
+        print("reach steps with a still arm (a wait the state does not show), per episode that has the task: "
+              + ", ".join(f"{letter} {n:.1f}" for letter, n in stalled.items()))
     print(f"env steps/s without rendering (expert and contact check included): {sim_steps / sim_time:.0f}")
     if render_episodes:
         print(f"env steps/s rendering {image_size}x{image_size} every step: {render_steps / render_time:.0f}")

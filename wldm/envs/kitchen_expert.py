@@ -68,6 +68,7 @@ MICROWAVE_VIA = np.array([-0.06, -0.28, 0.05])  # detour left of and in front of
 HINGE_ANGLE = 0.0
 DOOR_LEAD = 0.2
 HINGE_TURN = 0.4
+STALL_RAD = 0.01  # arm motion (rad, norm over the 7 joints) in one step below which a reach counts as stalled
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,13 @@ class KitchenExpertConfig:
             knocks the doors, knobs and kettle it is near), in full beyond the second.
         clean_labels: label each step with the expert's action without noise (``False``: the
             executed, noisy action, as before DART).
+        microwave_pregrasp: range (m) of the microwave's pre-grasp distance from its handle, drawn
+            per episode. Farther out (8-11 cm) the arm meets its shoulder and wrist limits and stops
+            about 3 cm short, and the expert pushes on with a still arm until its no-progress count
+            runs out: a wait the state does not show, which a learner copies as a stall.
+        hinge_grasp_tol: how close (m) the hand comes to the hinge cabinet's handle before it closes
+            the fingers. At 6 mm the hand crept the last millimetre at a fraction of a millimetre per
+            step, the same hidden wait.
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
@@ -105,12 +113,20 @@ class KitchenExpertConfig:
     dart_corr: float = 0.8
     dart_scope: str = "free"
     dart_fade: tuple[float, float] = (0.05, 0.15)
+    microwave_pregrasp: tuple[float, float] = (0.05, 0.07)
+    hinge_grasp_tol: float = 0.01
 
     def __post_init__(self) -> None:
         if self.dart_scope not in ("free", "all"):
             raise ValueError(f"dart_scope must be 'free' or 'all', got {self.dart_scope!r}")
         if self.dart_std < 0 or not 0 <= self.dart_corr < 1:
             raise ValueError(f"dart_std must be >= 0 and dart_corr in [0, 1), got {self.dart_std}, {self.dart_corr}")
+        lo, hi = self.microwave_pregrasp
+        if not 0 < lo <= hi:
+            raise ValueError(f"microwave_pregrasp must be (low, high) distances with 0 < low <= high, got "
+                             f"{self.microwave_pregrasp}")
+        if self.hinge_grasp_tol <= 0:
+            raise ValueError(f"hinge_grasp_tol must be > 0 (m), got {self.hinge_grasp_tol}")
     clean_labels: bool = True
 
 
@@ -162,6 +178,10 @@ class KitchenExpert:
         self._plan: Iterator[Command] | None = None
         self._last: Command | None = None
         self.phase = ""  # name of the current motion, for tracing
+        # [n_tasks] by position in the order: reach steps after which the arm had moved less than STALL_RAD,
+        # waits for a no-progress count that the observation does not show
+        self.stalled_steps = np.zeros(len(self.tasks), dtype=np.int64)
+        self._stall_probe: tuple[np.ndarray, int] | None = None  # (arm q, task position) of the last reach step
 
     @property
     def current_task(self) -> int:
@@ -178,6 +198,9 @@ class KitchenExpert:
             completed: ``[7]`` bool latched completion flags (M, K, B, T, L, S, H).
         """
         self.kin.update(np.asarray(obs, dtype=np.float64))
+        if self._stall_probe is not None:
+            q, position = self._stall_probe
+            self.stalled_steps[position] += np.linalg.norm(self.kin.arm_q - q) < STALL_RAD
         command = None
         while command is None:
             if self._plan is None:
@@ -191,6 +214,9 @@ class KitchenExpert:
                 self._plan = None
                 self._pointer += 1
         self._last = command
+        # a reach whose step leaves the arm still (blocked, or creeping): counted at the next step, for the check
+        moving_on = self.phase == "reach" and self._pointer < len(self.tasks)
+        self._stall_probe = (self.kin.arm_q.copy(), self._pointer) if moving_on else None
         cfg = self.config
         self._noise = cfg.noise_corr * self._noise + np.sqrt(1 - cfg.noise_corr**2) * self._rng.normal(
             0.0, cfg.noise_std, 3
@@ -408,6 +434,7 @@ class KitchenExpert:
     def _door(
         self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float,
         free_axis: int | None = 1, turn_fraction: float = 1.0, via: np.ndarray | None = None,
+        pre_range: tuple[float, float] = (0.08, 0.11), grasp_tol: float = 0.006,
     ) -> Iterator[Command]:
         """Grasp a door's vertical handle and swing the door about its hinge.
 
@@ -416,7 +443,9 @@ class KitchenExpert:
         its +x end), and while the door swings it turns by ``turn_fraction`` of the
         door's rotation, so the pull comes to press on a finger instead of relying on
         friction alone.  ``free_axis`` leaves that hand axis free (1: pitch about the
-        fingers); ``via`` is a detour (offset from the pre-grasp) passed on the way.
+        fingers); ``via`` is a detour (offset from the pre-grasp) passed on the way; ``pre_range``:
+        the pre-grasp's distance (m) from the handle, drawn per episode; ``grasp_tol``: how close (m)
+        to the grasp point the hand comes before the fingers close.
         """
         kin = self.kin
         handle = kin.site(handle_site) + self._jitter()
@@ -426,11 +455,11 @@ class KitchenExpert:
         rot = rotation(_Z, yaw0 + side * angle) @ FRONT
         approach = rot[:, 2]
         center = handle - approach * 0.012
-        pre = center - approach * self._rng.uniform(0.08, 0.11)
+        pre = center - approach * self._rng.uniform(*pre_range)
         if via is not None:  # a fixed detour, e.g. around the kettle on the way to the microwave
             yield from self._reach(pre + via + self._jitter(2.0), rot, OPEN, tol=0.04, ang_tol=0.4, free_axis=free_axis)
         yield from self._pregrasp(pre, rot, OPEN, free_axis)
-        yield from self._reach(center, rot, OPEN, tol=0.006, ang_tol=0.06, speed=0.6, free_axis=free_axis)
+        yield from self._reach(center, rot, OPEN, tol=grasp_tol, ang_tol=0.06, speed=0.6, free_axis=free_axis)
         yield from self._hold(CLOSED, 3)
         yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis,
                                     turn_fraction=turn_fraction)
@@ -440,12 +469,14 @@ class KitchenExpert:
     def _microwave(self) -> Iterator[Command]:
         start = self.kin.joint_q("microwave")
         yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0,
-                              angle=MICROWAVE_ANGLE, turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA)
+                              angle=MICROWAVE_ANGLE, turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA,
+                              pre_range=self.config.microwave_pregrasp)
 
     def _hinge(self) -> Iterator[Command]:
         start = self.kin.joint_q("right_hinge_cabinet")
         yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0,
-                              angle=HINGE_ANGLE, free_axis=None, turn_fraction=HINGE_TURN)
+                              angle=HINGE_ANGLE, free_axis=None, turn_fraction=HINGE_TURN,
+                              grasp_tol=self.config.hinge_grasp_tol)
 
     def _burner(self, joint: str, body: str, site: str, pitch: float = 0.0) -> Iterator[Command]:
         kin = self.kin

@@ -1,0 +1,49 @@
+"""Rows over training seeds from evaluations' ``results.json`` files: mean ± std of the Avg, and per seed.
+
+    .venv/bin/python bench/seed_rows.py "w/o MI-=a.json,b.json,c.json" "1e-3=d.json,e.json" ...
+
+Each argument is ``LABEL=FILE[,FILE...]``, one file per training seed (evaluations of one protocol).
+Prints a markdown table: the ordered and set count (each file's mean over its episodes, the Avg
+of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
+and the share of episodes per demanded first task that completed that task first
+(:func:`wldm.eval.orders.by_first_task`), pooled over the files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from wldm.eval.orders import by_first_task
+from wldm.reproduce.report import spread
+
+
+def row(label: str, paths: list[str]) -> str:
+    """One markdown row for the evaluations in ``paths`` (one per seed)."""
+    ordered, sets, episodes = [], [], []
+    for path in paths:
+        with open(path) as f:
+            results = json.load(f)
+        ordered.append(results["summary"]["ordered_mean"])
+        sets.append(results["summary"]["set_mean"])
+        episodes += results["episodes"]
+    first = ", ".join(f"{k} {v['first_done']:.2f} ({v['episodes']})" for k, v in by_first_task(episodes).items())
+    per_seed = " / ".join(f"{v:.2f}" for v in ordered)
+    return f"| {label} | {spread(ordered)} | {per_seed} | {spread(sets)} | {first} |"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
+    args = parser.parse_args()
+    print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task |")
+    print("|---|---|---|---|---|")
+    for arg in args.rows:
+        label, sep, files = arg.partition("=")
+        if not sep or not files:
+            parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
+        print(row(label, files.split(",")))
+
+
+if __name__ == "__main__":
+    main()
