@@ -5,8 +5,9 @@
 Each argument is ``LABEL=FILE[,FILE...]``, one file per training seed (evaluations of one protocol).
 Prints a markdown table: the ordered and set count (each file's mean over its episodes, the Avg
 of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
-and the share of episodes per demanded first task that completed that task first
-(:func:`wldm.eval.orders.by_first_task`), pooled over the files.
+the share of episodes per demanded first task that completed that task first
+(:func:`wldm.eval.orders.by_first_task`), and per task how often it was done once its turn came
+(:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from wldm.eval.orders import by_first_task
+from wldm.eval.orders import by_first_task, by_task_in_order
 from wldm.reproduce.report import spread
 
 
@@ -28,16 +29,18 @@ def row(label: str, paths: list[str]) -> str:
         sets.append(results["summary"]["set_mean"])
         episodes += results["episodes"]
     first = ", ".join(f"{k} {v['first_done']:.2f} ({v['episodes']})" for k, v in by_first_task(episodes).items())
+    turns = ", ".join(f"{k} {v['done']}/{v['attempts']}" for k, v in by_task_in_order(episodes).items())
     per_seed = " / ".join(f"{v:.2f}" for v in ordered)
-    return f"| {label} | {spread(ordered)} | {per_seed} | {spread(sets)} | {first} |"
+    return f"| {label} | {spread(ordered)} | {per_seed} | {spread(sets)} | {first} | {turns} |"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
     args = parser.parse_args()
-    print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task |")
-    print("|---|---|---|---|---|")
+    print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task "
+          "| done once its turn came |")
+    print("|---|---|---|---|---|---|")
     for arg in args.rows:
         label, sep, files = arg.partition("=")
         if not sep or not files:

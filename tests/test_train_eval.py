@@ -987,6 +987,19 @@ def test_by_first_task_groups_the_episodes_by_the_demanded_first_task():
         by_first_task([{"combo": "MBTH", "completed": "M"}])
 
 
+def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
+    from wldm.eval.orders import by_task_in_order
+
+    episodes = [{"combo": "MBTH", "completed": c} for c in ("MBTH", "MBT", "MK", "", "KM")]
+    # M's turn comes in all 5 (done in 3), B's in 3 (done in 2), T's in 2 (2), H's in 2 (1); K is never demanded
+    assert by_task_in_order(episodes) == {"M": {"attempts": 5, "done": 3, "rate": 0.6},
+                                          "B": {"attempts": 3, "done": 2, "rate": 2 / 3},
+                                          "T": {"attempts": 2, "done": 2, "rate": 1.0},
+                                          "H": {"attempts": 2, "done": 1, "rate": 0.5}}
+    with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
+        by_task_in_order([{"combo": "MBTH", "ordered": 1}])
+
+
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
     from wldm.eval.orders import second_task_choices
 

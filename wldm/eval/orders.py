@@ -55,3 +55,24 @@ def by_first_task(episodes: list[dict]) -> dict[str, dict]:
     return {letter: {"episodes": len(g), "ordered": sum(e["ordered"] for e in g) / len(g),
                      "first_done": sum(bool(e["completed"]) and e["completed"][0] == letter for e in g) / len(g)}
             for letter, g in groups.items()}
+
+
+def by_task_in_order(episodes: list[dict]) -> dict[str, dict]:
+    """Per task letter, how often an episode that had done the demanded tasks before it in order then did
+    it: ``{"attempts", "done", "rate"}`` over ``episodes`` (dicts with ``combo`` and ``completed``, as in
+    ``results.json``), in order of first appearance.
+
+    A task that is never done once its turn comes (``done`` 0 of many ``attempts``) shows here, where the
+    ordered count only shows where chains end."""
+    counts: dict[str, list[int]] = {}
+    for e in episodes:
+        if "completed" not in e or "combo" not in e:
+            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
+        demanded, done = e["combo"], e["completed"]
+        for k, letter in enumerate(demanded):
+            tally = counts.setdefault(letter, [0, 0])
+            tally[0] += 1
+            if len(done) <= k or done[k] != letter:
+                break
+            tally[1] += 1
+    return {letter: {"attempts": a, "done": d, "rate": d / a} for letter, (a, d) in counts.items()}
