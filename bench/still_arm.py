@@ -1,0 +1,67 @@
+"""Steps where a Kitchen demonstration's arm stays still with open fingers and then moves on, per task.
+
+    .venv/bin/python bench/still_arm.py DATA [DATA ...]
+
+A run of at least 3 steps in which the 7 arm joints move less than ``STALL_RAD`` per step with the
+fingers' label open, ended by a step that moves more than 0.03 rad, is a wait followed by a move: the
+same still state carries both "stay" and "go" labels, and what ends the wait is not in the
+observation. Prints, per dataset and per task letter, such steps per demonstration that has the task,
+and all still-and-open steps, over the training and held-out demonstrations together.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from wldm.data import load_dataset
+from wldm.envs.kitchen_expert import STALL_RAD
+from wldm.envs.tasks import KITCHEN
+
+MOVE_RAD = 0.03  # arm motion per step that ends a wait
+MIN_WAIT = 3  # still steps that make a wait
+
+
+def still_steps(path: str) -> dict[str, tuple[float, float]]:
+    """``{letter: (wait-then-move steps, still-and-open steps)}`` per demonstration that has the task."""
+    data = load_dataset(path)
+    if data.suite != "kitchen":
+        raise ValueError(f"{path} is a {data.suite!r} dataset; expected a kitchen one")
+    waits: dict[str, list[int]] = {}
+    still_open: dict[str, list[int]] = {}
+    for split in (data.train, data.test):
+        for i in range(len(split)):
+            ep = split.episode(i)
+            q = ep["observation"][:, :7].numpy()  # [T, 7] arm joints
+            moved = np.r_[np.linalg.norm(np.diff(q, axis=0), axis=1), np.inf]  # [T] motion after step t
+            still = (moved < STALL_RAD) & (ep["action"][:, 7].numpy() > 0)  # [T]
+            task = ep["current_task"].numpy()  # [T] task id
+            for tid in np.unique(task):
+                letter = KITCHEN.letters[int(tid)]
+                steps = np.flatnonzero(task == tid)
+                run, n_wait = 0, 0
+                for t in steps:
+                    if still[t]:
+                        run += 1
+                        continue
+                    if run >= MIN_WAIT and moved[t] > MOVE_RAD:
+                        n_wait += run
+                    run = 0
+                waits.setdefault(letter, []).append(n_wait)
+                still_open.setdefault(letter, []).append(int(still[steps].sum()))
+    return {k: (float(np.mean(waits[k])), float(np.mean(still_open[k]))) for k in KITCHEN.letters if k in waits}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("data", nargs="+", help="Kitchen dataset directories")
+    args = parser.parse_args()
+    for path in args.data:
+        per_task = still_steps(path)
+        print(f"{path}: wait-then-move steps (still and open) per demonstration with the task: "
+              + ", ".join(f"{k} {w:.1f} ({s:.1f})" for k, (w, s) in per_task.items()))
+
+
+if __name__ == "__main__":
+    main()
