@@ -73,7 +73,7 @@ STALL_RAD = 0.01  # arm motion (rad, norm over the 7 joints) in one step below w
 
 @dataclass(frozen=True)
 class KitchenExpertConfig:
-    """Per-episode randomness of the Kitchen expert.
+    """Per-episode randomness of the Kitchen expert, and where it approaches the doors.
 
     Attributes:
         speed_range: factor on the controller's speed limits, drawn per episode.
