@@ -75,6 +75,21 @@ def test_run_floor_fits_and_writes_its_record(tiny_train_kitchen, tmp_path):
     assert curve[-1]["loss_bc"] < 0.3 * curve[0]["loss_bc"], curve
 
 
+def test_the_command_runs_on_the_threads_it_is_given_and_refuses_none(tiny_train_kitchen, tmp_path, capsys):
+    from wldm.floor import main
+
+    before = torch.get_num_threads()
+    try:
+        assert main(["--data", str(tiny_train_kitchen), "--out", str(tmp_path), "--no-progress", "--threads", "1",
+                     "--steps", "5", "--hidden", "16", "--runs-per-video", "1", "--max-episode-steps", "5"]) == 0
+        assert torch.get_num_threads() == 1 and (tmp_path / "floor.json").exists()
+    finally:
+        torch.set_num_threads(before)
+    with pytest.raises(SystemExit):
+        main(["--data", str(tiny_train_kitchen), "--out", str(tmp_path / "no"), "--threads", "0"])
+    assert "--threads must be >= 1, got 0" in capsys.readouterr().err and not (tmp_path / "no").exists()
+
+
 def test_hidden_observation_dims_do_not_reach_the_floor(tiny_train_kitchen):
     from wldm.data import load_dataset
     from wldm.floor import FloorConfig, build_floor, history_windows

@@ -213,10 +213,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", required=True, help="dataset directory")
     parser.add_argument("--out", required=True, help="folder of floor.json")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads (default: torch's, all cores; 1 beside other jobs)")
     for name, field in FloorConfig.__dataclass_fields__.items():
         kind = {"int": int, "int | None": int, "str": str}.get(field.type, float)
         parser.add_argument(f"--{name.replace('_', '-')}", type=kind, default=field.default)
     args = parser.parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            parser.error(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
     cfg = FloorConfig(**{k: getattr(args, k) for k in FloorConfig.__dataclass_fields__})
     record = run_floor(args.data, args.out, cfg, progress=not args.no_progress)
     s = record["summary"]
