@@ -299,3 +299,25 @@ def test_door_settings_out_of_range_are_refused():
         expert_policy("kitchen", config={"microwave_pregrasp": [0.07, 0.05]})
     with pytest.raises(ValueError, match="hinge_grasp_tol must be > 0"):
         expert_policy("kitchen", config={"hinge_grasp_tol": 0.0})
+
+
+def test_without_the_door_settle_the_hand_turns_in_to_the_microwave_sooner_and_still_completes_the_chain():
+    from wldm.envs.check import _expert, run_expert_episode
+
+    env = KitchenMultiEnv("MKSH")
+    try:
+        steps_to_grasp = {}
+        for settle in (True, False):
+            obs, info = env.reset(seed=0, options={"tasks": "MKSH"})
+            expert = _expert("kitchen", "MKSH", 10_000, {"door_settle": settle})
+            for t in range(80):
+                action = expert.act(obs, info["task_completed"])
+                if action[7] < 0:  # the fingers close on the handle
+                    break
+                obs, *_, info = env.step(action)
+            steps_to_grasp[settle] = t
+        unsettled = run_expert_episode(env, "MKSH", 0, expert={"door_settle": False})
+    finally:
+        env.close()
+    assert steps_to_grasp[False] <= steps_to_grasp[True] - 5, steps_to_grasp  # 29 against 42 steps
+    assert unsettled.ordered == 4 and unsettled.stalled_steps[0] == unsettled.stalled_steps[3] == 0  # M, H

@@ -102,6 +102,9 @@ class KitchenExpertConfig:
         hinge_grasp_tol: how close (m) the hand comes to the hinge cabinet's handle before it closes
             the fingers. At 6 mm the hand crept the last millimetre at a fraction of a millimetre per
             step, the same hidden wait.
+        door_settle: at the doors' pre-grasp, slow down and settle within 6 mm before turning in to
+            the handle (``False``: turn in once within 3 cm, without slowing; when to turn in then
+            no longer hangs on millimetres of a per-episode point).
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
@@ -115,6 +118,7 @@ class KitchenExpertConfig:
     dart_fade: tuple[float, float] = (0.05, 0.15)
     microwave_pregrasp: tuple[float, float] = (0.05, 0.07)
     hinge_grasp_tol: float = 0.01
+    door_settle: bool = True
 
     def __post_init__(self) -> None:
         if self.dart_scope not in ("free", "all"):
@@ -304,11 +308,14 @@ class KitchenExpert:
 
     def _pregrasp(
         self, pre: np.ndarray, rot: np.ndarray, grip: float, free_axis: int | None = None, tol: float = 0.006,
+        settle: bool = True,
     ) -> Iterator[Command]:
-        """Transit to the pre-grasp pose, then settle there within ``tol`` (m; 10 ``tol`` rad) before the final approach."""
+        """Transit to the pre-grasp pose, then (``settle``) settle there within ``tol`` (m; 10 ``tol`` rad)
+        before the final approach."""
         yield from self._transit(pre, rot, grip, free_axis)
         yield from self._reach(pre, rot, grip, tol=0.03, ang_tol=0.2, free_axis=free_axis)
-        yield from self._reach(pre, rot, grip, tol=tol, ang_tol=10 * tol, free_axis=free_axis, max_steps=15)
+        if settle:
+            yield from self._reach(pre, rot, grip, tol=tol, ang_tol=10 * tol, free_axis=free_axis, max_steps=15)
 
     def _insert(
         self, goal: np.ndarray, rot: np.ndarray, grip: float, lateral_tol: float = 0.004,
@@ -458,7 +465,7 @@ class KitchenExpert:
         pre = center - approach * self._rng.uniform(*pre_range)
         if via is not None:  # a fixed detour, e.g. around the kettle on the way to the microwave
             yield from self._reach(pre + via + self._jitter(2.0), rot, OPEN, tol=0.04, ang_tol=0.4, free_axis=free_axis)
-        yield from self._pregrasp(pre, rot, OPEN, free_axis)
+        yield from self._pregrasp(pre, rot, OPEN, free_axis, settle=self.config.door_settle)
         yield from self._reach(center, rot, OPEN, tol=grasp_tol, ang_tol=0.06, speed=0.6, free_axis=free_axis)
         yield from self._hold(CLOSED, 3)
         yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis,
