@@ -302,14 +302,15 @@ def test_door_settings_out_of_range_are_refused():
 
 
 def test_without_the_door_settle_the_hand_turns_in_to_the_microwave_sooner_and_still_completes_the_chain():
-    from wldm.envs.check import _expert, run_expert_episode
+    from wldm.envs import expert_config
+    from wldm.envs.check import run_expert_episode
 
     env = KitchenMultiEnv("MKSH")
     try:
         steps_to_grasp = {}
         for settle in (True, False):
             obs, info = env.reset(seed=0, options={"tasks": "MKSH"})
-            expert = _expert("kitchen", "MKSH", 10_000, {"door_settle": settle})
+            expert = KitchenExpert("MKSH", seed=10_000, config=expert_config("kitchen", {"door_settle": settle}))
             for t in range(80):
                 action = expert.act(obs, info["task_completed"])
                 if action[7] < 0:  # the fingers close on the handle
