@@ -75,12 +75,13 @@ tables:
     - vbet
     - {label: "wldm decoder_state", method: wldm, overrides: [model.decoder_state=true]}
     - {label: "vbet decoder_state", method: vbet, overrides: [model.decoder_state=true]}
-  kitchen_alpha1:             # WL-DM's alpha1 on Kitchen (constant, alpha2 = 0.1, as the paper's 1e-2; `--suite kitchen`),
-                              # from none (w/o MI-) to the paper's: choose it with validation.enabled=true, on the training combinations
+  kitchen_alpha1:             # WL-DM's alpha1 on Kitchen (constant, alpha2 = 0.1; `--suite kitchen`), from none (w/o MI-)
+                              # through the suite's (1e-3) to the paper's 1e-2: choose it with validation.enabled=true,
+                              # on the training combinations
     - wldm_no_mi_minus
-    - {label: "wldm a1=1e-3", method: wldm, overrides: [method.alpha1=1.0e-3]}
-    - {label: "wldm a1=3e-3", method: wldm, overrides: [method.alpha1=3.0e-3]}
     - wldm
+    - {label: "wldm a1=3e-3", method: wldm, overrides: [method.alpha1=3.0e-3]}
+    - {label: "wldm a1=1e-2", method: wldm, overrides: [method.alpha1=1.0e-2]}
   per_video:                  # batches of groups of windows.per_video windows of one demonstration (default 4: each video
                               # encoded once) against C-BeT's independent windows (1); the first two rows are table1's
     - wldm
