@@ -14,7 +14,8 @@ model:
   dropout: 0.0
 # alpha1: the paper's 1e-2 stalls WL-DM at the microwave in every microwave-first order. Chosen on the training
 # combinations (results/README.md, "WL-DM's KL weight on data v4", seed 0): 0.37 of 4 tasks at 1e-2, 0.62 at
-# 3e-3, 1.29 at 1e-3, 1.38 without the KL (data v3: 0.33 at 1e-2, 0.89 at 1e-3). The paper's: method.alpha1=1.0e-2.
+# 3e-3, 1.29 at 1e-3 (seed 1: 0.30, the stall again), 1.38 without the KL (data v3: 0.33 at 1e-2, 0.89 at 1e-3).
+# The paper's: method.alpha1=1.0e-2.
 ib_alphas:               # the weights of WL-DM's information bottleneck here (every method with the IB reads them)
   alpha1: 1.0e-3
   alpha2: 1.0e-1
