@@ -572,6 +572,30 @@ def test_ib_terms_sit_at_the_window_step_of_their_future_segment(kmeans):
     assert (spread["loss_prior_bc"][1:, :-1] != 0).all()  # every valid step
 
 
+def test_kl_averaged_over_dimensions_weighs_the_kl_one_over_d_as_much(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, **SMALL)
+    batch = synthetic_batch()
+    D = SMALL["hidden"]
+
+    def mi_minus(**kw):
+        parts.encoder.zero_grad(), parts.prior.zero_grad()
+        torch.manual_seed(0)
+        out = wldm_loss(parts, **kw)(batch)
+        out["loss_mi_minus"].backward()
+        grads = [p.grad.clone() for p in [*parts.encoder.parameters(), *parts.prior.parameters()] if p.grad is not None]
+        return out, torch.cat([g.flatten() for g in grads])
+
+    total, g_total = mi_minus(alpha1=1.0)
+    mean, g_mean = mi_minus(alpha1=1.0, kl_reduction="mean")
+    rescaled, g_rescaled = mi_minus(alpha1=1.0 / D)
+    assert total["kl"] > 1e-2 and torch.equal(mean["kl"], total["kl"])  # the logged KL is the sum either way
+    torch.testing.assert_close(mean["loss_mi_minus"], total["loss_mi_minus"] / D)
+    torch.testing.assert_close(g_mean, g_rescaled)
+    torch.testing.assert_close(g_total, g_mean * D, rtol=1e-4, atol=1e-6)
+    with pytest.raises(ValueError, match="kl_reduction must be 'sum' or 'mean', got 'max'"):
+        wldm_loss(parts, kl_reduction="max")
+
+
 def test_episode_uniform_is_splitmix64_of_seed_step_and_policy_seed():
     from wldm.modules.policy import episode_uniform
 

@@ -24,7 +24,7 @@ def shapes() -> SimpleNamespace:
 def test_hyperparameters_are_the_keyword_arguments_of_the_loss_and_of_those_it_passes_them_to():
     bc = ["focal_gamma", "offset_loss_scale", "positions"]
     assert loss_hyperparameters(VideoBCLoss) == bc
-    assert loss_hyperparameters(WLDMLoss) == ["alpha1", "alpha2", "mi_minus", "mi_plus", "ib_positions", *bc]
+    assert loss_hyperparameters(WLDMLoss) == ["alpha1", "alpha2", "mi_minus", "mi_plus", "kl_reduction", "ib_positions", *bc]
     assert loss_hyperparameters(ViPLoss) == ["contrastive_weight", "temperature", "keep", *bc]
 
 

@@ -73,6 +73,7 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": []}  # config keys newer than some checkpoints: their value before they existed
+ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
@@ -81,6 +82,9 @@ def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change is left out)."""
     now = OmegaConf.to_container(cfg, resolve=True)
     saved = ADDED_KEYS | saved
+    method = saved.get("method")
+    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
+        saved = saved | {"method": ADDED_METHOD_KEYS[method["loss"]] | method}
     return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
             if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k)}
 

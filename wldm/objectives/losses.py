@@ -231,6 +231,12 @@ class WLDMLoss(VideoBCLoss):
         skill_head: ``f_psi``.
         alpha1, alpha2: numbers or schedules over epochs (see :mod:`wldm.objectives.schedules`);
             :meth:`set_epoch` moves them.
+        kl_reduction: how the KL's ``D`` dimensions of ``h_v`` enter ``loss_mi_minus``: ``"sum"``
+            (default), the KL of the two diagonal Gaussians; or ``"mean"``, its mean over the
+            dimensions, as ``kl_divergence(q, p).mean()`` over a ``[B, D]`` batch gives. The paper
+            writes ``D_KL`` and does not say which its code computes; ``"mean"`` weighs the KL
+            ``1 / D`` as much, so ``alpha1`` under ``"mean"`` equals ``alpha1 / D`` under ``"sum"``.
+            The logged ``kl`` is the sum either way.
         ib_positions: window steps carrying the prior BC and the KL: the ``"last"`` (default), or
             ``"all"``. The paper defines the prior's segment for the state it conditions:
             "a future video segment ``ṽ_cur = (f_t, f_{t+1}, ..., f_{t+L})`` for state ``s_t``"
@@ -278,6 +284,7 @@ class WLDMLoss(VideoBCLoss):
         alpha2: ScheduleLike = 10.0,
         mi_minus: bool = True,
         mi_plus: bool = True,
+        kl_reduction: Literal["sum", "mean"] = "sum",
         ib_positions: Literal["all", "last"] = "last",
         **kwargs,
     ) -> None:
@@ -290,6 +297,9 @@ class WLDMLoss(VideoBCLoss):
             raise ValueError("WL-DM needs a stochastic representation head (deterministic=False)")
         if ib_positions not in ("all", "last"):
             raise ValueError(f"ib_positions must be 'all' or 'last', got {ib_positions!r}")
+        if kl_reduction not in ("sum", "mean"):
+            raise ValueError(f"kl_reduction must be 'sum' or 'mean', got {kl_reduction!r}")
+        self.kl_reduction = kl_reduction
         self.prior = prior if mi_minus else None
         self.prior_action_head = prior_action_head if mi_minus else None
         self.skill_head = skill_head if mi_plus else None
@@ -339,10 +349,11 @@ class WLDMLoss(VideoBCLoss):
                                                    ib_mask, self._state(self.prior, tensordict, self.prior_action_head))
             kl_dims = gaussian_kl(loc, scale, p_loc, p_scale)  # [B, W, D]
             kl = kl_dims.sum(-1)  # [B, W]
+            weighed = kl if self.kl_reduction == "sum" else kl / kl_dims.shape[-1]  # [B, W]
             valid = ib_mask[..., None].to(kl_dims.dtype)
             out |= {
                 "loss_prior_bc": loss_prior_bc,
-                "loss_mi_minus": alpha1 * self._reduce_loss(kl, ib_mask),
+                "loss_mi_minus": alpha1 * self._reduce_loss(weighed, ib_mask),
                 "kl": (_reduce(kl, ib_mask, "mean")).detach(),
                 "kl_per_dim": ((kl_dims * valid).sum((0, 1)) / valid.sum().clamp_min(1)).detach(),
                 "prior_bin_accuracy": prior_acc,
