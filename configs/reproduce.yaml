@@ -80,6 +80,8 @@ tables:
                               # on the training combinations
     - wldm_no_mi_minus
     - wldm
+    - {label: "wldm a1=1.7e-4", method: wldm, overrides: [method.alpha1=1.6667e-4]}  # the paper's 1e-2 if its KL was
+                                                                                        # averaged over h_v's 60 dimensions
     - {label: "wldm a1=3e-3", method: wldm, overrides: [method.alpha1=3.0e-3]}
     - {label: "wldm a1=1e-2", method: wldm, overrides: [method.alpha1=1.0e-2]}
   per_video:                  # batches of groups of windows.per_video windows of one demonstration (default 4: each video
