@@ -37,7 +37,7 @@ def test_every_method_builds_in_every_suite_with_each_hyperparameter_from_its_co
     assert loss.focal_gamma == cfg.method.focal_gamma and loss.offset_loss_scale == cfg.method.offset_loss_scale
     assert loss.positions == cfg.method.positions
     if isinstance(loss, WLDMLoss):
-        alphas = {"mw": (0.0, 1e-3, 10.0), "kitchen": (1e-3, 1e-3, 1e-1)}[suite]  # epoch 0, epoch 10, alpha2
+        alphas = {"mw": (0.0, 1e-3, 10.0), "kitchen": (1.6667e-4, 1.6667e-4, 1e-1)}[suite]  # epoch 0, epoch 10, alpha2
         assert loss.alpha1 == alphas[0] and loss.alpha2 == alphas[2]
         loss.set_epoch(10)
         assert loss.alpha1 == alphas[1]
@@ -66,7 +66,7 @@ def test_a_suite_composes_with_any_method_and_the_ib_weights_are_the_suites():
     kitchen = load_config("train", ["experiment=kitchen", "method=wldm_vima"])
     assert (mw.epochs, mw.dataset, mw.env.suite, mw.model.hidden) == (30, "data/mw", "metaworld", 120)
     assert (kitchen.epochs, kitchen.dataset, kitchen.env.suite, kitchen.model.hidden) == (10, "data/kitchen", "kitchen", 60)
-    assert kitchen.method.backbone == "vima" and (kitchen.method.alpha1, kitchen.method.alpha2) == (1e-3, 1e-1)
+    assert kitchen.method.backbone == "vima" and (kitchen.method.alpha1, kitchen.method.alpha2) == (1.6667e-4, 1e-1)
     assert OmegaConf.to_container(load_config("train", ["method=wldm_no_mi_plus"]).method.alpha1) == {
         "kind": "delayed", "value": 1e-3, "start": 10}  # Meta-World's, the default experiment
     assert not (CONFIG_DIR / "experiment" / "mw").exists()  # one file per suite, not per (suite, method)

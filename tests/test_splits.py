@@ -211,7 +211,7 @@ def test_the_kitchen_alpha1_sweep_composes_from_no_kl_to_the_papers():
     check_rows("kitchen_alpha1", "kitchen", entries, [])
     rows = {label: row_config("kitchen", method, overrides, []) for label, method, overrides in entries}
     assert not rows["wldm_no_mi_minus"].method.mi_minus
-    assert [rows[k].method.alpha1 for k in ("wldm a1=1.7e-4", "wldm", "wldm a1=3e-3", "wldm a1=1e-2")] == [
+    assert [rows[k].method.alpha1 for k in ("wldm", "wldm a1=1e-3", "wldm a1=3e-3", "wldm a1=1e-2")] == [
         1.6667e-4, 1e-3, 3e-3, 1e-2]
     assert {r.method.alpha2 for r in rows.values()} == {0.1} and {r.epochs for r in rows.values()} == {10}
 

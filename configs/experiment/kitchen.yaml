@@ -12,10 +12,11 @@ epochs: 10
 lr: 1.0e-3
 model:
   dropout: 0.0
-# alpha1: the paper's 1e-2 stalls WL-DM at the microwave in every microwave-first order. Chosen on the training
-# combinations (results/README.md, "WL-DM's KL weight on data v4", seed 0): 0.37 of 4 tasks at 1e-2, 0.62 at
-# 3e-3, 1.29 at 1e-3 (seed 1: 0.30, the stall again), 1.38 without the KL (data v3: 0.33 at 1e-2, 0.89 at 1e-3).
-# The paper's: method.alpha1=1.0e-2.
+# alpha1: the paper's 1e-2 stalls WL-DM at the microwave in every microwave-first order. 1.7e-4 is the paper's
+# 1e-2 if its KL was averaged over h_v's 60 dimensions (method.kl_reduction=mean method.alpha1=1.0e-2 trains the
+# same). Chosen on the training combinations (results/README.md, "WL-DM's KL weight on data v4"): 1.31 ± 0.11 of
+# 4 tasks at 1.7e-4 (seeds 1, 2), 0.96 ± 0.47 at 1e-3 (3 seeds; seed 1 stalls), 0.62 at 3e-3 and 0.37 at 1e-2
+# (seed 0), 1.38 without the KL (seed 0). The paper's, summed over dimensions: method.alpha1=1.0e-2.
 ib_alphas:               # the weights of WL-DM's information bottleneck here (every method with the IB reads them)
-  alpha1: 1.0e-3
+  alpha1: 1.6667e-4
   alpha2: 1.0e-1
