@@ -587,7 +587,7 @@ def test_kl_averaged_over_dimensions_weighs_the_kl_one_over_d_as_much(kmeans):
 
     total, g_total = mi_minus(alpha1=1.0)
     mean, g_mean = mi_minus(alpha1=1.0, kl_reduction="mean")
-    rescaled, g_rescaled = mi_minus(alpha1=1.0 / D)
+    _, g_rescaled = mi_minus(alpha1=1.0 / D)
     assert total["kl"] > 1e-2 and torch.equal(mean["kl"], total["kl"])  # the logged KL is the sum either way
     torch.testing.assert_close(mean["loss_mi_minus"], total["loss_mi_minus"] / D)
     torch.testing.assert_close(g_mean, g_rescaled)
