@@ -164,6 +164,16 @@ def test_resume_refuses_a_run_trained_with_another_config(tiny, tmp_path):
     assert load_checkpoint(run / "last.pt")["step"] == 4
 
 
+def test_resume_compares_the_alphas_the_method_trains_with_not_the_suite_defaults_they_came_from(tiny, tmp_path):
+    # trained at alpha2 0.5 over the suite default (10); now the suite default is 0.5 and the method reads it
+    train(small_cfg(tiny, tmp_path / "a", "max_steps=2", "method.alpha2=0.5"))
+    run = train(small_cfg(tiny, tmp_path / "a", "max_steps=3", "ib_alphas.alpha2=0.5", "resume=true"))
+    assert load_checkpoint(run / "last.pt")["step"] == 3
+    # a suite default the method reads, changed, changes what is trained
+    with pytest.raises(ValueError, match=r"method: checkpoint .*'alpha2': 0.5.*now .*'alpha2': 0.2"):
+        train(small_cfg(tiny, tmp_path / "a", "max_steps=4", "ib_alphas.alpha2=0.2", "resume=true"))
+
+
 def test_seeded_training_is_deterministic_and_seeds_matter(tiny, tmp_path):
     a = model_state(train(small_cfg(tiny, tmp_path / "a", "max_steps=4")))
     b = model_state(train(small_cfg(tiny, tmp_path / "b", "max_steps=4")))

@@ -72,6 +72,9 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
 # keys a resumed run may change: how long and where it runs, not what it learns
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
+# read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
+# say what is trained, so a run whose method overrides them trains the same under another suite default
+ALIAS_KEYS = frozenset({"ib_alphas"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": []}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
@@ -79,14 +82,15 @@ PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.
 
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
-    else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change is left out)."""
+    else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the
+    :data:`ALIAS_KEYS` whose values reach training only through the compared ``method``, are left out)."""
     now = OmegaConf.to_container(cfg, resolve=True)
     saved = ADDED_KEYS | saved
     method = saved.get("method")
     if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
         saved = saved | {"method": ADDED_METHOD_KEYS[method["loss"]] | method}
     return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
-            if k not in RESUMABLE_KEYS and saved.get(k) != now.get(k)}
+            if k not in RESUMABLE_KEYS | ALIAS_KEYS and saved.get(k) != now.get(k)}
 
 
 def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
