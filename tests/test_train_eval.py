@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -141,6 +142,31 @@ def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_
     # without sharing, workers count nothing and rows keep their threads
     assert run_rows(_active_rows_seen, [(), ()], jobs=2, runs=tmp_path, started=0.0, status_every=0,
                      clock=CommandClock(tmp_path / "table")) == [0, 0]
+
+
+def _row_that_fails_or_waits(label: str, flag: str) -> str:
+    if label == "bad":
+        raise ValueError("bad row's config")
+    time.sleep(1.0)  # running when "bad" fails
+    Path(flag, label).write_text("")
+    return label
+
+
+def test_a_failed_row_is_reported_at_once_and_the_running_rows_finish_first(tmp_path, capfd):
+    from functools import partial
+
+    from wldm.reproduce import CommandClock, run_rows
+
+    row = partial(_row_that_fails_or_waits, flag=str(tmp_path))
+    entries = [("slow",), ("bad",), ("queued 1",), ("queued 2",), ("queued 3",)]
+    with pytest.raises(ValueError, match="bad row's config"):
+        run_rows(row, entries, jobs=2, runs=tmp_path, started=0.0, status_every=0,
+                 clock=CommandClock(tmp_path / "table"))
+    err = capfd.readouterr().err
+    assert "row 'bad' failed; no queued row starts" in err and "bad row's config" in err
+    assert (tmp_path / "slow").exists()  # the running row was not killed
+    # none of the queued rows started, though the pool had handed some to its workers before "bad" failed
+    assert not any((tmp_path / f"queued {i}").exists() for i in (1, 2, 3))
 
 
 def _active_rows_seen() -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Callable
@@ -16,12 +17,20 @@ _active_rows = None  # in a reproduce worker with share_idle_cores: how many row
 _cores = 1  # ... and the cores they share
 
 
-def start_worker(active_rows=None, cores: int = 1) -> None:
-    """Initializer of reproduce's worker processes: SIGTERM unwinds; with ``active_rows`` (a
+_stop = None  # in a reproduce worker: set once any row has failed (a multiprocessing.Event shared by the workers)
+
+
+class RowNotStarted(RuntimeError):
+    """A queued row that a worker did not start because another row had failed."""
+
+
+def start_worker(stop=None, active_rows=None, cores: int = 1) -> None:
+    """Initializer of reproduce's worker processes: SIGTERM unwinds; ``stop`` (a ``multiprocessing.Event``)
+    is set by the first row that fails, and no row starts after it; with ``active_rows`` (a
     ``multiprocessing.Value``), rows share ``cores`` (:func:`shared_threads`)."""
-    global _active_rows, _cores
+    global _active_rows, _cores, _stop
     unwind_on_sigterm()
-    _active_rows, _cores = active_rows, cores
+    _active_rows, _cores, _stop = active_rows, cores, stop
 
 
 def shared_threads() -> int:
@@ -40,16 +49,24 @@ def active_rows() -> int:
 
 
 def counted_row(row: Callable, *args):
-    """``row(*args)``, counted among the active rows while it runs (where rows share their cores)."""
-    if _active_rows is None:
-        return row(*args)
-    with _active_rows.get_lock():
-        _active_rows.value += 1
+    """``row(*args)``, counted among the active rows while it runs (where rows share their cores); not
+    started once another row has failed (``RowNotStarted``), and a failure here stops the rows queued
+    after it. (The pool hands rows to its workers before they are free, so cancelling them is not enough.)"""
+    if _stop is not None and _stop.is_set():
+        raise RowNotStarted("another row failed")
+    if _active_rows is not None:
+        with _active_rows.get_lock():
+            _active_rows.value += 1
     try:
         return row(*args)
+    except BaseException:
+        if _stop is not None:
+            _stop.set()
+        raise
     finally:
-        with _active_rows.get_lock():
-            _active_rows.value -= 1
+        if _active_rows is not None:
+            with _active_rows.get_lock():
+                _active_rows.value -= 1
 
 
 def run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_every: float,
@@ -64,21 +81,32 @@ def run_rows(row, entries: list, jobs: int, runs: Path, started: float, status_e
             clock.tick()
         return results
     ctx = mp.get_context("spawn")
+    stop = ctx.Event()
     shared = (ctx.Value("i", 0), share_cores) if share_cores else ()
-    pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=start_worker, initargs=shared)
+    pool = ProcessPoolExecutor(jobs, mp_context=ctx, initializer=start_worker, initargs=(stop, *shared))
     try:
         futures = [pool.submit(counted_row, row, *entry) for entry in entries]
         while True:
             finished, pending = wait(futures, timeout=status_every or None, return_when=FIRST_EXCEPTION)
-            if not pending or any(f.exception() is not None for f in finished):
+            failed = [i for i, f in enumerate(futures) if f in finished and f.exception() is not None
+                      and not isinstance(f.exception(), RowNotStarted)]
+            if failed:  # said now: the rows still running may take hours before the error is raised
+                stop.set()
+                for f in pending:
+                    f.cancel()
+                entry = entries[failed[0]]
+                print(f"row {entry[0] if entry else failed[0]!r} failed; no queued row starts, and the error is "
+                      "raised once the running rows finish (Ctrl-C stops them; their checkpoints are kept):\n"
+                      f"{futures[failed[0]].exception()}", file=sys.stderr, flush=True)
+                wait(futures)
+                raise futures[failed[0]].exception()
+            if not pending:
                 break
             print(status_line([label for label, *_ in entries], runs, started), flush=True)
             clock.tick()
-        for f in pending:
-            f.cancel()  # a row failed: the rows not started yet are not run
         results = [f.result() for f in futures]
     except (KeyboardInterrupt, SystemExit):  # Ctrl-C, kill: stop the running rows, not wait hours for them
-        # (a row that fails lets the running ones finish, as before: only the queued ones are dropped)
+        # (a row that fails lets the running ones finish: only the queued ones are dropped)
         for process in list((getattr(pool, "_processes", None) or {}).values()):
             process.terminate()  # SIGTERM: each row unwinds (its collectors' workers shut down)
         raise
