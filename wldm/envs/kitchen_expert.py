@@ -105,6 +105,9 @@ class KitchenExpertConfig:
         door_settle: at the doors' pre-grasp, slow down and settle within 6 mm before turning in to
             the handle (``False``: turn in once within 3 cm, without slowing; when to turn in then
             no longer hangs on millimetres of a per-episode point).
+        light_aim: the light switch lever's aim (rad, from 0). The task is done past about -0.39;
+            beyond -0.5 the lever stiffens, and pushing on to -0.7 crept about 0.003 rad per step
+            for some 40 steps with a nearly still arm, a push that a learner copies where it moves nothing.
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
@@ -119,6 +122,7 @@ class KitchenExpertConfig:
     microwave_pregrasp: tuple[float, float] = (0.05, 0.07)
     hinge_grasp_tol: float = 0.01
     door_settle: bool = True
+    light_aim: float = -0.5
 
     def __post_init__(self) -> None:
         if self.dart_scope not in ("free", "all"):
@@ -131,6 +135,9 @@ class KitchenExpertConfig:
                              f"{self.microwave_pregrasp}")
         if self.hinge_grasp_tol <= 0:
             raise ValueError(f"hinge_grasp_tol must be > 0 (m), got {self.hinge_grasp_tol}")
+        if not -0.7 <= self.light_aim <= -0.42:
+            raise ValueError(f"light_aim must be in [-0.7, -0.42] rad (the task is done past about -0.39, "
+                             f"the lever ends near -0.7), got {self.light_aim}")
     clean_labels: bool = True
 
 
@@ -368,7 +375,7 @@ class KitchenExpert:
     def _articulate(
         self, joint: str, body: str, aim: float, grip: float, lead: float, hinge: bool = True,
         follow: str = "object", tol: float = 0.02, max_steps: int = 60, free_axis: int | None = None,
-        turn_fraction: float = 1.0,
+        turn_fraction: float = 1.0, full_lead: bool = False,
     ) -> Iterator[Command]:
         """Drive ``joint`` to ``aim`` by moving the hand along the joint's motion.
 
@@ -380,7 +387,10 @@ class KitchenExpert:
         whose compliance would otherwise absorb the lead.  Both stop at ``aim``.
         ``turn_fraction`` < 1 (object mode, hinges) turns the hand by only that
         fraction of the part's rotation, so that a grasped handle comes to press on
-        the finger nearer the hinge as a door opens.
+        the finger nearer the hinge as a door opens.  The lead shrinks to what is left
+        of the motion near ``aim``, unless ``full_lead``: a pushed part that resists
+        (the light switch's spring) then creeps to its aim for tens of steps with a
+        nearly still arm.
         """
         self.phase = f"articulate {joint}"
         kin = self.kin
@@ -393,7 +403,7 @@ class KitchenExpert:
             q = kin.joint_q(joint)
             if sign * (aim - q) < tol:
                 return
-            delta = sign * min(lead, sign * (aim - q) + 0.5 * tol)
+            delta = sign * (lead if full_lead else min(lead, sign * (aim - q) + 0.5 * tol))
             anchor, axis = kin.joint_frame(joint)
             if follow == "object":
                 body_p, body_r = kin.body_pose(body)
@@ -508,8 +518,8 @@ class KitchenExpert:
         yield from self._transit(pre, rot, CLOSED)
         yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12)
         yield from self._insert(tip + side, rot, CLOSED)
-        yield from self._articulate("light_switch", "lightswitchroot", self._aim(kin.joint_q("light_switch"), -0.7),
-                                    CLOSED, lead=0.3)
+        yield from self._articulate("light_switch", "lightswitchroot", self._aim(kin.joint_q("light_switch"), self.config.light_aim),
+                                    CLOSED, lead=0.3, full_lead=True)
         yield from self._retreat(0.06, CLOSED)
 
     def _slide(self) -> Iterator[Command]:
