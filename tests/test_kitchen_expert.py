@@ -75,6 +75,32 @@ def test_expert_completes_each_task(env, letter):
         assert ok and steps <= 100, (letter, seed, steps)
 
 
+def test_the_light_switch_push_keeps_the_arm_moving_and_ends_soon_after_the_task_is_done(env):
+    """A push whose lead shrank near its aim left the lever creeping ~0.003 rad per step for some 40 steps
+    after the task was done, the arm nearly still: a push a learner copies where it moves nothing."""
+    from wldm.envs.kitchen_expert import STALL_RAD
+
+    light = KITCHEN.letters.index("L")
+    for seed in (0, 1):
+        obs, info = env.reset(seed=seed)
+        expert = KitchenExpert("L", seed=seed)
+        done_at, pushing, still = None, [], 0
+        for t in range(150):
+            action = expert.act(obs, info["task_completed"])
+            if expert.phase == "articulate light_switch":
+                pushing.append(t)
+            elif pushing:
+                break
+            before = obs[:7].copy()
+            obs, *_, info = env.step(action)
+            if expert.phase == "articulate light_switch" and np.linalg.norm(obs[:7] - before) < STALL_RAD:
+                still += 1
+            if done_at is None and env.task_success()[light]:
+                done_at = t
+        assert done_at is not None and pushing, (seed, done_at, len(pushing))
+        assert still == 0 and pushing[-1] - done_at <= 5, (seed, still, done_at, pushing[-1])
+
+
 def test_expert_completes_a_four_task_chain(env):
     obs, info = env.reset(seed=0)
     expert = KitchenExpert("MBLS", seed=0)
@@ -299,6 +325,8 @@ def test_door_settings_out_of_range_are_refused():
         expert_policy("kitchen", config={"microwave_pregrasp": [0.07, 0.05]})
     with pytest.raises(ValueError, match="hinge_grasp_tol must be > 0"):
         expert_policy("kitchen", config={"hinge_grasp_tol": 0.0})
+    with pytest.raises(ValueError, match=r"light_aim must be in \[-0.7, -0.42\]"):
+        expert_policy("kitchen", config={"light_aim": -0.3})
 
 
 def test_without_the_door_settle_the_hand_turns_in_to_the_microwave_sooner_and_still_completes_the_chain():
