@@ -325,7 +325,7 @@ def test_door_settings_out_of_range_are_refused():
         expert_policy("kitchen", config={"microwave_pregrasp": [0.07, 0.05]})
     with pytest.raises(ValueError, match="hinge_grasp_tol must be > 0"):
         expert_policy("kitchen", config={"hinge_grasp_tol": 0.0})
-    with pytest.raises(ValueError, match=r"light_aim must be in \[-0.7, -0.42\]"):
+    with pytest.raises(ValueError, match=r"light_aim must be in \[-0.7, -0.45\]"):
         expert_policy("kitchen", config={"light_aim": -0.3})
 
 

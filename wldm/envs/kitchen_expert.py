@@ -105,9 +105,11 @@ class KitchenExpertConfig:
         door_settle: at the doors' pre-grasp, slow down and settle within 6 mm before turning in to
             the handle (``False``: turn in once within 3 cm, without slowing; when to turn in then
             no longer hangs on millimetres of a per-episode point).
-        light_aim: the light switch lever's aim (rad, from 0). The task is done past about -0.39;
-            beyond -0.5 the lever stiffens, and pushing on to -0.7 crept about 0.003 rad per step
-            for some 40 steps with a nearly still arm, a push that a learner copies where it moves nothing.
+        light_aim: the light switch lever's aim (rad, from 0), pushed at full lead. The task is done
+            past about -0.39; the articulation stops within 0.02 rad of the aim (jittered by ``aim_jitter``),
+            so an aim nearer than -0.45 could stop short of it. (Pushed to -0.7 with a lead that shrank near
+            the aim, the lever crept about 0.003 rad per step for some 40 steps after the task was done,
+            the arm nearly still: a push that a learner copies where it moves nothing.)
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
@@ -135,8 +137,8 @@ class KitchenExpertConfig:
                              f"{self.microwave_pregrasp}")
         if self.hinge_grasp_tol <= 0:
             raise ValueError(f"hinge_grasp_tol must be > 0 (m), got {self.hinge_grasp_tol}")
-        if not -0.7 <= self.light_aim <= -0.42:
-            raise ValueError(f"light_aim must be in [-0.7, -0.42] rad (the task is done past about -0.39, "
+        if not -0.7 <= self.light_aim <= -0.45:
+            raise ValueError(f"light_aim must be in [-0.7, -0.45] rad (the task is done past about -0.39, "
                              f"the lever ends near -0.7), got {self.light_aim}")
     clean_labels: bool = True
 
@@ -518,8 +520,8 @@ class KitchenExpert:
         yield from self._transit(pre, rot, CLOSED)
         yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12)
         yield from self._insert(tip + side, rot, CLOSED)
-        yield from self._articulate("light_switch", "lightswitchroot", self._aim(kin.joint_q("light_switch"), self.config.light_aim),
-                                    CLOSED, lead=0.3, full_lead=True)
+        aim = self._aim(kin.joint_q("light_switch"), self.config.light_aim)
+        yield from self._articulate("light_switch", "lightswitchroot", aim, CLOSED, lead=0.3, full_lead=True)
         yield from self._retreat(0.06, CLOSED)
 
     def _slide(self) -> Iterator[Command]:
