@@ -350,3 +350,45 @@ def test_without_the_door_settle_the_hand_turns_in_to_the_microwave_sooner_and_s
         env.close()
     assert steps_to_grasp[False] <= steps_to_grasp[True] - 5, steps_to_grasp  # 29 against 42 steps
     assert unsettled.ordered == 4 and unsettled.stalled_steps[0] == unsettled.stalled_steps[3] == 0  # M, H
+
+
+def test_the_posture_perturbation_moves_the_elbow_not_the_hand_and_leaves_the_labels_clean(env):
+    """With ``posture_dart_std`` the executed arm step differs from the label by a step in the null space of
+    the hand's Jacobian: the joints move, the hand (to first order) does not, the gripper not at all; the
+    label is what an unperturbed expert of the same seed gives for the same state."""
+    from wldm.envs.kitchen_control import _SERVO_RESPONSE, ACTION_SCALE
+    from wldm.envs.kitchen_expert import KitchenExpertConfig
+
+    perturbed = KitchenExpert("KBTL", seed=3, config=KitchenExpertConfig(posture_dart_std=0.05))
+    twin = KitchenExpert("KBTL", seed=3)
+    obs, info = env.reset(seed=3, options={"tasks": "KBTL"})
+    kin, hand_moves, joint_moves, unprojected = KitchenKinematics(), [], [], []
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        executed = perturbed.act(obs, info["task_completed"])
+        unperturbed = twin.act(obs, info["task_completed"])
+        np.testing.assert_array_equal(perturbed.label, twin.label)
+        np.testing.assert_array_equal(executed[7:], unperturbed[7:])
+        kin.update(obs)
+        dq = (executed[:7] - unperturbed[:7]) * ACTION_SCALE * _SERVO_RESPONSE  # [7] the perturbation's joint step
+        if np.all(np.abs(executed[:7]) < 1) and np.all(np.abs(unperturbed[:7]) < 1):  # neither clipped
+            joint_moves.append(np.linalg.norm(dq))
+            hand_moves.append(np.linalg.norm(kin.jacobian()[:3] @ dq))  # m
+            raw = rng.normal(size=7)  # a joint step of another direction, for scale
+            unprojected.append(np.linalg.norm(kin.jacobian()[:3] @ raw) / np.linalg.norm(raw))
+        obs, _, terminated, truncated, info = env.step(executed)
+        if terminated or truncated:
+            break
+    joint_moves, hand_moves = np.array(joint_moves), np.array(hand_moves)
+    assert len(joint_moves) > 60 and np.median(joint_moves) > 0.01  # rad per step: the elbow is pushed ...
+    # ... and the hand barely: a tenth of what a step of a random direction moves it (m per rad)
+    assert np.median(hand_moves / joint_moves) < 0.1 * np.median(unprojected)
+
+
+def test_posture_perturbation_settings_out_of_range_are_refused():
+    from wldm.envs import expert_policy
+
+    with pytest.raises(ValueError, match="posture_dart_std must be >= 0"):
+        expert_policy("kitchen", config={"posture_dart_std": -0.1})
+    with pytest.raises(ValueError, match=r"posture_dart_corr in \[0, 1\)"):
+        expert_policy("kitchen", config={"posture_dart_std": 0.1, "posture_dart_corr": 1.0})

@@ -86,6 +86,14 @@ class KitchenExpertConfig:
             without turning, and the arm's posture (its null space) is left alone; the gripper is
             never perturbed.
         dart_corr: AR(1) correlation of that perturbation from step to step.
+        posture_dart_std: std (rad per step) of a perturbation of the arm's posture added to the executed
+            command on every step: a joint step projected into the null space of the hand's Jacobian, so
+            the hand's pose does not move (to first order) while the elbow wanders off the expert's
+            posture; the clean label then carries the controller's pull back towards the rest posture.
+            A learner's own errors let its posture drift where the data has none (its joints leave
+            the demonstrations by several of their standard deviations while the hand stays within
+            centimetres of them, ``bench/floor_on_policy.py``); this covers those postures with labels.
+        posture_dart_corr: AR(1) correlation of that perturbation from step to step.
         dart_scope: ``"free"``: perturb only free-space moves (transits, coarse reaches, homing), where
             the expert recovers before it touches anything; ``"all"``: every step, grasps and
             articulations included.
@@ -121,6 +129,8 @@ class KitchenExpertConfig:
     dart_corr: float = 0.8
     dart_scope: str = "free"
     dart_fade: tuple[float, float] = (0.05, 0.15)
+    posture_dart_std: float = 0.0
+    posture_dart_corr: float = 0.9
     microwave_pregrasp: tuple[float, float] = (0.05, 0.07)
     hinge_grasp_tol: float = 0.01
     door_settle: bool = True
@@ -131,6 +141,9 @@ class KitchenExpertConfig:
             raise ValueError(f"dart_scope must be 'free' or 'all', got {self.dart_scope!r}")
         if self.dart_std < 0 or not 0 <= self.dart_corr < 1:
             raise ValueError(f"dart_std must be >= 0 and dart_corr in [0, 1), got {self.dart_std}, {self.dart_corr}")
+        if self.posture_dart_std < 0 or not 0 <= self.posture_dart_corr < 1:
+            raise ValueError(f"posture_dart_std must be >= 0 and posture_dart_corr in [0, 1), got "
+                             f"{self.posture_dart_std}, {self.posture_dart_corr}")
         lo, hi = self.microwave_pregrasp
         if not 0 < lo <= hi:
             raise ValueError(f"microwave_pregrasp must be (low, high) distances with 0 < low <= high, got "
@@ -181,6 +194,9 @@ class KitchenExpert:
         self._dart_rng = np.random.default_rng(
             np.random.SeedSequence(sequence.entropy, spawn_key=(*sequence.spawn_key, 1)))
         self._dart = np.zeros(3)
+        self._posture_rng = np.random.default_rng(
+            np.random.SeedSequence(sequence.entropy, spawn_key=(*sequence.spawn_key, 2)))
+        self._posture = np.zeros(ARM_DOF)
         self._left_at: np.ndarray | None = None  # [3] where the hand last moved unperturbed
         self.label: np.ndarray | None = None  # [9] the clean action of the last step (see the module doc)
         self.speed = float(self._rng.uniform(*config.speed_range))
@@ -243,6 +259,10 @@ class KitchenExpert:
             share = self._dart_share(command)
             if share > 0:
                 step = step + self.controller.velocity_step(self.kin, share * self._dart)
+        if cfg.posture_dart_std > 0:
+            self._posture = cfg.posture_dart_corr * self._posture + np.sqrt(
+                1 - cfg.posture_dart_corr**2) * self._posture_rng.normal(0.0, cfg.posture_dart_std, ARM_DOF)
+            step = step + self.controller.null_step(self.kin, self._posture)
         executed = clean.copy() if step is clean_step else self.controller.action(self.kin, step, command.grip)
         self.label = clean if cfg.clean_labels else executed.copy()
         return executed
