@@ -130,3 +130,24 @@ def test_label_consistency_sees_labels_that_nearby_states_do_not_predict(tmp_pat
     assert clean["median_obs_distance"] == flipped["median_obs_distance"]  # the same pairs: only labels changed
     assert clean["close_label_jump_rate"] < 0.2, clean
     assert flipped["close_action_distance"] > 3 * clean["close_action_distance"], (clean, flipped)
+
+
+def test_input_noise_perturbs_the_training_observations_and_spares_hidden_dims(tiny_train_kitchen):
+    """Same seed, same batches: noise on the observations changes what the floor learns; a hidden dim
+    (std set to infinity) gets none, so the loss stays finite; a negative std is refused."""
+    from dataclasses import replace
+
+    from wldm.data import load_dataset
+    from wldm.floor import FloorConfig, train_floor
+
+    data = load_dataset(tiny_train_kitchen)
+    cfg = FloorConfig(steps=20, batch_size=16, hidden=32, hide_dims="9:18")
+    clean, _ = train_floor(data, cfg, log_every=5)
+    again, _ = train_floor(data, cfg, log_every=5)
+    noisy, fit = train_floor(data, replace(cfg, input_noise=0.5), log_every=5)
+    first = "mlp.0.weight"
+    assert torch.equal(clean.net.state_dict()[first], again.net.state_dict()[first])
+    assert not torch.allclose(clean.net.state_dict()[first], noisy.net.state_dict()[first])
+    assert all(torch.isfinite(torch.tensor(point["loss_bc"])) for point in fit["curve"])
+    with pytest.raises(ValueError, match="input_noise must be >= 0"):
+        FloorConfig(input_noise=-0.1)

@@ -51,6 +51,11 @@ class FloorConfig:
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     long_budget: int = 0  # > 0: also run the same episodes with this many steps (is the budget what stops it?)
     hide_dims: str = ""  # observation dims the floor does not see, as "a:b,c:d" (e.g. Kitchen's velocities "9:18,39:59")
+    input_noise: float = 0.0  # std (in the data's stds) of Gaussian noise on the training observations, labels kept
+
+    def __post_init__(self) -> None:
+        if self.input_noise < 0:
+            raise ValueError(f"input_noise must be >= 0 (a std in the data's stds), got {self.input_noise}")
 
 
 def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -149,10 +154,14 @@ def train_floor(dataset, cfg: FloorConfig, log_every: int = 1000) -> tuple[State
     optim = torch.optim.AdamW(loss_fn.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optim, cfg.steps)
     g = torch.Generator().manual_seed(cfg.seed)
+    noise_scale = cfg.input_noise * torch.where(net.obs_std.isfinite(), net.obs_std, 0.0)  # [obs_dim]
     curve, t0 = [], time.perf_counter()
     for step in range(cfg.steps):
         rows = torch.randint(obs.shape[0], (cfg.batch_size,), generator=g)
-        batch = TensorDict({"observation": obs[rows], "task_order": order[rows], "action": action[rows]},
+        observations = obs[rows]  # [B, K, obs_dim]
+        if cfg.input_noise > 0:
+            observations = observations + noise_scale * torch.randn(observations.shape, generator=g)
+        batch = TensorDict({"observation": observations, "task_order": order[rows], "action": action[rows]},
                            batch_size=[cfg.batch_size])
         out = loss_fn(batch)
         optim.zero_grad(set_to_none=True)
