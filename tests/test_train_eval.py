@@ -968,6 +968,12 @@ def test_reproduce_reports_the_floor_per_seed_and_reuses_it(tiny, tmp_path):
     stamp = (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns
     reproduce("floored", cfg, quick=True)
     assert (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns == stamp  # read back, not trained again
+    saved = json.loads((runs / "floor_seed1" / "floor.json").read_text())
+    del saved["config"]["input_noise"]  # as written before the setting existed: trained at its default
+    (runs / "floor_seed1" / "floor.json").write_text(json.dumps(saved))
+    stamp = (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns
+    reproduce("floored", cfg, quick=True)
+    assert (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns == stamp
     cfg.floor.settings.steps = 4
     reproduce("floored", cfg, quick=True)
     assert json.loads((runs / "floor_seed1" / "floor.json").read_text())["config"]["steps"] == 4

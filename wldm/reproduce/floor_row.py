@@ -43,7 +43,9 @@ def floor_results(floor: FloorConfig, data_dir: Path, dataset_hash: str, runs: P
         out = runs / f"floor_seed{seed}"
         saved = out / FLOOR_FILE
         record = json.loads(saved.read_text()) if reuse and saved.exists() else None
-        if record is None or record.get("config") != asdict(cfg) or record.get("dataset_hash") != dataset_hash:
+        # a floor.json written before a setting existed was trained at that setting's default
+        saved_config = None if record is None else {**asdict(FloorConfig()), **record.get("config", {})}
+        if saved_config != asdict(cfg) or record.get("dataset_hash") != dataset_hash:
             print(f"floor, seed {seed}: training on {data_dir} ({cfg.steps} steps of {cfg.batch_size})")
             record = run_floor(data_dir, out, cfg, progress=False)
         records.append(record)
