@@ -86,14 +86,6 @@ class KitchenExpertConfig:
             without turning, and the arm's posture (its null space) is left alone; the gripper is
             never perturbed.
         dart_corr: AR(1) correlation of that perturbation from step to step.
-        posture_dart_std: std (rad per step) of a perturbation of the arm's posture added to the executed
-            command on every step: a joint step projected into the null space of the hand's Jacobian, so
-            the hand's pose does not move (to first order) while the elbow wanders off the expert's
-            posture; the clean label then carries the controller's pull back towards the rest posture.
-            A learner's own errors let its posture drift where the data has none (its joints leave
-            the demonstrations by several of their standard deviations while the hand stays within
-            centimetres of them, ``bench/floor_on_policy.py``); this covers those postures with labels.
-        posture_dart_corr: AR(1) correlation of that perturbation from step to step.
         dart_scope: ``"free"``: perturb only free-space moves (transits, coarse reaches, homing), where
             the expert recovers before it touches anything; ``"all"``: every step, grasps and
             articulations included.
@@ -101,6 +93,14 @@ class KitchenExpertConfig:
             the hand to the nearer of the free-space move's target and the last place the hand was
             unperturbed (the object it just left): none nearer than the first (a perturbed hand
             knocks the doors, knobs and kettle it is near), in full beyond the second.
+        posture_dart_std: std (rad per step) of a perturbation of the arm's posture added to the executed
+            command on every step: a joint step projected into the null space of the hand's Jacobian, so
+            the hand's pose does not move (to first order) while the elbow wanders off the expert's
+            posture; the clean label carries the controller's pull back towards the rest posture. It
+            covers postures a learner's imprecise fit drifts into (its joints leave the demonstrations
+            while its hand stays within centimetres of them, ``bench/floor_on_policy.py``). At 0.02 the
+            expert completes 86% of its chains and the state-only floor does not gain, hence off.
+        posture_dart_corr: AR(1) correlation of that perturbation from step to step.
         clean_labels: label each step with the expert's action without noise (``False``: the
             executed, noisy action, as before DART).
         microwave_pregrasp: range (m) of the microwave's pre-grasp distance from its handle, drawn
