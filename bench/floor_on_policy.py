@@ -46,27 +46,9 @@ def trained_floor(data_dir: Path, cache: Path, seed: int):
     return dataset, policy
 
 
-def arm_states_by_combo(split) -> dict[str, list[np.ndarray]]:
-    """Standardised-arm states ``[T, 7]`` of each demonstration, by combination."""
-    from wldm.envs.tasks import KITCHEN
-
-    out = defaultdict(list)
-    obs = split.steps["observation"].numpy()
-    starts, lengths = split.episodes["start"].numpy(), split.episodes["length"].numpy()
-    for i in range(len(starts)):
-        combo = KITCHEN.format(split.episodes["tasks"][i].tolist())
-        out[combo].append(obs[starts[i]: starts[i] + lengths[i], ARM])
-    return out
-
-
-def demo_observations(split, combo: str) -> list[np.ndarray]:
-    """The observations ``[T, 59]`` of each demonstration of ``combo``."""
-    from wldm.envs.tasks import KITCHEN
-
-    obs = split.steps["observation"].numpy()
-    starts, lengths = split.episodes["start"].numpy(), split.episodes["length"].numpy()
-    return [obs[starts[i]: starts[i] + lengths[i]] for i in range(len(starts))
-            if KITCHEN.format(split.episodes["tasks"][i].tolist()) == combo]
+def demo_states(split, combo: str) -> list[np.ndarray]:
+    """The observations ``[T, 59]`` of each demonstration of ``combo`` in ``split``."""
+    return [frames.numpy() for frames, _ in split.demo_videos(frames="state", combo=combo)]
 
 
 def nearest(query: np.ndarray, bank: np.ndarray) -> np.ndarray:
@@ -151,11 +133,11 @@ def main() -> None:
 
     dataset, policy = trained_floor(args.data, args.cache, args.seed)
     scale = dataset.train.observation_statistics()[1][ARM].numpy()  # [7] the joints' std
-    demos = arm_states_by_combo(dataset.train)
+    demos = {combo: demo_states(dataset.train, combo) for combo in args.combos}
     # what "in the data" looks like: each demonstration's states against the other demonstrations of its combination
     inside = []
     for combo in args.combos:
-        runs = demos[combo]
+        runs = [run[:, ARM] for run in demos[combo]]
         for i, run in enumerate(runs[:4]):
             others = np.concatenate([r for j, r in enumerate(runs) if j != i])
             inside.append(nearest(run / scale, others / scale))
@@ -166,8 +148,8 @@ def main() -> None:
     cells = defaultdict(lambda: ([], []))
     scores = []
     for combo in args.combos:
-        bank = np.concatenate(demos[combo]) / scale
-        hand_bank = hands(np.concatenate([demo_obs for demo_obs in demo_observations(dataset.train, combo)]))
+        states = np.concatenate(demos[combo])  # [S, 59]
+        bank, hand_bank = states[:, ARM] / scale, hands(states)
         for ep in range(args.episodes):
             r = rollout(policy, combo, seed=1000 + ep)
             scores.append(r["ordered"])

@@ -218,16 +218,18 @@ class PoseController:
     def velocity_step(self, kin: KitchenKinematics, velocity: np.ndarray) -> np.ndarray:
         """Joint step ``[7]`` that moves the hand by ``velocity`` ``[3]`` (m per step) without turning it
         (damped least squares, no null-space motion)."""
-        jac = kin.jacobian()  # [6, 7]
         twist = np.concatenate([np.asarray(velocity, dtype=np.float64), np.zeros(3)])
-        return jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), twist)
+        return self._damped_inverse(kin.jacobian()) @ twist
 
     def null_step(self, kin: KitchenKinematics, step: np.ndarray) -> np.ndarray:
         """The part of joint step ``step`` ``[7]`` that leaves the hand's pose unchanged to first order: its
         projection into the null space of the hand's Jacobian (the same damped inverse as the pose steps)."""
         jac = kin.jacobian()  # [6, 7]
-        pinv = jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), np.eye(6))  # [7, 6]
-        return (np.eye(ARM_DOF) - pinv @ jac) @ np.asarray(step, dtype=np.float64)
+        return (np.eye(ARM_DOF) - self._damped_inverse(jac) @ jac) @ np.asarray(step, dtype=np.float64)
+
+    def _damped_inverse(self, jac: np.ndarray) -> np.ndarray:
+        """``[7, 6]`` damped least-squares inverse of the hand's Jacobian ``jac`` ``[6, 7]``."""
+        return jac.T @ np.linalg.solve(jac @ jac.T + self.damping**2 * np.eye(6), np.eye(6))
 
     def _secondary(self, q: np.ndarray) -> np.ndarray:
         """``[7]`` null-space joint step: towards the rest posture, and away from joint limits
