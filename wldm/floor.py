@@ -23,6 +23,7 @@ from wldm.atomic import write_json_atomic
 from wldm.data import load_dataset
 from wldm.data.dataset import DemoSplit
 from wldm.envs.tasks import get_suite
+from wldm.lr_schedule import check_lr_schedule, set_lr
 from wldm.modules.heads import BeTHead
 from wldm.modules.state_bc import StateBCNet, StateBCPolicy
 from wldm.modules.tokenizers import STD_FLOOR
@@ -43,6 +44,7 @@ class FloorConfig:
     steps: int = 20000
     batch_size: int = 512
     lr: float = 1e-3
+    lr_schedule: str = "cosine"  # cosine (to zero over the steps) | constant (C-BeT's, as `wldm train` by default)
     weight_decay: float = 0.0
     offset_loss_scale: float = 1000.0
     seed: int = 0
@@ -56,6 +58,7 @@ class FloorConfig:
     def __post_init__(self) -> None:
         if self.input_noise < 0:
             raise ValueError(f"input_noise must be >= 0 (a std in the data's stds), got {self.input_noise}")
+        check_lr_schedule(self.lr_schedule)
 
 
 def history_windows(split: DemoSplit, history: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -152,11 +155,11 @@ def train_floor(dataset, cfg: FloorConfig, log_every: int = 1000) -> tuple[State
     loss_fn = StateBCLoss(net, head, offset_loss_scale=cfg.offset_loss_scale)
     obs, order, action = history_windows(dataset.train, cfg.history)
     optim = torch.optim.AdamW(loss_fn.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optim, cfg.steps)
     g = torch.Generator().manual_seed(cfg.seed)
     noise_scale = cfg.input_noise * torch.where(net.obs_std.isfinite(), net.obs_std, 0.0)  # [obs_dim]
     curve, t0 = [], time.perf_counter()
     for step in range(cfg.steps):
+        set_lr(optim, cfg.lr, cfg.lr_schedule, step, cfg.steps)
         rows = torch.randint(obs.shape[0], (cfg.batch_size,), generator=g)
         observations = obs[rows]  # [B, K, obs_dim]
         if cfg.input_noise > 0:
@@ -167,7 +170,6 @@ def train_floor(dataset, cfg: FloorConfig, log_every: int = 1000) -> tuple[State
         optim.zero_grad(set_to_none=True)
         out["loss_bc"].backward()
         optim.step()
-        schedule.step()
         if step == 0 or (step + 1) % log_every == 0 or step + 1 == cfg.steps:
             curve.append({"step": step + 1, **{k: v.item() for k, v in out.items()}})
     fit = {"train_steps": int(obs.shape[0]), "seconds": time.perf_counter() - t0, "curve": curve,
