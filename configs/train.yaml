@@ -26,6 +26,7 @@ device: cpu
 max_steps: null          # stop after this many optimizer steps (quick runs)
 batch_size: 64
 lr: 3.0e-4
+lr_schedule: constant    # constant (C-BeT's) | cosine: from lr to zero over the epochs' steps (max_steps stops on that curve)
 weight_decay: 0.0        # C-BeT (train_kitchen_future_cond.yaml)
 grad_clip: 1.0
 threads: null            # torch intra-op threads (null: torch's default)

@@ -151,3 +151,20 @@ def test_input_noise_perturbs_the_training_observations_and_spares_hidden_dims(t
     assert all(torch.isfinite(torch.tensor(point["loss_bc"])) for point in fit["curve"])
     with pytest.raises(ValueError, match="input_noise must be >= 0"):
         FloorConfig(input_noise=-0.1)
+
+
+def test_the_floor_trains_on_a_cosine_or_a_constant_learning_rate(tiny_train_kitchen):
+    """Same seed, same batches: the schedule alone changes the fit; an unknown schedule is refused."""
+    from dataclasses import replace
+
+    from wldm.data import load_dataset
+    from wldm.floor import FloorConfig, train_floor
+
+    data = load_dataset(tiny_train_kitchen)
+    cfg = FloorConfig(steps=20, batch_size=16, hidden=32)
+    cosine, _ = train_floor(data, cfg, log_every=5)
+    constant, _ = train_floor(data, replace(cfg, lr_schedule="constant"), log_every=5)
+    first = "mlp.0.weight"
+    assert not torch.allclose(cosine.net.state_dict()[first], constant.net.state_dict()[first])
+    with pytest.raises(ValueError, match=r"lr_schedule must be one of \['constant', 'cosine'\]"):
+        FloorConfig(lr_schedule="linear")

@@ -1053,3 +1053,35 @@ def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what
                        "pairs": {"MB -> MK": 2, "MB -> MB": 1, "MB -> MS": 1}}
     with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
         second_task_choices([{"combo": "MBTH", "ordered": 1}])
+
+
+def test_lr_factor_is_constant_or_a_cosine_to_zero_and_refuses_other_names():
+    from wldm.lr_schedule import lr_factor
+
+    assert [lr_factor("constant", t, 10) for t in (0, 5, 10)] == [1.0, 1.0, 1.0]
+    assert [lr_factor("cosine", t, 10) for t in (0, 5, 10)] == pytest.approx([1.0, 0.5, 0.0])
+    with pytest.raises(ValueError, match=r"lr_schedule must be one of \['constant', 'cosine'\], got 'linear'"):
+        lr_factor("linear", 0, 10)
+
+
+def test_a_cosine_run_anneals_its_learning_rate_over_its_epochs_and_resumes_on_the_same_curve(tiny, tmp_path):
+    def logged_lr(run) -> dict[int, float]:
+        rows = next((Path(run) / "logs").rglob("train/lr.csv")).read_text().split()
+        return {int(step): float(lr) for step, lr in (row.split(",") for row in rows)}
+
+    straight = train(small_cfg(tiny, tmp_path / "a", "epochs=2", "lr_schedule=cosine", "log.every=1"))
+    lr = logged_lr(straight)
+    steps = load_checkpoint(Path(straight) / "last.pt")["step"]
+    assert lr[1] == pytest.approx(3e-4) and lr[steps] < 3e-4 * 0.05
+    assert all(lr[t + 1] < lr[t] for t in range(1, steps))
+    constant = train(small_cfg(tiny, tmp_path / "k", "epochs=2", "log.every=1"))
+    assert set(logged_lr(constant).values()) == {3e-4}
+    assert not all(torch.equal(a, b) for a, b in zip(model_state(straight).values(), model_state(constant).values()))
+    # killed in the middle (max_steps stops it on the curve of its 2 epochs), then resumed
+    train(small_cfg(tiny, tmp_path / "b", "epochs=2", "lr_schedule=cosine", "max_steps=3"))
+    resumed = train(small_cfg(tiny, tmp_path / "b", "epochs=2", "lr_schedule=cosine", "resume=true"))
+    for key, value in model_state(straight).items():
+        assert torch.equal(value, model_state(resumed)[key]), key
+    with pytest.raises(ValueError, match="lr_schedule must be one of"):
+        train(small_cfg(tiny, tmp_path / "bad", "lr_schedule=step"))
+    assert not (tmp_path / "bad").exists()

@@ -32,6 +32,7 @@ from wldm.checkpoint import load_checkpoint, parts_from_checkpoint, save_checkpo
 from wldm.config import import_modules
 from wldm.data import WindowSpec, load_dataset
 from wldm.data.windows import shard_rows
+from wldm.lr_schedule import check_lr_schedule, set_lr
 from wldm.methods import build
 from wldm.modules import PolicyParts
 
@@ -75,7 +76,7 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
 # read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
 # say what is trained, so a run whose method overrides them trains the same under another suite default
 ALIAS_KEYS = frozenset({"ib_alphas"})
-ADDED_KEYS = {"precision": "fp32", "split": None, "imports": []}  # config keys newer than some checkpoints: their value before they existed
+ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
@@ -203,9 +204,11 @@ def _global_losses(losses: TensorDictBase, world: int) -> TensorDictBase:
     return losses
 
 
-def _log_scalars(loggers: list, losses: TensorDictBase, total: float, rate: float, epoch: int, step: int) -> None:
+def _log_scalars(loggers: list, losses: TensorDictBase, total: float, rate: float, epoch: int, step: int,
+                 lr: float) -> None:
     for lg in loggers:
         lg.log_scalar("train/loss", total, step=step)
+        lg.log_scalar("train/lr", lr, step=step)
         lg.log_scalar("train/samples_per_s", rate, step=step)
         lg.log_scalar("train/epoch", epoch, step=step)
         for k, v in losses.items():
@@ -278,6 +281,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
     """
     import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
+    schedule = check_lr_schedule(str(cfg.get("lr_schedule", "constant")))
     device, autocast_dtype, rank, world, started = _runtime(cfg, threads)
     main = rank == 0
     run_dir = Path(cfg.out_dir)
@@ -320,6 +324,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
             n_global = batch.shape[0]
             if world > 1:  # this process holds rows offset.. of the global batch
                 n_global = set_batch_shard(loss, sampler, at.batch_in_epoch, int(cfg.batch_size), rank, world)
+            lr = set_lr(optim, float(cfg.lr), schedule, at.step, planned)  # max_steps stops a run on its epochs' curve
             losses = _optimisation_step(step_fn, loss, optim, batch, device, autocast_dtype, cfg.grad_clip)
             at.step, at.batch_in_epoch, seen = at.step + 1, at.batch_in_epoch + 1, seen + n_global
             if at.step % int(cfg.log.every) == 0 or at.step == 1:
@@ -331,7 +336,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
                 rate = seen / (time.perf_counter() - t0)
                 progress.write("train")
                 bar.set_postfix(loss=f"{total.item():.3f}", samples_s=f"{rate:.0f}")
-                _log_scalars(loggers, losses, total.item(), rate, at.epoch, at.step)
+                _log_scalars(loggers, losses, total.item(), rate, at.epoch, at.step, lr)
             bar.update(1)
             if every_ckpt and at.step % int(every_ckpt) == 0:
                 checkpoint()
