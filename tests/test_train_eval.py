@@ -268,13 +268,16 @@ def test_bf16_mixed_precision_trains_float32_weights_close_to_float32_training(t
     assert torch.nn.functional.cosine_similarity(g16, g32, dim=0) > 0.99 and abs(g16.norm() / g32.norm() - 1) < 0.05
 
 
-def test_a_checkpoint_from_before_precision_and_kl_reduction_existed_resumes_as_fp32_and_sum(tiny, tmp_path):
+def test_a_checkpoint_from_before_precision_kl_reduction_and_lr_schedule_existed_resumes_as_their_old_values(
+        tiny, tmp_path):
     train(small_cfg(tiny, tmp_path / "a", "max_steps=2"))
     state = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
-    del state["config"]["precision"], state["config"]["method"]["kl_reduction"]
+    del state["config"]["precision"], state["config"]["method"]["kl_reduction"], state["config"]["lr_schedule"]
     torch.save(state, tmp_path / "a" / "last.pt")
     with pytest.raises(ValueError, match=r"method: checkpoint .*'kl_reduction': 'sum'.*now .*'kl_reduction': 'mean'"):
         train(small_cfg(tiny, tmp_path / "a", "max_steps=3", "method.kl_reduction=mean", "resume=true"))
+    with pytest.raises(ValueError, match=r"lr_schedule: checkpoint 'constant', now 'cosine'"):
+        train(small_cfg(tiny, tmp_path / "a", "max_steps=3", "lr_schedule=cosine", "resume=true"))
     run = train(small_cfg(tiny, tmp_path / "a", "max_steps=3", "resume=true"))
     assert load_checkpoint(run / "last.pt")["step"] == 3
 
