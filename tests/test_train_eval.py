@@ -967,12 +967,12 @@ def test_reproduce_reports_the_floor_per_seed_and_reuses_it(tiny, tmp_path):
         assert floor["train_ordered"][i] == record["summary"]["ordered_mean"]
         assert floor["train_set"][i] == record["summary"]["set_mean"]
         assert floor["first_task"][i] == record["first_task_rate"]
-    assert "Floor (`wldm floor`: state-only BC told the order, MLP 2 x 16, 3 steps of 8" in text
+    assert "Floor (`wldm floor`: state-only BC told the order, MLP 2 x 16, 3 steps of 8 at lr 0.001 (cosine)" in text
     stamp = (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns
     reproduce("floored", cfg, quick=True)
     assert (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns == stamp  # read back, not trained again
     saved = json.loads((runs / "floor_seed1" / "floor.json").read_text())
-    del saved["config"]["input_noise"]  # as written before the setting existed: trained at its default
+    del saved["config"]["input_noise"], saved["config"]["lr_schedule"]  # as written before these existed: their defaults
     (runs / "floor_seed1" / "floor.json").write_text(json.dumps(saved))
     stamp = (runs / "floor_seed1" / "floor.json").stat().st_mtime_ns
     reproduce("floored", cfg, quick=True)
