@@ -136,3 +136,8 @@ def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_o
 
     with pytest.raises(ValueError, match=r"\['smoothing'\] are no PolicyParts fields"):
         register_loss("positional")(Positional)
+
+
+def test_kitchen_anneals_its_learning_rate_and_meta_world_keeps_c_bets_constant_one():
+    assert load_config("train", ["experiment=kitchen", "method=vbet"]).lr_schedule == "cosine"
+    assert load_config("train", ["experiment=mw", "method=vbet"]).lr_schedule == "constant"

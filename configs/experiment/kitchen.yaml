@@ -10,6 +10,10 @@ epochs: 10
 # floor"): at 3 x 3 x 60 and the paper's 10 epochs, C-BeT's dropout 0.1 leaves V-BET at 0.24 of 4 tasks, 0.0 at
 # 0.77; the paper's lr 3e-4 leaves the state-only floor at 0.86, 1e-3 at 2.18 (2 seeds).
 lr: 1.0e-3
+# Measured on the training combinations of data v5 at this budget (results/README.md, "a cosine learning rate"):
+# the state-only floor completes 2.05 ± 0.26 of 4 tasks with the cosine, 1.03 ± 0.02 at a constant lr (C-BeT's);
+# V-BET 2.34 with the cosine (seed 0) against 1.27-1.65 at a constant lr on data v4 (3 seeds).
+lr_schedule: cosine
 model:
   dropout: 0.0
 # alpha1: the paper's 1e-2 stalls WL-DM at the microwave in every microwave-first order. 1.7e-4 is the paper's
