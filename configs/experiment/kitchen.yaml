@@ -11,7 +11,7 @@ epochs: 10
 # 0.77; the paper's lr 3e-4 leaves the state-only floor at 0.86, 1e-3 at 2.18 (2 seeds).
 lr: 1.0e-3
 # Measured on the training combinations of data v5 at this budget (results/README.md, "a cosine learning rate"):
-# the state-only floor completes 2.05 ± 0.26 of 4 tasks with the cosine, 1.03 ± 0.02 at a constant lr (C-BeT's);
+# the state-only floor completes 2.05 ± 0.26 of 4 tasks with the cosine, 0.92 ± 0.15 at a constant lr (C-BeT's);
 # V-BET 2.34 with the cosine (seed 0) against 1.27-1.65 at a constant lr on data v4 (3 seeds).
 lr_schedule: cosine
 model:
