@@ -281,7 +281,7 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
     """
     import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
-    schedule = check_lr_schedule(str(cfg.get("lr_schedule", "constant")))
+    schedule = check_lr_schedule(str(cfg.get("lr_schedule", ADDED_KEYS["lr_schedule"])))
     device, autocast_dtype, rank, world, started = _runtime(cfg, threads)
     main = rank == 0
     run_dir = Path(cfg.out_dir)
