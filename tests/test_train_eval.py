@@ -64,8 +64,10 @@ def test_resume_reaches_the_same_result_as_an_uninterrupted_run(tiny, tmp_path):
     first = load_checkpoint(Path(mid) / "last.pt")["train_seconds"]
     train(small_cfg(tiny, tmp_path / "c", "epochs=3", "resume=true"))
     both = load_checkpoint(Path(mid) / "last.pt")["train_seconds"]
-    assert 0 < first < both
-    assert json.loads((Path(mid) / "progress.json").read_text())["train_seconds"] == pytest.approx(both, abs=0.5)
+    assert 0.05 < first < both
+    # progress.json is written after the last checkpoint: at or above it, by the checkpoint's saving time
+    # (however slow, under load); a count restarted at the resume would be below it by ``first``
+    assert json.loads((Path(mid) / "progress.json").read_text())["train_seconds"] >= both - 0.02
     for key in a:
         assert torch.equal(a[key], b[key]), key
         assert torch.equal(a[key], c[key]), key
