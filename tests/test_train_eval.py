@@ -635,6 +635,31 @@ def test_run_names_of_table_rows_are_valid_override_values():
         assert cfg.out_dir == f"runs/{run_name(spec.label)}"
 
 
+def test_lr_schedule_table_shares_table1s_run_on_the_row_of_each_suites_default():
+    from omegaconf import OmegaConf
+
+    from wldm.config import load_config
+    from wldm.reproduce.specs import check_rows, row_config, table_entries
+    from wldm.train import config_differences
+
+    entries = table_entries(load_config("reproduce", []).tables.lr_schedule)
+    for suite, default in (("metaworld", "constant"), ("kitchen", "cosine")):
+        check_rows("lr_schedule", suite, entries, [])
+        by_label = {label: row_config(suite, method, overrides, []) for label, method, overrides in entries}
+        for method in ("wldm", "vbet"):
+            table1 = row_config(suite, method, [], [])
+            assert table1.lr_schedule == default
+            for schedule in ("constant", "cosine"):
+                row = by_label[f"{method} lr={schedule}"]
+                assert row.lr_schedule == schedule
+                # the same training as table1's row (its run is shared) exactly where the schedule is the default
+                saved = OmegaConf.to_container(table1, resolve=True)  # as a checkpoint holds it
+                assert (not config_differences(saved, row)) == (schedule == default), (suite, method, schedule)
+    bad = [("vbet lr=linear", "vbet", ["lr_schedule=linear"])]
+    with pytest.raises(ValueError, match=r"row 'vbet lr=linear'.*constant.*cosine"):
+        check_rows("mine", "metaworld", bad, [])
+
+
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     import time
 

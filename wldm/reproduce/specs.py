@@ -86,6 +86,7 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
     """Every row's training config composes (known method, valid overrides) and switches its alphas on
     within its epochs; raises ``ValueError`` naming the row, before anything is collected or trained."""
     from wldm.config import CONFIG_DIR, config_dirs
+    from wldm.lr_schedule import check_lr_schedule
 
     methods = sorted({p.stem for d in [CONFIG_DIR, *config_dirs()] for p in (d / "method").glob("*.yaml")})
     for label, method, overrides in entries:
@@ -101,6 +102,10 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
                 get_suite(suite).split_test_combos(str(cfg.split))
             except ValueError as e:
                 raise ValueError(f"table {table!r}, row {label!r}: {e}") from None
+        try:
+            check_lr_schedule(str(cfg.lr_schedule))
+        except ValueError as e:
+            raise ValueError(f"table {table!r}, row {label!r}: {e}") from None
         never = schedules_never_on(cfg)
         if never:
             raise ValueError(
