@@ -84,7 +84,8 @@ def schedules_never_on(cfg: DictConfig) -> list[str]:
 
 def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]], extra_train: list[str]) -> None:
     """Every row's training config composes (known method, valid overrides, a known ``lr_schedule``) and
-    switches its alphas on within its epochs; raises ``ValueError`` naming the row, before anything is collected or trained."""
+    switches its alphas on within its epochs; raises ``ValueError`` naming the row, before anything is
+    collected or trained."""
     from wldm.config import CONFIG_DIR, config_dirs
     from wldm.lr_schedule import check_lr_schedule
 
