@@ -62,8 +62,9 @@ def floor_lines(entry: dict) -> list[str]:
     """The floor's line of a table: its ordered Avg on the training combinations, over seeds and per seed."""
     ordered = entry["train_ordered"]
     s = entry["settings"]
+    schedule = s.get("lr_schedule", FloorConfig.lr_schedule)
     line = (f"Floor (`wldm floor`: state-only BC told the order, MLP {s['layers']} x {s['hidden']}, "
-            f"{s['steps']} steps of {s['batch_size']} at lr {s['lr']:g} ({s.get('lr_schedule', FloorConfig.lr_schedule)}); training combinations, "
+            f"{s['steps']} steps of {s['batch_size']} at lr {s['lr']:g} ({schedule}); training combinations, "
             f"{s['videos_per_combo'] * s['runs_per_video']} episodes each): ordered "
             f"{spread(ordered)} over seeds "
             f"({' / '.join(f'{v:.2f}' for v in ordered)}), first task "

@@ -98,12 +98,9 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
             cfg = row_config(suite, method, overrides, extra_train)
         except Exception as e:
             raise ValueError(f"table {table!r}, row {label!r} (method {method!r}): {e}") from None
-        if cfg.get("split"):
-            try:
-                get_suite(suite).split_test_combos(str(cfg.split))
-            except ValueError as e:
-                raise ValueError(f"table {table!r}, row {label!r}: {e}") from None
         try:
+            if cfg.get("split"):
+                get_suite(suite).split_test_combos(str(cfg.split))
             check_lr_schedule(str(cfg.lr_schedule))
         except ValueError as e:
             raise ValueError(f"table {table!r}, row {label!r}: {e}") from None
