@@ -660,6 +660,25 @@ def test_lr_schedule_table_shares_table1s_run_on_the_row_of_each_suites_default(
         check_rows("mine", "metaworld", bad, [])
 
 
+def test_kitchen_budget_table_shares_table1s_runs_and_trains_each_longer_row_on_its_own_curve():
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce.specs import LENGTH_KEYS, check_rows, row_config, table_entries
+    from wldm.train import config_differences
+
+    entries = table_entries(load_config("reproduce", []).tables.kitchen_budget)
+    check_rows("kitchen_budget", "kitchen", entries, [])
+    assert [label for label, _, _ in entries] == ["vbet", "vbet epochs=20", "vbet epochs=40", "wldm", "wldm epochs=20"]
+    for label, method, overrides in entries:
+        row, table1 = row_config("kitchen", method, overrides, []), row_config("kitchen", method, [], [])
+        saved = OmegaConf.to_container(table1, resolve=True)
+        # the same training as table1's row but for its length, on the suite's cosine
+        assert not config_differences(saved, row), label
+        assert row.lr_schedule == "cosine"
+        assert row.epochs == (int(label.split("=")[1]) if "=" in label else 10), label
+        assert ({k: row.get(k) for k in LENGTH_KEYS} == {k: table1.get(k) for k in LENGTH_KEYS}) == ("=" not in label)
+
+
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     import time
 
@@ -1112,6 +1131,14 @@ def test_a_cosine_run_anneals_its_learning_rate_over_its_epochs_and_resumes_on_t
     resumed = train(small_cfg(tiny, tmp_path / "b", "epochs=2", "lr_schedule=cosine", "resume=true"))
     for key, value in model_state(straight).items():
         assert torch.equal(value, model_state(resumed)[key]), key
+    # its epochs fix its curve: resumed for 3, its remaining steps would follow another one
+    before = (Path(resumed) / "last.pt").read_bytes()
+    with pytest.raises(ValueError, match=r"different config \(epochs: checkpoint 2, now 3\)"):
+        train(small_cfg(tiny, tmp_path / "b", "epochs=3", "lr_schedule=cosine", "resume=true"))
+    assert (Path(resumed) / "last.pt").read_bytes() == before
+    # at a constant rate a run may train on for more epochs
+    longer = train(small_cfg(tiny, tmp_path / "k", "epochs=3", "log.every=1", "resume=true"))
+    assert load_checkpoint(Path(longer) / "last.pt")["step"] == steps * 3 // 2
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         train(small_cfg(tiny, tmp_path / "bad", "lr_schedule=step"))
     assert not (tmp_path / "bad").exists()

@@ -95,8 +95,16 @@ def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
 
 
 def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
-    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job)."""
+    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job).
+
+    ``epochs`` may change on resume, but not under a schedule other than ``constant``: a cosine's
+    curve spans the planned epochs, so another length would continue on another curve.
+    ``max_steps`` stops a run early on the curve of its epochs, and may change."""
     differ = config_differences(saved, cfg)
+    schedule = (ADDED_KEYS | saved).get("lr_schedule")
+    if schedule != "constant" and saved.get("epochs") != cfg.get("epochs"):
+        # the curve's length is the planned steps: at another length the resumed steps jump to another rate
+        differ["epochs"] = (saved.get("epochs"), cfg.get("epochs"))
     if differ:
         detail = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in differ.items())
         raise ValueError(f"cannot resume {path}: it was trained with a different config ({detail}); "
