@@ -501,13 +501,33 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     data = load_dataset(tiny)
     result = hv_diagnostics(parts, data, tmp_path / "diag")
     assert set(result) == {"current", "next", "previous"}
+    assert {"accuracy", "state_only_accuracy", "fit_on_train_accuracy", "state_fit_on_train_accuracy"} <= set(
+        result["current"])
     assert (tmp_path / "diag" / "hv_pca.png").stat().st_size > 1000
     # a probe reads a label that h_v encodes perfectly
     rng = np.random.default_rng(0)
-    labels = rng.integers(0, 4, 400)
-    reps = {"h": np.eye(4)[labels] + 0.01 * rng.normal(size=(400, 4)), "current": labels,
-            "episode": np.repeat(np.arange(8), 50)}
+
+    def encoded(code: np.ndarray) -> dict:
+        labels = rng.integers(0, 4, 400)
+        return {"h": code[labels] + 0.01 * rng.normal(size=(400, 4)), "current": labels,
+                "episode": np.repeat(np.arange(8), 50)}
+
+    reps = encoded(np.eye(4))
     assert probe(reps, "current")["accuracy"] == 1.0
+    # fitted on other demonstrations: found where they encode it, not where they encode another label
+    assert probe(reps, "current", fit=encoded(np.eye(4)))["accuracy"] == 1.0
+    assert probe(reps, "current", fit=encoded(np.eye(4)[[1, 2, 3, 0]]))["accuracy"] == 0.0
+
+
+def test_probed_demonstrations_are_spread_over_the_splits_orders():
+    from types import SimpleNamespace
+
+    from wldm.eval.diagnostics import spread_demos
+
+    # stored order by order, as a collected split is
+    split = SimpleNamespace(episodes={"tasks": torch.tensor([[0, 1]] * 3 + [[1, 0]] * 2 + [[2, 0]] * 1)})
+    assert spread_demos(split, 4) == [0, 3, 5, 1]
+    assert sorted(spread_demos(split)) == list(range(6))
 
 
 def test_video_dependence_tells_a_policy_that_reads_its_video_from_one_that_cannot(tiny):

@@ -8,6 +8,7 @@ held-out demonstrations), against the majority-class rate.
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -17,16 +18,26 @@ from wldm.data.windows import WindowSpec
 from wldm.modules.heads import decoder_state
 
 
+def spread_demos(split, n: int | None = None) -> list[int]:
+    """Indices of ``n`` of ``split``'s demonstrations (all if ``None``), taken in turn from each of its
+    orders: a split stores its demonstrations order by order, so its first ``n`` would be one or two orders."""
+    by_order: dict[tuple, list[int]] = {}
+    for e, order in enumerate(split.episodes["tasks"].tolist()):
+        by_order.setdefault(tuple(order), []).append(e)
+    turns = [e for group in itertools.zip_longest(*by_order.values()) for e in group if e is not None]
+    return turns if n is None else turns[:n]
+
+
 @torch.no_grad()
 def representations(encoder, split, *, window: int, video_frames: int, frames: str = "state",
                     max_demos: int | None = None, chunk: int = 256) -> dict[str, np.ndarray]:
-    """``h_v`` (the mean) at every step of the split's demonstrations, conditioned on their own video."""
+    """``h_v`` (the mean) at every step of the split's demonstrations, conditioned on their own video
+    (``max_demos`` of them spread over its orders, :func:`spread_demos`)."""
     spec = WindowSpec(window=window, video_frames=video_frames, frames=frames)
     sampler = split.sampler(1, spec=spec)
     g = torch.Generator().manual_seed(0)
     H, obs, cur, ep, ts, order = [], [], [], [], [], []
-    n = len(split) if max_demos is None else min(max_demos, len(split))
-    for e in range(n):
+    for e in spread_demos(split, max_demos):
         T = int(split.episodes["length"][e])
         for s in range(0, T, chunk):
             t = torch.arange(s, min(s + chunk, T))
@@ -144,28 +155,35 @@ def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: 
     return out
 
 
-def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str = "h") -> dict[str, float]:
+def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str = "h",
+          fit: dict[str, np.ndarray] | None = None) -> dict[str, float]:
     """Accuracy of a logistic-regression probe ``features -> target`` on held-out demonstrations.
 
     ``features="h"`` probes ``h_v``; ``"observation"`` probes the raw state, the
     reference for what ``h_v`` adds (the state already shows which objects moved).
+    With ``fit`` (other demonstrations' :func:`representations`, e.g. of the training orders) the
+    probe is fitted on all of ``fit`` and scored on all of ``reps``; else on half of ``reps``'
+    demonstrations and scored on the other half.
     """
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler
 
-    y, valid = reps[target], reps[target] >= 0
-    episodes = np.unique(reps["episode"])
-    rng = np.random.default_rng(seed)
-    test_eps = rng.choice(episodes, size=max(1, len(episodes) // 2), replace=False)
-    is_test = np.isin(reps["episode"], test_eps)
-    tr, te = valid & ~is_test, valid & is_test
-    if tr.sum() == 0 or te.sum() == 0 or len(np.unique(y[tr])) < 2:
+    if fit is None:
+        episodes = np.unique(reps["episode"])
+        rng = np.random.default_rng(seed)
+        test_eps = rng.choice(episodes, size=max(1, len(episodes) // 2), replace=False)
+        is_test = np.isin(reps["episode"], test_eps)
+        fit_x, fit_y = reps[features][~is_test], reps[target][~is_test]
+        x, y = reps[features][is_test], reps[target][is_test]
+    else:
+        fit_x, fit_y, x, y = fit[features], fit[target], reps[features], reps[target]
+    tr, te = fit_y >= 0, y >= 0
+    if tr.sum() == 0 or te.sum() == 0 or len(np.unique(fit_y[tr])) < 2:
         return {"accuracy": float("nan"), "majority": float("nan"), "n_test": int(te.sum())}
-    x = reps[features]
-    scaler = StandardScaler().fit(x[tr])
-    clf = LogisticRegression(max_iter=2000).fit(scaler.transform(x[tr]), y[tr])
+    scaler = StandardScaler().fit(fit_x[tr])
+    clf = LogisticRegression(max_iter=2000).fit(scaler.transform(fit_x[tr]), fit_y[tr])
     acc = float((clf.predict(scaler.transform(x[te])) == y[te]).mean())
-    majority = float(np.max(np.bincount(y[tr])) / tr.sum())
+    majority = float(np.max(np.bincount(fit_y[tr])) / tr.sum())
     return {"accuracy": acc, "majority": majority, "n_test": int(te.sum())}
 
 
@@ -199,18 +217,26 @@ def plot_trajectories(reps: dict[str, np.ndarray], task_names: list[str], path: 
 
 
 def hv_diagnostics(parts, dataset, out_dir: str | Path, max_demos: int | None = 30) -> dict:
-    """Probes and the PCA plot for the test split; writes ``hv_diagnostics.json`` and ``hv_pca.png``."""
+    """Probes and the PCA plot for the test split; writes ``hv_diagnostics.json`` and ``hv_pca.png``.
+
+    Per target (current, next, previous task): ``accuracy`` (the probe fitted on half of ``max_demos``
+    held-out demonstrations, scored on the other half), ``state_only_accuracy`` (the same from the state),
+    ``fit_on_train_accuracy`` and ``state_fit_on_train_accuracy`` (fitted on ``max_demos`` demonstrations
+    of the training orders, scored on the held-out ones), and ``majority``."""
     import json
 
     from wldm.envs.tasks import get_suite
 
     enc = parts.encoder.module.eval()
     cfg = parts.config
-    reps = representations(enc, dataset.test, window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames,
-                           max_demos=max_demos)
+    reps, train = (representations(enc, split, window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames,
+                                   max_demos=max_demos) for split in (dataset.test, dataset.train))
     result = {target: probe(reps, target) for target in ("current", "next", "previous")}
     for target in ("current", "next", "previous"):
         result[target]["state_only_accuracy"] = probe(reps, target, features="observation")["accuracy"]
+        # as the action head must read h_v on a new order: fitted on the training orders
+        result[target]["fit_on_train_accuracy"] = probe(reps, target, fit=train)["accuracy"]
+        result[target]["state_fit_on_train_accuracy"] = probe(reps, target, features="observation", fit=train)["accuracy"]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plot_trajectories(reps, list(get_suite(dataset.suite).task_names), out / "hv_pca.png")

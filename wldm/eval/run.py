@@ -85,7 +85,8 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
 
         probes = hv_diagnostics(parts, dataset, out)
         print("h_v linear probes (held-out demos): " + ", ".join(
-            f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f})"
+            f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f};"
+            f" fitted on the training orders {v['fit_on_train_accuracy']:.2f}, state {v['state_fit_on_train_accuracy']:.2f})"
             for k, v in probes.items()))
         dependence = video_dependence(parts, dataset.test)
         write_json_atomic(out / "video_dependence.json", dependence)
@@ -111,6 +112,7 @@ def log_results(cfg: DictConfig, report: EvalReport, probes: dict | None, out: P
         scalars[f"eval/{combo}/ordered"], scalars[f"eval/{combo}/set"] = row["ordered"], row["set"]
     for name, probe in (probes or {}).items():
         scalars[f"eval/probe_{name}_task"] = probe["accuracy"]
+        scalars[f"eval/probe_{name}_task_fit_on_train"] = probe["fit_on_train_accuracy"]
     loggers = []
     if log.get("csv", True):
         from torchrl.record.loggers import CSVLogger
