@@ -17,10 +17,19 @@ from pathlib import Path
 import torch
 
 
+def representations_of(parts, split, demos: int | None) -> dict:
+    """:func:`wldm.eval.diagnostics.representations` of ``parts``' encoder on ``demos`` of ``split``."""
+    from wldm.eval.diagnostics import representations
+
+    cfg = parts.config
+    return representations(parts.encoder.module.eval(), split, window=cfg.window, video_frames=cfg.video_frames,
+                           frames=cfg.frames, max_demos=demos)
+
+
 def main() -> None:
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
     from wldm.data import load_dataset
-    from wldm.eval.diagnostics import probe, representations
+    from wldm.eval.diagnostics import probe
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("data", type=Path)
@@ -38,16 +47,13 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for ckpt in args.checkpoints:
         parts = parts_from_checkpoint(load_checkpoint(ckpt))
-        cfg, encoder = parts.config, parts.encoder.module.eval()
-        reps, fit = (representations(encoder, demos, window=cfg.window, video_frames=cfg.video_frames,
-                                     frames=cfg.frames, max_demos=args.demos) if demos is not None else None
-                     for demos in (split, data.train if args.fit_on_train else None))
-        cells = []
-        for target in ("current", "next", "previous"):
-            h, s = (probe(reps, target, features=f, fit=fit)["accuracy"] for f in ("h", "observation"))
-            cells.append(f"{h:.2f} / {s:.2f}")
-        print(f"| {ckpt} | " + " | ".join(cells) + f" | {probe(reps, 'next', fit=fit)['majority']:.2f} |")
-
+        reps = representations_of(parts, split, args.demos)
+        fit = representations_of(parts, data.train, args.demos) if args.fit_on_train else None
+        probes = {(target, f): probe(reps, target, features=f, fit=fit)
+                  for target in ("current", "next", "previous") for f in ("h", "observation")}
+        cells = [f"{probes[t, 'h']['accuracy']:.2f} / {probes[t, 'observation']['accuracy']:.2f}"
+                 for t in ("current", "next", "previous")]
+        print(f"| {ckpt} | " + " | ".join(cells) + f" | {probes['next', 'h']['majority']:.2f} |")
 
 if __name__ == "__main__":
     main()
