@@ -147,9 +147,14 @@ def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_
 
 
 def _row_that_fails_or_waits(label: str, flag: str) -> str:
+    import wldm.reproduce.pool as rp
+
     if label == "bad":
         raise ValueError("bad row's config")
-    time.sleep(1.0)  # running when "bad" fails
+    if label == "slow":
+        # running when "bad" fails, however long the other worker takes to start it: a fixed sleep let a
+        # worker that was slow to unpickle "bad" see this row finish and a queued row start first
+        assert rp._stop.wait(timeout=120), "the failed row never set the stop event"
     Path(flag, label).write_text("")
     return label
 
