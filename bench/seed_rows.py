@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/seed_rows.py "w/o MI-=a.json,b.json,c.json" "1e-3=d.json,e.json" ...
 
-Each argument is ``LABEL=FILE[,FILE...]``, one file per training seed (evaluations of one protocol).
+Each argument is ``LABEL=FILE[,FILE...]`` (split at its last ``=``), one file per training seed (evaluations of one protocol).
 Prints a markdown table: the ordered and set count (each file's mean over its episodes, the Avg
 of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
 the share of episodes per demanded first task that completed that task first
@@ -42,8 +42,8 @@ def main() -> None:
           "| done once its turn came |")
     print("|---|---|---|---|---|---|")
     for arg in args.rows:
-        label, sep, files = arg.partition("=")
-        if not sep or not files:
+        label, sep, files = arg.rpartition("=")  # the last "=": labels such as "a1=0.01" keep theirs
+        if not sep or not label or not files:
             parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
         print(row(label, files.split(",")))
 
