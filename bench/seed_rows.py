@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/seed_rows.py "w/o MI-=a.json,b.json,c.json" "1e-3=d.json,e.json" ...
 
-Each argument is ``LABEL=FILE[,FILE...]`` (split at its last ``=``), one file per training seed (evaluations of one protocol).
+Each argument is ``LABEL=FILE[,FILE...]`` (split at its last ``=``), one file per training seed
+(evaluations of one protocol).
 Prints a markdown table: the ordered and set count (each file's mean over its episodes, the Avg
 of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
 the share of episodes per demanded first task that completed that task first

@@ -151,8 +151,8 @@ def _row_that_fails_or_waits(label: str, flag: str) -> str:
     if label == "bad":
         raise ValueError("bad row's config")
     if label == "slow":
-        # running when "bad" fails, however long the other worker takes to start it: a fixed sleep let a
-        # worker that was slow to unpickle "bad" see this row finish and a queued row start first
+        # held until "bad" has failed, however long the other worker takes to unpickle and start it: a worker
+        # takes a queued row only after this one returns, so that row must find the stop set
         assert rp._stop.wait(timeout=120), "the failed row never set the stop event"
     Path(flag, label).write_text("")
     return label
