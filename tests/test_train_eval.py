@@ -151,8 +151,8 @@ def _row_that_fails_or_waits(label: str, flag: str) -> str:
     if label == "bad":
         raise ValueError("bad row's config")
     if label == "slow":
-        # held until "bad" has failed, however long the other worker takes to unpickle and start it: a worker
-        # then each queued row is taken after the stop was set, by this worker or by the one that failed
+        # held until "bad" has failed, however long the other worker takes to unpickle and start it; then
+        # each queued row is taken after the stop was set, by this worker or by the one that failed
         assert rp._stop.wait(timeout=120), "the failed row never set the stop event"
     Path(flag, label).write_text("")
     return label
