@@ -755,6 +755,22 @@ def test_reproduce_status_reads_a_tables_rows_and_commands_without_running_anyth
     assert capsys.readouterr().out.strip().endswith("wldm: queued | vbet: queued | vdt: queued | vima: queued")
 
 
+def test_reproduce_row_runs_the_named_rows_of_a_table_in_the_order_given(tmp_path, capsys):
+    from wldm.cli import main
+    from wldm.reproduce.specs import select_rows, table_entries
+
+    full = load_config("reproduce", []).tables.table8
+    chosen = select_rows("table8", full, ["wldm a1=0.01 a2=10", "wldm a1=0.1 a2=0.1"])
+    assert table_entries(chosen) == [table_entries(full)[5], table_entries(full)[0]]  # entries unchanged
+    assert main(["reproduce", "table8", "--quick", "--status", "--row", "wldm a1=0.01 a2=10",
+                 "--row", "wldm a1=0.1 a2=0.1", f"out_dir={tmp_path}"]) == 0
+    assert capsys.readouterr().out.splitlines()[0].endswith("] wldm a1=0.01 a2=10: queued | wldm a1=0.1 a2=0.1: queued")
+    with pytest.raises(ValueError, match=r"table 'table8' has no row 'wldm a1=0.5'; its rows: \['wldm a1=0.1 a2=0.1'"):
+        main(["reproduce", "table8", "--status", "--row", "wldm a1=0.5", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="names a row twice"):
+        select_rows("table1", load_config("reproduce", []).tables.table1, ["wldm", "wldm"])
+
+
 def test_quick_profile_keeps_the_share_of_epochs_of_the_alpha_schedules():
     from wldm.reproduce import row_config
 

@@ -39,6 +39,9 @@ def _main(argv: list[str] | None = None) -> int:
     rp.add_argument("--jobs", type=int, default=1, help="rows trained and evaluated at once, in worker processes")
     rp.add_argument("--seeds", type=int, default=None,
                     help="train and evaluate each row with seeds 0..N-1 (the table gives mean ± std over seeds)")
+    rp.add_argument("--row", action="append", default=None, metavar="LABEL", dest="rows",
+                    help="only this row of the table (repeat for more; they run and are reported in the order "
+                         "given), its entry unchanged, so that its run is shared with the whole table's")
     rp.add_argument("--status", action="store_true",
                     help="print where the table's rows stand (steps, rates, time left, wall time so far); runs nothing")
     rp.add_argument("--estimate", action="store_true",
@@ -113,7 +116,7 @@ def _main(argv: list[str] | None = None) -> int:
         from wldm.reproduce import main as reproduce_main
 
         reproduce_main(args.table, args.suite, args.quick, args.overrides, args.threads, args.jobs, args.status,
-                       args.estimate, args.seeds)
+                       args.estimate, args.seeds, args.rows)
         return 0
     if args.command == "collect":
         return _collect(args)

@@ -25,6 +25,19 @@ def table_entries(spec) -> list[tuple[str, str, list[str]]]:
     return rows
 
 
+def select_rows(table: str, spec, labels: list[str]) -> list:
+    """The rows of a table spec labelled ``labels``, in that order (``wldm reproduce --row LABEL``): a grid's
+    cells can run in the order a measurement needs, each entry unchanged, so that its run is the one the
+    whole table trains and reads back."""
+    by_label = {label: item for item, (label, _, _) in zip(spec, table_entries(spec))}
+    unknown = [label for label in labels if label not in by_label]
+    if unknown:
+        raise ValueError(f"table {table!r} has no row {unknown[0]!r}; its rows: {list(by_label)}")
+    if len(set(labels)) < len(labels):
+        raise ValueError(f"--row names a row twice: {labels}")
+    return [by_label[label] for label in labels]
+
+
 def row_datasets(spec, default: Path) -> dict[Path, dict]:
     """The datasets a table's rows train on, each with its collection settings beyond the paper's defaults
     (``{}`` for the default dataset; a row's ``data: {path: ..., demos_per_combo: 40}`` for its own)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import time
 from functools import partial
 from pathlib import Path
@@ -23,6 +24,7 @@ from wldm.reproduce.specs import (
     row_datasets,
     run_name,
     seed_label,
+    select_rows,
     table_bins,
     table_data_dir,
     table_dirs,
@@ -146,12 +148,19 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
 
 def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
-         status: bool = False, estimate: bool = False, seeds: int | None = None) -> Path | None:
+         status: bool = False, estimate: bool = False, seeds: int | None = None,
+         rows: list[str] | None = None) -> Path | None:
+    """``wldm reproduce``: ``rows`` (``--row``), when given, are the only rows of ``table`` that run and are
+    reported, in that order."""
     if seeds is not None:
         if seeds < 1:
             raise ValueError(f"--seeds must be a positive number of training seeds, got {seeds}")
         overrides = [f"seeds=[{','.join(map(str, range(seeds)))}]", *overrides]
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
+    if rows:
+        if table not in cfg.tables:
+            raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+        cfg.tables[table] = select_rows(table, cfg.tables[table], list(rows))
     if status:
         print(table_status(table, cfg, quick=quick))
         return None
@@ -159,6 +168,7 @@ def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int
         from wldm.reproduce.estimate import estimate as estimate_table
 
         command = " ".join(["wldm reproduce", table, f"--suite {suite}", "--quick" if quick else "",
-                            f"--threads {threads}" if threads else "", f"--jobs {jobs}", "--estimate", *overrides])
+                            f"--threads {threads}" if threads else "", f"--jobs {jobs}", "--estimate",
+                            *(f"--row {shlex.quote(r)}" for r in rows or []), *overrides])
         return estimate_table(table, cfg, quick=quick, threads=threads, jobs=jobs, command=" ".join(command.split()))
     return reproduce(table, cfg, quick=quick, threads=threads, jobs=jobs)
