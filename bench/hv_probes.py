@@ -55,5 +55,6 @@ def main() -> None:
                  for t in ("current", "next", "previous")]
         print(f"| {ckpt} | " + " | ".join(cells) + f" | {probes['next', 'h']['majority']:.2f} |")
 
+
 if __name__ == "__main__":
     main()

@@ -152,12 +152,17 @@ def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
     return None
 
 
+def check_table(table: str, cfg: DictConfig) -> None:
+    """Refuses a table that ``configs/reproduce.yaml`` (with its overrides) does not name."""
+    if table not in cfg.tables:
+        raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+
+
 def table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, str]:
     """``(table directory, runs directory, precision)`` of ``table`` under ``cfg``, after checking the three."""
     from wldm.train import PRECISIONS
 
-    if table not in cfg.tables:
-        raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+    check_table(table, cfg)
     if cfg.suite not in EXPERIMENTS:
         raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
     precision = str(cfg.get("precision", "fp32"))

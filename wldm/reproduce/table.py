@@ -19,6 +19,7 @@ from wldm.reproduce.rows import run_row
 from wldm.reproduce.specs import (
     EXPERIMENTS,
     check_rows,
+    check_table,
     profile_name,
     profile_train_overrides,
     row_datasets,
@@ -158,8 +159,7 @@ def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int
         overrides = [f"seeds=[{','.join(map(str, range(seeds)))}]", *overrides]
     cfg = load_config("reproduce", [f"suite={suite}", *overrides])
     if rows:
-        if table not in cfg.tables:
-            raise ValueError(f"unknown table {table!r}; available: {sorted(cfg.tables)}")
+        check_table(table, cfg)
         cfg.tables[table] = select_rows(table, cfg.tables[table], list(rows))
     if status:
         print(table_status(table, cfg, quick=quick))
