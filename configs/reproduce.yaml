@@ -104,6 +104,19 @@ tables:
     - {label: "vbet epochs=40", method: vbet, overrides: [epochs=40], grid: {row: V-BET, col: "40 epochs"}}
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: "10 epochs"}}
     - {label: "wldm epochs=20", method: wldm, overrides: [epochs=20], grid: {row: WL-DM, col: "20 epochs"}}
+  kitchen_width:              # the model's width on Kitchen (`--suite kitchen`, full profile: --quick sets its own width):
+                              # the paper's 3 x 3 x 60 (table1's rows, shared) against 3 x 3 x 120. At the paper's budget
+                              # twice the steps lift the state-only floor (2.05 to 2.80) but not V-BET (2.34 to 2.36)
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: "hidden 60"}}
+    - {label: "vbet hidden=120", method: vbet, overrides: [model.hidden=120], grid: {row: V-BET, col: "hidden 120"}}
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: "hidden 60"}}
+    - {label: "wldm hidden=120", method: wldm, overrides: [model.hidden=120], grid: {row: WL-DM, col: "hidden 120"}}
+  vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
+                              # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale
+    - {label: vdt, method: vdt, grid: {row: V-DT, col: "0"}}
+    - {label: "vdt action_dropout=0.25", method: vdt, overrides: [method.trunk.action_dropout=0.25], grid: {row: V-DT, col: "0.25"}}
+    - {label: "vdt action_dropout=0.5", method: vdt, overrides: [method.trunk.action_dropout=0.5], grid: {row: V-DT, col: "0.5"}}
+    - {label: "vdt action_dropout=0.75", method: vdt, overrides: [method.trunk.action_dropout=0.75], grid: {row: V-DT, col: "0.75"}}
 eval:                       # the paper's protocol
   combos: test
   videos_per_combo: 3

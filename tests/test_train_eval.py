@@ -703,6 +703,32 @@ def test_kitchen_budget_table_shares_table1s_runs_and_trains_each_longer_row_on_
         assert ({k: row.get(k) for k in LENGTH_KEYS} == {k: table1.get(k) for k in LENGTH_KEYS}) == ("=" not in label)
 
 
+def test_width_and_action_dropout_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce.specs import check_rows, row_config, table_entries
+    from wldm.train import config_differences
+
+    cfg = load_config("reproduce", [])
+    for table, suite, key in (("kitchen_width", "kitchen", "model.hidden"),
+                              ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout")):
+        entries = table_entries(cfg.tables[table])
+        check_rows(table, suite, entries, [])
+        for label, row_method, overrides in entries:
+            row = row_config(suite, row_method, overrides, [])
+            table1 = OmegaConf.to_container(row_config(suite, row_method, [], []), resolve=True)
+            assert (not config_differences(table1, row)) == (not overrides), label  # the default row is table1's run
+            if overrides:
+                assert str(OmegaConf.select(row, key)) == label.split("=")[1], label
+    # --quick sets every row's epochs and width: the rows that differ only by them would train one run
+    with pytest.raises(ValueError, match=r"rows 'vbet' and 'vbet epochs=20' train the same run under the "
+                                         r"profile's overrides \['epochs=3'"):
+        check_rows("kitchen_budget", "kitchen", table_entries(cfg.tables.kitchen_budget), list(cfg.quick.train))
+    with pytest.raises(ValueError, match=r"rows 'vbet' and 'vbet hidden=120' train the same run; expected"):
+        check_rows("kitchen_width", "metaworld", table_entries(cfg.tables.kitchen_width), [])  # 120 wide already
+    check_rows("table4", "metaworld", table_entries(cfg.tables.table4), list(cfg.quick.train))  # own data: distinct
+
+
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
     import time
 

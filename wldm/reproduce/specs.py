@@ -95,14 +95,20 @@ def schedules_never_on(cfg: DictConfig) -> list[str]:
     return out
 
 
+LENGTH_KEYS = ("epochs", "max_steps")  # how long a run trains: resumable, but a row of another length trains another run
+
+
 def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]], extra_train: list[str]) -> None:
-    """Every row's training config composes (known method, valid overrides, a known ``lr_schedule``) and
-    switches its alphas on within its epochs; raises ``ValueError`` naming the row, before anything is
-    collected or trained."""
+    """Every row's training config composes (known method, valid overrides, a known ``lr_schedule``),
+    switches its alphas on within its epochs and trains something no other row of the table trains (a
+    profile's overrides, e.g. ``--quick``'s epochs and width, can erase what sets two rows apart); raises
+    ``ValueError`` naming the row, before anything is collected or trained."""
     from wldm.config import CONFIG_DIR, config_dirs
     from wldm.lr_schedule import check_lr_schedule
+    from wldm.train import config_differences
 
     methods = sorted({p.stem for d in [CONFIG_DIR, *config_dirs()] for p in (d / "method").glob("*.yaml")})
+    trained: dict[str, dict] = {}  # label -> its resolved config, as a checkpoint holds it
     for label, method, overrides in entries:
         if method not in methods:
             raise ValueError(f"table {table!r}, row {label!r}: unknown method {method!r} for suite {suite!r}; "
@@ -123,15 +129,21 @@ def check_rows(table: str, suite: str, entries: list[tuple[str, str, list[str]]]
                 f"table {table!r}, row {label!r}: {', '.join(never)} never switches on in a {int(cfg.epochs)}-epoch "
                 f"{suite} run; expected a start before the last epoch (the alpha grid of table8 is the paper's "
                 f"Meta-World one, 30 epochs)")
+        saved = OmegaConf.to_container(cfg, resolve=True)
+        for other, config in trained.items():
+            # a row's own data (``dataset=``) is a path here: the checkpoints compare datasets by their hash
+            if not config_differences(config, cfg) and all(config.get(k) == saved.get(k)
+                                                            for k in (*LENGTH_KEYS, "dataset")):
+                extra = f" under the profile's overrides {extra_train}" if extra_train else ""
+                raise ValueError(f"table {table!r}: rows {other!r} and {label!r} train the same run{extra}; "
+                                 f"expected each row to train something of its own")
+        trained[label] = saved
 
 
 def run_name(label: str) -> str:
     """A row's run directory name: its label with anything but letters, digits and ``._+-`` as ``_``
     (``"wldm a1=1e-3 a2=10"`` -> ``"wldm_a1_1e-3_a2_10"``; ``=`` would break the override)."""
     return re.sub(r"[^\w.+-]", "_", label)
-
-
-LENGTH_KEYS = ("epochs", "max_steps")  # how long a run trains: resumable, but a row of another length trains another run
 
 
 def equal_run(runs: Path, cfg: DictConfig, dataset_hash: str) -> Path | None:
