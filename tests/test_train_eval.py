@@ -898,9 +898,18 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
     text = reproduce("third", cfg, quick=True).read_text()
     assert "| | a2=10 | a2=1 |" in text and re.search(r"\| a1=1e-3 \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d ± \d\.\d\d \|", text)
     assert ckpt.stat().st_mtime_ns == stamp and "wldm default alphas: " in text
-    assert "(run of wldm reused, eval only)" in text
+    # ... and so does its evaluation: the label names the report and fixes no episode
+    assert "(run of wldm reused, eval reused)" in text
     assert not (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "last.pt").exists()
-    assert (tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "eval-sampled").is_dir()
+    shared = EvalReport.load(tmp_path / "runs" / "mw-quick" / "wldm_default_alphas" / "eval-sampled")
+    own = EvalReport.load(tmp_path / "runs" / "mw-quick" / "wldm" / "eval-sampled")
+    assert shared.label == shared.provenance["protocol"]["label"] == "wldm default alphas" and own.label == "wldm"
+    assert shared.per_combo() == own.per_combo() and shared.episodes == own.episodes
+    assert row.replace("| wldm (ordered)", "| wldm default alphas (ordered)") in text
+    cfg.reuse_evals = False  # a shared run's evaluation is run again too, with the same episodes
+    again = reproduce("third", cfg, quick=True).read_text()
+    assert "(run of wldm reused, eval only)" in again and row.replace("| wldm (ordered)", "| wldm default alphas (ordered)") in again
+    cfg.reuse_evals = True
     assert (tmp_path / "runs" / "mw-quick" / "wldm_a2_1" / "last.pt").exists()  # another config trains its own
     # bf16 rows train in their own run directories (a bf16 run never resumes an fp32 one)
     cfg.precision = "bf16"

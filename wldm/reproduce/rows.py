@@ -54,16 +54,35 @@ class RowResult:
 EVALUATED_FILE = "evaluated.json"  # beside an eval's results.json: what was evaluated (checkpoint hash, protocol)
 
 
-def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool) -> tuple[EvalReport, bool]:
-    """``(report, reused)``: the report saved in ``eval_dir`` if it evaluated ``key`` (and ``reuse``), else
-    ``run()``'s, saved there with ``key``. Episodes are fixed by their seeds, so a saved one is what a rerun gives."""
+def _evaluated(eval_dir: Path, key: dict, *, but_label: bool = False) -> bool:
+    """Whether ``eval_dir`` holds a report of ``key`` (``but_label``: under any row label)."""
     done = eval_dir / EVALUATED_FILE
-    if reuse and done.exists() and (eval_dir / "results.json").exists() and json.loads(done.read_text()) == key:
+    if not (done.exists() and (eval_dir / "results.json").exists()):
+        return False
+    saved = json.loads(done.read_text())
+    if but_label:
+        saved = saved | {"eval": saved.get("eval", {}) | {"label": key["eval"]["label"]}}
+    return saved == key
+
+
+def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool,
+                      shared: Path | None = None) -> tuple[EvalReport, bool]:
+    """``(report, reused)``: the report saved in ``eval_dir`` if it evaluated ``key`` (and ``reuse``), else
+    ``run()``'s, saved there with ``key``. Episodes are fixed by their seeds, so a saved one is what a rerun gives.
+    ``shared``: where the row's run (another row's, shared) keeps the same evaluation; the row label only names
+    the report, so that one is reused too, under this row's label."""
+    if reuse and _evaluated(eval_dir, key):
         return EvalReport.load(eval_dir), True
-    report = run()
+    if reuse and shared is not None and shared != eval_dir and _evaluated(shared, key, but_label=True):
+        report, reused = EvalReport.load(shared), True
+        report.label = key["eval"]["label"]
+        if "protocol" in report.provenance:
+            report.provenance["protocol"] = report.provenance["protocol"] | {"label": report.label}
+    else:
+        report, reused = run(), False
     report.save(eval_dir)
-    write_json_atomic(done, key)
-    return report, False
+    write_json_atomic(eval_dir / EVALUATED_FILE, key)
+    return report, reused
 
 
 def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
@@ -147,13 +166,14 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
             return report
 
         reports[mode], again = stored_evaluation(  # a shared run's directory keeps its own row's evals
-            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluated(ev), reuse_evals)
+            own_dir / f"eval-{mode}", what | {"eval": key}, lambda: evaluated(ev), reuse_evals,
+            run_dir / f"eval-{mode}")
         reused.append(again)
         if validation:  # the same policy on the dataset's training combinations
             set_phase(own_dir, "validating")
             val = ev | validation | {"combos": list(data.train.combos)}
             checks[mode], _ = stored_evaluation(own_dir / f"eval-train-{mode}", what | {"eval": key | val},
-                                          lambda: evaluated(val), reuse_evals)
+                                          lambda: evaluated(val), reuse_evals, run_dir / f"eval-train-{mode}")
             set_phase(own_dir, "evaluating")
     set_phase(own_dir, "done")
     return RowResult(reports, time.perf_counter() - t, trained, run_dir.name, checks,
