@@ -18,6 +18,9 @@ share_idle_cores: false    # with --jobs N: a row takes over the cores of rows t
                            # when the others finished, so reruns no longer give bit-identical results
 reuse_evals: true          # a row whose checkpoint and protocol were evaluated already reads that evaluation back
                            # (its episodes are fixed by their seeds); false: evaluate again
+stored_evals: []           # folders of evaluations' results.json files whose runs may be gone (e.g. committed):
+                           # a row's seed whose every evaluation is there (same training config, seed, data hash
+                           # and protocol) is read back instead of trained
 estimate:                   # `wldm reproduce TABLE --estimate`: each row timed briefly, the table's wall time projected
   steps: 50                 # optimizer steps timed per row, after
   warmup: 10                # steps not timed (kernels, allocator)

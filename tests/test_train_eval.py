@@ -922,6 +922,66 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
         reproduce("second", cfg, quick=True)
 
 
+def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(tiny, tmp_path):
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce import reproduce
+
+    def table_cfg(out: Path, *extra: str):
+        cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
+                                        "eval.max_episode_steps=20", "eval.combos=[ODWB]", "eval.bins=[argmax]",
+                                        "validation.enabled=true", "validation.videos_per_combo=1",
+                                        "validation.runs_per_video=1", *extra])
+        OmegaConf.set_struct(cfg, False)
+        cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2",
+                           "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
+                           "log.wandb=false", "log.progress=false"]
+        cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 2}
+        cfg.tables.pair = ["wldm", "vbet"]
+        return cfg
+
+    first = tmp_path / "first"
+    reproduce("pair", table_cfg(first), quick=True)
+    before = json.loads((first / "results" / "pair-mw-quick.json").read_text())["rows"]
+    # the evaluations kept under names of one's own (as committed to git), the run directories gone
+    store = tmp_path / "store"
+    store.mkdir()
+    runs = first / "runs" / "mw-quick"
+    shutil.copy(runs / "wldm" / "eval-argmax" / "results.json", store / "wldm_seed0_heldout.json")
+    shutil.copy(runs / "wldm" / "eval-train-argmax" / "results.json", store / "wldm_seed0_train.json")
+    (store / "notes.json").write_text(json.dumps({"not": "an evaluation"}))
+    shutil.rmtree(first)
+    second = tmp_path / "second"
+    text = reproduce("pair", table_cfg(second, f"stored_evals=[{store}]"), quick=True).read_text()
+    after = json.loads((second / "results" / "pair-mw-quick.json").read_text())["rows"]
+    assert not (second / "runs" / "mw-quick" / "wldm" / "last.pt").exists()  # read back, not trained
+    assert (second / "runs" / "mw-quick" / "vbet" / "last.pt").exists()  # none stored: trained
+    assert f"wldm: read from {store / 'wldm_seed0_heldout.json'}" in text
+    for key in ("heldout_ordered", "heldout_set", "train_ordered", "train_set"):
+        assert after["wldm"][key] == before["wldm"][key]
+        assert after["vbet"][key] == before["vbet"][key]  # (vbet: trained again from its seed, the same run)
+    # a row that trains something else is not read from them; nor is another seed
+    other = tmp_path / "other"
+    cfg = table_cfg(other, f"stored_evals=[{store}]", "seeds=[1]")
+    cfg.tables.pair = ["wldm"]
+    reproduce("pair", cfg, quick=True)
+    assert (other / "runs" / "mw-quick" / "wldm_seed1" / "last.pt").exists()
+    cfg = table_cfg(other, f"stored_evals=[{store}]")
+    cfg.tables.pair = [{"label": "wldm a2=1", "method": "wldm", "overrides": ["method.alpha2=1.0"]}]
+    reproduce("pair", cfg, quick=True)
+    assert (other / "runs" / "mw-quick" / "wldm_a2_1" / "last.pt").exists()
+    # evaluations of two different checkpoints of the same row and seed: which is meant is the user's to say
+    twin = json.loads((store / "wldm_seed0_heldout.json").read_text())
+    twin["provenance"]["checkpoint_sha256"] = "0" * 64
+    (store / "wldm_seed0_heldout_other_machine.json").write_text(json.dumps(twin))
+    with pytest.raises(ValueError, match=r"stored_evals: evaluations of 2 different checkpoints match the same row"):
+        reproduce("pair", table_cfg(tmp_path / "third", f"stored_evals=[{store}]"), quick=True)
+    with pytest.raises(ValueError, match=r"stored_evals: .*missing is not a folder"):
+        reproduce("pair", table_cfg(tmp_path / "third", f"stored_evals=[{tmp_path / 'missing'}]"), quick=True)
+
+
 def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():
     from wldm.reproduce.estimate import schedule
 

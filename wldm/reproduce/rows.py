@@ -85,6 +85,31 @@ def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool,
     return report, reused
 
 
+def stored_row(folders: tuple[str, ...], cfg: DictConfig, data, ev: dict, *, label: str, suite: str, seed: int,
+               bins: tuple[str, ...], validation: dict | None) -> RowResult | None:
+    """The row's result read from the evaluations stored in ``folders`` if every one it asks for (each bin,
+    held out and, with ``validation``, on the training combinations) is there, else ``None`` (it trains)."""
+    from wldm.reproduce.stored import find_stored, load_stored
+
+    stored = load_stored(list(folders))
+    held = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
+                 "suite": suite, "seed": seed}
+    reports, checks = {}, {}
+    for mode in bins:
+        found = find_stored(stored, cfg, data.hash, seed, held | {"bins": mode})
+        if found is None:
+            return None
+        reports[mode] = found.report(label)
+        if validation:
+            val = held | validation | {"combos": list(data.train.combos), "bins": mode}
+            check = find_stored(stored, cfg, data.hash, seed, val)
+            if check is None:
+                return None
+            checks[mode] = check.report(label)
+    first = reports[bins[0]].provenance["stored_at"]
+    return RowResult(reports, 0.0, False, f"stored {first}", checks, 0.0, True, seed)
+
+
 def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
     """Train (or resume) one table row and evaluate it.
 
@@ -116,11 +141,12 @@ def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
              seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
              validation: dict | None = None, reuse_evals: bool = True,
-             bins: tuple[str, ...] = ("argmax",)) -> RowResult:
+             bins: tuple[str, ...] = ("argmax",), stored_evals: tuple[str, ...] = ()) -> RowResult:
     """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
     bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
     (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
-    same protocol instead of rerunning it."""
+    same protocol instead of rerunning it; ``stored_evals``: folders of evaluations whose runs may be gone
+    (:mod:`wldm.reproduce.stored`): a row whose every evaluation is there is read back, not trained."""
     from wldm.data import load_dataset
     from wldm.eval import evaluate
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
@@ -137,6 +163,12 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
 
     run_cfg = config(run_dir)
     data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
+    if stored_evals and reuse_evals:
+        found = stored_row(stored_evals, run_cfg, data, ev, label=label, suite=suite, seed=seed, bins=bins,
+                           validation=validation)
+        if found is not None:
+            set_phase(own_dir, "done")
+            return found
     if not (run_dir / "last.pt").exists() and runs.is_dir():
         same = equal_run(runs, run_cfg, data.hash)
         if same is not None:  # the same training under another row's name: share it

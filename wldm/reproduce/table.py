@@ -64,6 +64,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     for key, flag in (("share_idle_cores", share), ("reuse_evals", reuse_evals)):
         if not isinstance(flag, bool):
             raise ValueError(f"{key} must be true or false, got {flag!r}")
+    stored_evals = cfg.get("stored_evals") or []
+    if isinstance(stored_evals, str) or not all(isinstance(f, str) for f in stored_evals):
+        raise ValueError(f"stored_evals must be a list of folders, got {stored_evals!r}")
     check_rows(table, cfg.suite, entries, extra)
     floor = floor_config(cfg)
     bins, seeds = table_bins(cfg), table_seeds(cfg)
@@ -95,7 +98,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
                   if val.get("enabled") else None)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
-                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins)
+                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
+                  stored_evals=tuple(str(f) for f in stored_evals))
     try:
         results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
                             share_cores=jobs * threads if share and jobs > 1 else 0)
@@ -111,6 +115,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         shared = "" if r.run == run_name(label) else f" of {r.run}"
         reused = "eval reused" if r.eval_reused else "eval only"
         timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
+        if r.run.startswith("stored "):
+            timings[label] = f"read from {r.run.removeprefix('stored ')}"
         if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
             timings[label] += f", {r.train_seconds:.0f} s of training in all"
     lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
