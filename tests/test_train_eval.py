@@ -978,8 +978,11 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     (store / "wldm_seed0_heldout_other_machine.json").write_text(json.dumps(twin))
     with pytest.raises(ValueError, match=r"stored_evals: evaluations of 2 different checkpoints match the same row"):
         reproduce("pair", table_cfg(tmp_path / "third", f"stored_evals=[{store}]"), quick=True)
-    with pytest.raises(ValueError, match=r"stored_evals: .*missing is not a folder"):
-        reproduce("pair", table_cfg(tmp_path / "third", f"stored_evals=[{tmp_path / 'missing'}]"), quick=True)
+    with pytest.raises(ValueError, match=r"stored_evals: .*missing is not a folder"):  # before anything trains
+        reproduce("pair", table_cfg(tmp_path / "fourth", f"stored_evals=[{tmp_path / 'missing'}]"), quick=True)
+    with pytest.raises(ValueError, match=r"stored_evals must be a list of folders, got '.*store'"):
+        reproduce("pair", table_cfg(tmp_path / "fourth", f"stored_evals={store}"), quick=True)
+    assert not (tmp_path / "fourth" / "runs").exists()
 
 
 def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():

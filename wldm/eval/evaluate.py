@@ -98,7 +98,11 @@ class EvalReport:
         """The report that :meth:`save` wrote to ``out_dir`` (its ``results.json``)."""
         import json
 
-        saved = json.loads((Path(out_dir) / "results.json").read_text())
+        return cls.from_saved(json.loads((Path(out_dir) / "results.json").read_text()))
+
+    @classmethod
+    def from_saved(cls, saved: dict) -> "EvalReport":
+        """The report whose ``results.json`` content (:meth:`save`) is ``saved``."""
         return cls(suite=saved["suite"], combos=list(saved["combos"]), episodes=saved["episodes"],
                    seconds=float(saved["seconds"]), label=saved["label"],
                    batch_seconds=list(saved.get("batch_seconds", [])), provenance=saved.get("provenance", {}))

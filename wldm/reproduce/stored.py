@@ -5,6 +5,7 @@ sessions or machines trained and whose run directories are gone."""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,22 +30,30 @@ class StoredEvaluation:
 
     def report(self, label: str) -> EvalReport:
         """The report, named ``label`` (a label fixes no episode)."""
-        s = self.saved
-        provenance = s["provenance"] | {"protocol": s["provenance"]["protocol"] | {"label": label},
-                                        "stored_at": str(self.path)}
-        return EvalReport(suite=s["suite"], combos=list(s["combos"]), episodes=s["episodes"],
-                          seconds=float(s["seconds"]), label=label,
-                          batch_seconds=list(s.get("batch_seconds", [])), provenance=provenance)
+        report = EvalReport.from_saved(self.saved)
+        report.label = label
+        report.provenance = report.provenance | {"protocol": report.provenance["protocol"] | {"label": label},
+                                                 "stored_at": str(self.path)}
+        return report
+
+
+def check_folders(folders: list[str | Path]) -> None:
+    """Refuses ``folders`` that are not a list of existing folders."""
+    if (isinstance(folders, (str, Path)) or not isinstance(folders, Sequence)
+            or not all(isinstance(f, (str, Path)) for f in folders)):
+        raise ValueError(f"stored_evals must be a list of folders, got {folders!r}")
+    for folder in map(Path, folders):
+        if not folder.is_dir():
+            raise ValueError(f"stored_evals: {folder} is not a folder; expected folders of evaluations' "
+                             f"results.json files")
 
 
 def load_stored(folders: list[str | Path]) -> list[StoredEvaluation]:
     """Every evaluation under ``folders`` (``*.json`` files, recursively, that hold an evaluation's episodes and
     the provenance of a trained checkpoint; other JSON files are skipped); a missing folder raises."""
+    check_folders(folders)
     found = []
     for folder in map(Path, folders):
-        if not folder.is_dir():
-            raise ValueError(f"stored_evals: {folder} is not a folder; expected folders of evaluations' "
-                             f"results.json files")
         for path in sorted(folder.rglob("*.json")):
             try:
                 saved = json.loads(path.read_text())

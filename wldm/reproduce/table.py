@@ -16,6 +16,7 @@ from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
 from wldm.reproduce.pool import run_rows
 from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
 from wldm.reproduce.rows import run_row
+from wldm.reproduce.stored import check_folders
 from wldm.reproduce.specs import (
     EXPERIMENTS,
     check_rows,
@@ -65,8 +66,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         if not isinstance(flag, bool):
             raise ValueError(f"{key} must be true or false, got {flag!r}")
     stored_evals = cfg.get("stored_evals") or []
-    if isinstance(stored_evals, str) or not all(isinstance(f, str) for f in stored_evals):
-        raise ValueError(f"stored_evals must be a list of folders, got {stored_evals!r}")
+    check_folders(stored_evals)  # before anything is collected or trained
     check_rows(table, cfg.suite, entries, extra)
     floor = floor_config(cfg)
     bins, seeds = table_bins(cfg), table_seeds(cfg)
