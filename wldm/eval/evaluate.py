@@ -101,7 +101,7 @@ class EvalReport:
         return cls.from_saved(json.loads((Path(out_dir) / "results.json").read_text()))
 
     @classmethod
-    def from_saved(cls, saved: dict) -> "EvalReport":
+    def from_saved(cls, saved: dict) -> EvalReport:
         """The report whose ``results.json`` content (:meth:`save`) is ``saved``."""
         return cls(suite=saved["suite"], combos=list(saved["combos"]), episodes=saved["episodes"],
                    seconds=float(saved["seconds"]), label=saved["label"],
