@@ -107,6 +107,13 @@ class EvalReport:
                    seconds=float(saved["seconds"]), label=saved["label"],
                    batch_seconds=list(saved.get("batch_seconds", [])), provenance=saved.get("provenance", {}))
 
+    def relabel(self, label: str) -> EvalReport:
+        """This report named ``label``, in its provenance's protocol too (a label fixes no episode); returns it."""
+        self.label = label
+        if "protocol" in self.provenance:
+            self.provenance = self.provenance | {"protocol": self.provenance["protocol"] | {"label": label}}
+        return self
+
     def save(self, out_dir: str | Path) -> Path:
         """``results.json`` (summary + per combination), ``episodes.csv`` and ``table.md``; atomic writes."""
         out = Path(out_dir)

@@ -23,7 +23,7 @@ from wldm.eval.evaluate import EvalReport
 from wldm.interrupt import SIGTERM_EXIT
 from wldm.provenance import evaluation_provenance
 from wldm.reproduce.pool import shared_threads, sharing_cores
-from wldm.reproduce.specs import BINS, equal_run, row_config, row_eval_protocol, run_name
+from wldm.reproduce.specs import BINS, episode_budget, equal_run, row_config, row_eval_protocol, run_name
 from wldm.reproduce.status import set_phase
 
 
@@ -40,6 +40,7 @@ class RowResult:
     train_seconds: float  # the run's training time over all its resumed parts
     eval_reused: bool = False  # every evaluation of this very checkpoint and protocol was read back, not rerun
     seed: int = 0
+    stored: str = ""  # the stored evaluation it was read from (``stored_evals``), not trained: its held-out file
 
     @property
     def report(self) -> EvalReport:
@@ -74,10 +75,7 @@ def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool,
     if reuse and _evaluated(eval_dir, key):
         return EvalReport.load(eval_dir), True
     if reuse and shared is not None and shared != eval_dir and _evaluated(shared, key, but_label=True):
-        report, reused = EvalReport.load(shared), True
-        report.label = key["eval"]["label"]
-        if "protocol" in report.provenance:
-            report.provenance["protocol"] = report.provenance["protocol"] | {"label": report.label}
+        report, reused = EvalReport.load(shared).relabel(key["eval"]["label"]), True
     else:
         report, reused = run(), False
     report.save(eval_dir)
@@ -92,22 +90,21 @@ def stored_row(folders: tuple[str, ...], cfg: DictConfig, data, ev: dict, *, lab
     from wldm.reproduce.stored import find_stored, load_stored
 
     stored = load_stored(list(folders))
-    held = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
-                 "suite": suite, "seed": seed}
-    reports, checks = {}, {}
+    held = ev | {"max_episode_steps": episode_budget(ev, data), "suite": suite, "seed": seed}
+    reports, checks, heldout_file = {}, {}, ""
     for mode in bins:
         found = find_stored(stored, cfg, data.hash, seed, held | {"bins": mode})
         if found is None:
             return None
         reports[mode] = found.report(label)
+        heldout_file = heldout_file or str(found.path)
         if validation:
             val = held | validation | {"combos": list(data.train.combos), "bins": mode}
             check = find_stored(stored, cfg, data.hash, seed, val)
             if check is None:
                 return None
             checks[mode] = check.report(label)
-    first = reports[bins[0]].provenance["stored_at"]
-    return RowResult(reports, 0.0, False, f"stored {first}", checks, 0.0, True, seed)
+    return RowResult(reports, 0.0, False, f"stored {heldout_file}", checks, 0.0, True, seed, stored=heldout_file)
 
 
 def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:

@@ -198,12 +198,16 @@ def table_eval_protocol(cfg: DictConfig, quick: bool) -> dict:
     return ev
 
 
+def episode_budget(ev: dict, data) -> int:
+    """The steps an evaluated episode may take: ``ev``'s ``max_episode_steps``, else the dataset's collection budget."""
+    return int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"])
+
+
 def row_eval_protocol(ev: dict, data, parts, *, suite: str, seed: int, label: str) -> tuple[dict, dict]:
     """``(settings, fixed)`` of one row's :func:`~wldm.eval.evaluate` call: the table's ``ev`` with the row's
     budget (default: its dataset's collection budget) and the videos it trained on (state or pixels), and
     what the row fixes besides (suite, video length, seed, label)."""
-    ev = ev | {"max_episode_steps": int(ev.get("max_episode_steps") or data.meta["config"]["max_episode_steps"]),
-               "frames": parts.config.frames}
+    ev = ev | {"max_episode_steps": episode_budget(ev, data), "frames": parts.config.frames}
     return ev, {"suite": suite, "video_frames": parts.config.video_frames, "seed": seed, "label": label}
 
 

@@ -30,11 +30,7 @@ class StoredEvaluation:
 
     def report(self, label: str) -> EvalReport:
         """The report, named ``label`` (a label fixes no episode)."""
-        report = EvalReport.from_saved(self.saved)
-        report.label = label
-        report.provenance = report.provenance | {"protocol": report.provenance["protocol"] | {"label": label},
-                                                 "stored_at": str(self.path)}
-        return report
+        return EvalReport.from_saved(self.saved).relabel(label)
 
 
 def check_folders(folders: list[str | Path]) -> None:

@@ -115,8 +115,8 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         shared = "" if r.run == run_name(label) else f" of {r.run}"
         reused = "eval reused" if r.eval_reused else "eval only"
         timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
-        if r.run.startswith("stored "):
-            timings[label] = f"read from {r.run.removeprefix('stored ')}"
+        if r.stored:
+            timings[label] = f"read from {r.stored}"
         if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
             timings[label] += f", {r.train_seconds:.0f} s of training in all"
     lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
