@@ -98,7 +98,7 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
                                 "model.dropout=0.0"])
     parts, _ = build(cfg, shapes())
     encoder = parts.encoder.module
-    assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0}
+    assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0, "action_noise": 0.0}
     torch.manual_seed(1)
     obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
     video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
@@ -109,6 +109,42 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
     assert not torch.allclose(encoder(obs, mask, video, video_mask, a1)[0], encoder(obs, mask, video, video_mask, a2)[0])
     with pytest.raises(ValueError, match="action_dropout must be in"):
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())
+
+
+def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_noise_existed_still_match():
+    """``method.trunk.action_noise``: in training the features see the past actions to within Gaussian noise (two
+    passes differ, and by more at a larger noise), in evaluation exactly; a run saved before the key existed
+    trains what ``action_noise=0`` trains."""
+    from omegaconf import OmegaConf
+
+    from wldm.train import config_differences
+
+    torch.manual_seed(2)
+    obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
+    video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
+    actions = torch.randn(3, 5, 4)
+    spread = {}
+    for noise in (0.0, 0.1, 1.0):
+        cfg = load_config("train", ["experiment=mw", "method=vdt", *SMALL, f"method.trunk.action_noise={noise}",
+                                    "model.dropout=0.0"])
+        torch.manual_seed(0)
+        encoder = build(cfg, shapes())[0].encoder.module
+        assert encoder.trunk.action_noise == noise
+        encoder.train()
+        first, second = (encoder(obs, mask, video, video_mask, actions)[0] for _ in range(2))
+        spread[noise] = (first - second).abs().max().item()
+        encoder.eval()
+        torch.testing.assert_close(encoder(obs, mask, video, video_mask, actions)[0],
+                                   encoder(obs, mask, video, video_mask, actions)[0], rtol=0, atol=0)
+    assert spread[0.0] == 0.0 < spread[0.1] < spread[1.0]
+    with pytest.raises(ValueError, match="action_noise must be a standard deviation >= 0, got -0.1"):
+        build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_noise=-0.1"]), shapes())
+    today = load_config("train", ["experiment=mw", "method=vdt"])
+    saved = OmegaConf.to_container(today, resolve=True)
+    del saved["method"]["trunk"]["action_noise"]  # as a run trained before the key existed saved it
+    assert not config_differences(saved, today)
+    noisy = load_config("train", ["experiment=mw", "method=vdt", "method.trunk.action_noise=0.3"])
+    assert set(config_differences(saved, noisy)) == {"method"}
 
 
 def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_own_hyperparameters(monkeypatch):

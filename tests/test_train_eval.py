@@ -703,7 +703,7 @@ def test_kitchen_budget_table_shares_table1s_runs_and_trains_each_longer_row_on_
         assert ({k: row.get(k) for k in LENGTH_KEYS} == {k: table1.get(k) for k in LENGTH_KEYS}) == ("=" not in label)
 
 
-def test_width_window_and_action_dropout_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
+def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
     from omegaconf import OmegaConf
 
     from wldm.reproduce.specs import check_rows, row_config, table_entries
@@ -712,7 +712,8 @@ def test_width_window_and_action_dropout_tables_share_table1s_row_and_rows_a_pro
     cfg = load_config("reproduce", [])
     for table, suite, key in (("kitchen_width", "kitchen", "model.hidden"),
                               ("kitchen_window", "kitchen", "windows.window"),
-                              ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout")):
+                              ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout"),
+                              ("vdt_action_noise", "metaworld", "method.trunk.action_noise")):
         entries = table_entries(cfg.tables[table])
         check_rows(table, suite, entries, [])
         for label, row_method, overrides in entries:

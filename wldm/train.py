@@ -78,6 +78,7 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
 ALIAS_KEYS = frozenset({"ib_alphas"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
+ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
 
 
@@ -89,7 +90,11 @@ def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     saved = ADDED_KEYS | saved
     method = saved.get("method")
     if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
-        saved = saved | {"method": ADDED_METHOD_KEYS[method["loss"]] | method}
+        method = ADDED_METHOD_KEYS[method["loss"]] | method
+    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
+        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
+    if method is not None:
+        saved = saved | {"method": method}
     return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
             if k not in RESUMABLE_KEYS | ALIAS_KEYS and saved.get(k) != now.get(k)}
 

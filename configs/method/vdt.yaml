@@ -8,3 +8,4 @@ mi_plus: false
 deterministic: true
 trunk:
   action_dropout: 0.0    # share of past-action tokens hidden in training (against copying a_{t-1})
+  action_noise: 0.0      # std of Gaussian noise on the visible past actions in training (the same aim)

@@ -243,21 +243,30 @@ class DTTrunk(Trunk):
     drawn apart). Behaviour cloned from a window of past actions learns to copy ``a_{t-1}``, which
     predicts ``a_t`` well in the data and nothing in a rollout (the copycat problem); hiding past
     actions at random makes the observations and the video carry the prediction.
+    ``action_noise``: in training, the standard deviation of Gaussian noise added to every visible past
+    action (in the action's units; the suites' actions lie in [-1, 1]). Unlike hiding, the tokens always
+    carry the action, as in a rollout, but only to within the noise: the precision a copy would give has
+    to come from the observations.
     """
 
     uses_actions = True
 
-    def __init__(self, action_dropout: float = 0.0, **kwargs) -> None:
+    def __init__(self, action_dropout: float = 0.0, action_noise: float = 0.0, **kwargs) -> None:
         super().__init__(**kwargs)
         if not 0.0 <= action_dropout <= 1.0:
             raise ValueError(f"action_dropout must be in [0, 1], got {action_dropout}")
+        if not action_noise >= 0.0:
+            raise ValueError(f"action_noise must be a standard deviation >= 0, got {action_noise}")
         self.action_dropout = float(action_dropout)
+        self.action_noise = float(action_noise)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
         if actions is None:
             raise ValueError("the dt trunk needs action tokens")
         B, W, H = obs.shape
+        if self.training and self.action_noise > 0:
+            actions = actions + self.action_noise * torch.randn_like(actions)  # [B, W, A]
         if self.training and self.action_dropout > 0:
             keep = torch.rand(B, W, 1, device=actions.device) >= self.action_dropout  # [B, W, 1]
             actions = actions * keep.to(actions.dtype)
