@@ -1,4 +1,4 @@
-"""What does ``h_v`` say of the order? ``python bench/hv_probes.py DATA CKPT... [--split test] [--demos N] [--fit-on-train]``.
+"""What does ``h_v`` say of the order? ``python bench/hv_probes.py DATA CKPT... [--split test] [--demos N] [--fit-on-train] [--per-task]``.
 
 Prints, per checkpoint, :func:`wldm.eval.diagnostics.probe` for the current, the next and the previous
 task of the demonstrated order: a linear probe's accuracy from ``h_v`` (the mean, each step conditioned on
@@ -6,7 +6,8 @@ its own demonstration's video) and from the state alone, on half of the split's 
 fitting on the other half (``N`` of them, spread over the split's orders). On held-out orders the next
 task is what the video alone can tell. ``--fit-on-train`` fits the probes on ``N`` demonstrations of the
 training orders instead and scores them on the split's: whether ``h_v`` holds the next task of a new
-order where a reader trained on the training orders (as the action head is) finds it.
+order where a reader trained on the training orders (as the action head is) finds it. ``--per-task``
+also prints the current task's probe accuracy on the steps of each true task.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def representations_of(parts, split, demos: int | None) -> dict:
 def main() -> None:
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
     from wldm.data import load_dataset
+    from wldm.envs.tasks import get_suite
     from wldm.eval.diagnostics import probe
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,6 +39,7 @@ def main() -> None:
     parser.add_argument("--split", choices=("test", "train"), default="test")
     parser.add_argument("--demos", type=int, default=None, help="demonstrations probed, spread over the orders")
     parser.add_argument("--fit-on-train", action="store_true", help="fit on the training orders, score on --split")
+    parser.add_argument("--per-task", action="store_true", help="also the current task's accuracy per true task")
     args = parser.parse_args()
     torch.set_num_threads(1)
     data = load_dataset(args.data)
@@ -54,6 +57,12 @@ def main() -> None:
         cells = [f"{probes[t, 'h']['accuracy']:.2f} / {probes[t, 'observation']['accuracy']:.2f}"
                  for t in ("current", "next", "previous")]
         print(f"| {ckpt} | " + " | ".join(cells) + f" | {probes['next', 'h']['majority']:.2f} |")
+        if args.per_task:
+            letters = get_suite(data.suite).letters
+            for f in ("h", "observation"):
+                per = probes["current", f]["per_class"]
+                print(f"  current task per true task ({'h_v' if f == 'h' else 'state'}): "
+                      + ", ".join(f"{letters[c]} {acc:.2f}" for c, acc in per.items()))
 
 
 if __name__ == "__main__":

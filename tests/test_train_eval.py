@@ -521,6 +521,9 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     # fitted on other demonstrations: found where they encode it, not where they encode another label
     assert probe(reps, "current", fit=encoded(np.eye(4)))["accuracy"] == 1.0
     assert probe(reps, "current", fit=encoded(np.eye(4)[[1, 2, 3, 0]]))["accuracy"] == 0.0
+    # per true class: a new demonstration that encodes only class 3 as the fitted ones encode class 0
+    per_class = probe(encoded(np.eye(4)[[0, 1, 2, 0]]), "current", fit=encoded(np.eye(4)))["per_class"]
+    assert per_class == {0: 1.0, 1: 1.0, 2: 1.0, 3: 0.0}
 
 
 def test_probed_demonstrations_are_spread_over_the_splits_orders():
