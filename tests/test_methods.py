@@ -137,6 +137,14 @@ def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_no
         torch.testing.assert_close(encoder(obs, mask, video, video_mask, actions)[0],
                                    encoder(obs, mask, video, video_mask, actions)[0], rtol=0, atol=0)
     assert spread[0.0] == 0.0 < spread[0.1] < spread[1.0]
+    # the noise blurs the actions, not their tokens: training sees what evaluation sees of the noisy actions
+    encoder.train()
+    torch.manual_seed(5)
+    trained = encoder(obs, mask, video, video_mask, actions)[0]
+    torch.manual_seed(5)
+    noisy = actions + 1.0 * torch.randn_like(actions)
+    encoder.eval()
+    torch.testing.assert_close(trained, encoder(obs, mask, video, video_mask, noisy)[0])
     with pytest.raises(ValueError, match="action_noise must be a standard deviation >= 0, got -0.1"):
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_noise=-0.1"]), shapes())
     today = load_config("train", ["experiment=mw", "method=vdt"])

@@ -98,6 +98,10 @@ class VideoStateEncoder(nn.Module):
         if self.action_tokenizer is not None:
             if action is None:
                 raise ValueError(f"the {self.backbone} trunk needs the window's actions")
+            noise = getattr(self.trunk, "action_noise", 0.0)
+            if self.training and noise > 0:
+                # in the actions' units, before the tokenizer: noise on its tokens it would learn to outscale
+                action = action + noise * torch.randn_like(action)  # [B, W, A]
             act_tokens = self.action_tokenizer(action)
         return self.trunk(video_tokens, video_mask, obs_tokens, mask, act_tokens, video_index)
 

@@ -243,10 +243,11 @@ class DTTrunk(Trunk):
     drawn apart). Behaviour cloned from a window of past actions learns to copy ``a_{t-1}``, which
     predicts ``a_t`` well in the data and nothing in a rollout (the copycat problem); hiding past
     actions at random makes the observations and the video carry the prediction.
-    ``action_noise``: in training, the standard deviation of Gaussian noise added to every visible past
-    action (in the action's units; the suites' actions lie in [-1, 1]). Unlike hiding, the tokens always
-    carry the action, as in a rollout, but only to within the noise: the precision a copy would give has
-    to come from the observations.
+    ``action_noise``: in training, the standard deviation of Gaussian noise added to every past action
+    (in the action's units, the suites' actions lie in [-1, 1]; :class:`VideoStateEncoder` adds it before
+    the action tokenizer, which would learn to outscale noise on its tokens). Unlike hiding, the tokens
+    always carry the action, as in a rollout, but only to within the noise: the precision a copy would
+    give has to come from the observations.
     """
 
     uses_actions = True
@@ -265,8 +266,6 @@ class DTTrunk(Trunk):
         if actions is None:
             raise ValueError("the dt trunk needs action tokens")
         B, W, H = obs.shape
-        if self.training and self.action_noise > 0:
-            actions = actions + self.action_noise * torch.randn_like(actions)  # [B, W, A]
         if self.training and self.action_dropout > 0:
             keep = torch.rand(B, W, 1, device=actions.device) >= self.action_dropout  # [B, W, 1]
             actions = actions * keep.to(actions.dtype)
