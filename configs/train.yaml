@@ -9,7 +9,7 @@ defaults:
 method:                  # C-BeT's action decoder (jeffacce/play-to-policy), shared by every method and suite
   focal_gamma: 2.0       # focal loss of the bin classification
   offset_loss_scale: 1000.0  # x the true bin's offset squared error, averaged over action dimensions
-  positions: all         # window steps that carry the BC loss: all | last
+  positions: all         # window steps that carry the BC loss: all | last | k (the last k steps)
 model:
   dropout: 0.1           # C-BeT's MinGPT: on embeddings, attention and residuals (embd/attn/resid_pdrop)
   standardise_obs: false # true: observations and state video frames standardised by the training split's mean, std

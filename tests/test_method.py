@@ -572,6 +572,24 @@ def test_ib_terms_sit_at_the_window_step_of_their_future_segment(kmeans):
     assert (spread["loss_prior_bc"][1:, :-1] != 0).all()  # every valid step
 
 
+def test_bc_at_the_last_k_window_steps_is_the_mean_over_those_steps_alone(kmeans):
+    parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, prior=None, skill_head=False,
+                        deterministic=True, **SMALL)
+    batch = synthetic_batch()  # W = 8; row 0's first 3 steps are padding
+    with torch.no_grad():
+        per_step = VideoBCLoss(parts.encoder, parts.action_head, reduction="none")(batch)["loss_bc"]  # [B, W]
+        for k, expected in [(8, per_step[batch["mask"]].mean()), (1, per_step[:, -1].mean()),
+                            (6, per_step[:, 2:][batch["mask"][:, 2:]].mean()), (3, per_step[:, -3:].mean())]:
+            got = VideoBCLoss(parts.encoder, parts.action_head, positions=k)(batch)["loss_bc"]
+            assert torch.allclose(got, expected, rtol=1e-6), k
+        last = VideoBCLoss(parts.encoder, parts.action_head, positions="last")(batch)["loss_bc"]
+        assert torch.equal(last, VideoBCLoss(parts.encoder, parts.action_head, positions=1)(batch)["loss_bc"])
+        assert not torch.allclose(per_step[:, -3:].mean(), per_step[batch["mask"]].mean())  # the steps differ
+    for bad in (0, -2, 2.5, True, "first"):
+        with pytest.raises(ValueError, match="positions must be 'all', 'last' or a number of last window steps"):
+            VideoBCLoss(parts.encoder, parts.action_head, positions=bad)
+
+
 def test_kl_averaged_over_dimensions_weighs_the_kl_one_over_d_as_much(kmeans):
     parts = make_policy("gpt", kmeans=kmeans, obs_dim=20, act_dim=4, **SMALL)
     batch = synthetic_batch()

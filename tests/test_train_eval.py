@@ -723,8 +723,11 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
             row = row_config(suite, row_method, overrides, [])
             table1 = OmegaConf.to_container(row_config(suite, row_method, [], []), resolve=True)
             assert (not config_differences(table1, row)) == (not overrides), label  # the default row is table1's run
-            if overrides:
-                assert str(OmegaConf.select(row, key)) == label.split("=")[1], label
+            if overrides:  # the label names the table's key first, e.g. "vbet window=40 positions=20"
+                assert str(OmegaConf.select(row, key)) == label.split()[1].split("=")[1], label
+                for override in overrides:
+                    name, value = override.split("=")
+                    assert str(OmegaConf.select(row, name)) == value, (label, override)
     # --quick sets every row's epochs and width: the rows that differ only by them would train one run
     with pytest.raises(ValueError, match=r"rows 'vbet' and 'vbet epochs=20' train the same run under the "
                                          r"profile's overrides \['epochs=3'"):

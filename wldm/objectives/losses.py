@@ -58,7 +58,9 @@ class VideoBCLoss(LossModule):
         offset_loss_scale: C-BeT's weight of the offset regression, which is the squared error of
             the true bin's offset averaged over action dimensions (C-BeT: 1000; see
             :meth:`~wldm.modules.BeTHead.loss`).
-        positions: ``"all"`` window steps carry the BC loss, or only the ``"last"``.
+        positions: the window steps that carry the BC loss: ``"all"``, the ``"last"``, or an ``int`` ``k``,
+            the last ``k`` (every step of a window of ``k``; the labels per batch of a ``k``-step window
+            while the trunk sees a longer history).
         reduction: ``"mean"`` | ``"sum"`` | ``"none"``.
     """
 
@@ -95,14 +97,14 @@ class VideoBCLoss(LossModule):
         *,
         focal_gamma: float = 2.0,
         offset_loss_scale: float = 1000.0,
-        positions: Literal["all", "last"] = "all",
+        positions: Literal["all", "last"] | int = "all",
         reduction: Reduction = "mean",
     ) -> None:
         super().__init__()
         if reduction not in ("mean", "sum", "none"):
             raise ValueError(f"reduction must be 'mean', 'sum' or 'none', got {reduction!r}")
-        if positions not in ("all", "last"):
-            raise ValueError(f"positions must be 'all' or 'last', got {positions!r}")
+        if positions not in ("all", "last") and not (type(positions) is int and positions >= 1):
+            raise ValueError(f"positions must be 'all', 'last' or a number of last window steps >= 1, got {positions!r}")
         self.encoder = encoder
         self.action_head = action_head
         self.focal_gamma, self.offset_loss_scale = focal_gamma, offset_loss_scale
@@ -170,12 +172,14 @@ class VideoBCLoss(LossModule):
         eps = torch.randn((total, *loc.shape[1:]), dtype=loc.dtype, device=loc.device)
         return loc + scale * eps[offset : offset + loc.shape[0]]
 
-    def _position_mask(self, mask: torch.Tensor, positions: str) -> torch.Tensor:
+    def _position_mask(self, mask: torch.Tensor, positions: str | int) -> torch.Tensor:
+        """The steps of ``mask`` ``[B, W]`` that ``positions`` keeps (windows are left-padded: the last is ``t``)."""
         if positions == "all":
             return mask
-        last = torch.zeros_like(mask)
-        last[:, -1] = mask[:, -1]
-        return last
+        k = 1 if positions == "last" else positions
+        kept = torch.zeros_like(mask)
+        kept[:, -k:] = mask[:, -k:]
+        return kept
 
     def _state(self, module: TensorDictModule, td: TensorDictBase, head) -> torch.Tensor | None:
         """:func:`~wldm.modules.heads.decoder_state` of ``module``'s encoder on the window ``[B, W, hidden]``."""
