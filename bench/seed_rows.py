@@ -8,7 +8,9 @@ Prints a markdown table: the ordered and set count (each file's mean over its ep
 of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
 the share of episodes per demanded first task that completed that task first
 (:func:`wldm.eval.orders.by_first_task`), and per task how often it was done once its turn came
-(:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files.
+(:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files. ``--first-position`` adds, per
+demanded first task, where in the demanded order the first completed task stands (1st, 2nd, ...; pooled:
+:func:`wldm.eval.orders.first_completion_position`): a policy that skips the video's first task shows as "2".
 """
 
 from __future__ import annotations
@@ -16,11 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 
-from wldm.eval.orders import by_first_task, by_task_in_order
+from wldm.eval.orders import by_first_task, by_task_in_order, first_completion_position
 from wldm.reproduce.report import spread
 
 
-def row(label: str, paths: list[str]) -> str:
+def row(label: str, paths: list[str], first_position: bool = False) -> str:
     """One markdown row for the evaluations in ``paths`` (one per seed)."""
     ordered, sets, episodes = [], [], []
     for path in paths:
@@ -32,21 +34,29 @@ def row(label: str, paths: list[str]) -> str:
     first = ", ".join(f"{k} {v['first_done']:.2f} ({v['episodes']})" for k, v in by_first_task(episodes).items())
     turns = ", ".join(f"{k} {v['done']}/{v['attempts']}" for k, v in by_task_in_order(episodes).items())
     per_seed = " / ".join(f"{v:.2f}" for v in ordered)
-    return f"| {label} | {spread(ordered)} | {per_seed} | {spread(sets)} | {first} | {turns} |"
+    line = f"| {label} | {spread(ordered)} | {per_seed} | {spread(sets)} | {first} | {turns} |"
+    if first_position:
+        places = first_completion_position(episodes)
+        line += " " + "; ".join(f"{k}: " + " ".join(f"{p} {v[p]:.2f}" for p in v if p != "episodes" and v[p])
+                                for k, v in places.items()) + " |"
+    return line
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
+    parser.add_argument("--first-position", action="store_true",
+                        help="add where in the demanded order each episode's first completed task stands")
     args = parser.parse_args()
+    extra = " place of the first completed task in the order, by demanded first task |" if args.first_position else ""
     print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task "
-          "| done once its turn came |")
-    print("|---|---|---|---|---|---|")
+          "| done once its turn came |" + extra)
+    print("|---|---|---|---|---|---|" + ("---|" if args.first_position else ""))
     for arg in args.rows:
         label, sep, files = arg.rpartition("=")  # the last "=": labels such as "a1=0.01" keep theirs
         if not sep or not label or not files:
             parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
-        print(row(label, files.split(",")))
+        print(row(label, files.split(","), args.first_position))
 
 
 if __name__ == "__main__":

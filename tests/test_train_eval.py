@@ -1250,6 +1250,18 @@ def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what
         second_task_choices([{"combo": "MBTH", "ordered": 1}])
 
 
+def test_first_completion_position_says_which_of_the_demanded_tasks_an_episode_did_first():
+    from wldm.eval.orders import first_completion_position
+
+    episodes = [{"combo": "BDOW", "completed": c} for c in ("DOW", "D", "BD", "", "WB")]
+    episodes += [{"combo": "ODWB", "completed": c} for c in ("ODWB", "O")]
+    assert first_completion_position(episodes) == {
+        "B": {"1": 0.2, "2": 0.4, "3": 0.0, "4": 0.2, "none": 0.2, "episodes": 5},
+        "O": {"1": 1.0, "2": 0.0, "3": 0.0, "4": 0.0, "none": 0.0, "episodes": 2}}
+    with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
+        first_completion_position([{"combo": "MBTH", "ordered": 1}])
+
+
 def test_lr_factor_is_constant_or_a_cosine_to_zero_and_refuses_other_names():
     from wldm.lr_schedule import lr_factor
 

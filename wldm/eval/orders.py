@@ -76,3 +76,27 @@ def by_task_in_order(episodes: list[dict]) -> dict[str, dict]:
                 break
             tally[1] += 1
     return {letter: {"attempts": a, "done": d, "rate": d / a} for letter, (a, d) in counts.items()}
+
+
+def first_completion_position(episodes: list[dict]) -> dict[str, dict[str, float]]:
+    """Per demanded first task, where in the demanded order the episode's *first completed* task stands:
+    ``{letter: {"1": share, "2": share, ..., "none": share, "episodes": n}}`` over ``episodes`` (dicts with
+    ``combo`` and ``completed``), grouped by the demanded first task in order of appearance.
+
+    A policy that skips the video's first task and starts on its second shows as a large ``"2"``; one that
+    starts on the first as ``"1"``; ``"none"`` counts episodes that completed nothing.
+    """
+    groups: dict[str, Counter] = {}
+    for e in episodes:
+        if "completed" not in e or "combo" not in e:
+            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
+        demanded, done = e["combo"], e["completed"]
+        where = "none" if not done else str(demanded.index(done[0]) + 1) if done[0] in demanded else "other"
+        groups.setdefault(demanded[0], Counter())[where] += 1
+    out = {}
+    for letter, counts in groups.items():
+        n = sum(counts.values())
+        keys = [str(k) for k in range(1, max(len(e["combo"]) for e in episodes) + 1)] + ["none"]
+        out[letter] = {k: counts[k] / n for k in keys} | ({"other": counts["other"] / n} if counts["other"] else {})
+        out[letter]["episodes"] = n
+    return out
