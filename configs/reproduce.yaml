@@ -124,6 +124,8 @@ tables:
     - {label: "vbet window=40", method: vbet, overrides: [windows.window=40], grid: {row: V-BET, col: "window 40"}}
     - {label: "vbet window=40 positions=20", method: vbet, overrides: [windows.window=40, method.positions=20],
        grid: {row: V-BET, col: "window 40, BC at its last 20"}}   # window 20's BC labels per batch, 40 steps of history
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: "window 20"}}
+    - {label: "wldm window=40", method: wldm, overrides: [windows.window=40], grid: {row: WL-DM, col: "window 40"}}
   vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
                               # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale;
                               # at 1 it never sees an action (the control: the DT layout, V-BET's information)
