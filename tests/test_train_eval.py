@@ -557,6 +557,26 @@ def test_video_dependence_tells_a_policy_that_reads_its_video_from_one_that_cann
         assert task[0]["change"] == task[30]["change"] == 0.0 and task[0]["own_mse"] == task[0]["swapped_mse"]
 
 
+def test_opening_error_is_the_own_video_error_of_each_orders_demonstrations(tiny):
+    """Per order, the mean over steps of what video_dependence measures per first task (the tiny split's two
+    orders start with different tasks); without the video tokens the errors change."""
+    import copy
+
+    from wldm.eval.diagnostics import opening_error, video_dependence
+    from wldm.quickstart import PRETRAINED_DIR
+
+    parts = parts_from_checkpoint(load_checkpoint(PRETRAINED_DIR / "vbet.pt"))
+    train = load_dataset(tiny).train  # DOWB and BODW
+    opening = opening_error(parts, train, steps=(0, 30))
+    seen = video_dependence(parts, train, steps=(0, 30))
+    assert set(opening) == {"DOWB", "BODW"} and all(v["demos"] == 1 for v in opening.values())
+    for order, first in (("DOWB", "D"), ("BODW", "B")):
+        assert opening[order]["mse"] == pytest.approx((seen[first][0]["own_mse"] + seen[first][30]["own_mse"]) / 2)
+    blind = copy.deepcopy(parts)
+    blind.encoder.module.sees_video = False
+    assert opening_error(blind, train, steps=(0, 30)) != opening
+
+
 def test_bottleneck_noise_separates_the_noise_from_what_the_video_says(tiny):
     """make run's committed WL-DM trains its head under noise, V-BET has none; the first tasks' distance
     is small for a policy that cannot see its video, and a split of one first task is refused."""

@@ -106,6 +106,39 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
 
 
 @torch.no_grad()
+def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4))) -> dict[str, dict[str, float]]:
+    """The policy's open-loop action error at the start of each demonstrated order: every demonstration of
+    ``split`` is acted on (argmax bins, as evaluated; its own video) at the expert's states of ``steps``
+    (clipped to its length), and per order (its letters, e.g. ``"BWOD"``) ``mse`` is the squared error
+    against the labels (mean over demonstrations, steps and action dimensions), with ``demos`` counted.
+
+    Closed loop, an opening the policy gets wrong sends every later task astray; open loop on the
+    training split, a large error for one order says the policy has not learned that order's start from
+    its own demonstrations (not a generalisation failure).
+    """
+    from wldm.envs.tasks import get_suite
+
+    cfg = parts.config
+    encoder, head = parts.encoder.module.eval(), parts.action_head.eval()
+    sampler = split.sampler(1, spec=WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames))
+    letters = get_suite(split.suite_name).letters
+    orders = ["".join(letters[i] for i in row) for row in split.episodes["tasks"].tolist()]
+    out: dict[str, dict[str, float]] = {}
+    for order in dict.fromkeys(orders):
+        demos = torch.tensor([e for e, o in enumerate(orders) if o == order])  # [n]
+        errors = []
+        for t in steps:
+            at = demos.new_full(demos.shape, t).minimum(split.episodes["length"][demos] - 1)  # [n]
+            b = sampler.gather(demos, at, torch.Generator().manual_seed(0))
+            loc, _ = encoder(b["observation"], b["mask"], b["demo", "video"] if encoder.sees_video else None,
+                             b["demo", "mask"] if encoder.sees_video else None, b["action"])
+            act = head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"][:, -1]))  # [n, A]
+            errors.append((act - b["action"][:, -1]).pow(2).mean(-1))  # [n]
+        out[order] = {"mse": float(torch.stack(errors).mean()), "demos": len(demos)}
+    return out
+
+
+@torch.no_grad()
 def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: int = 4, seed: int = 0) -> dict:
     """How much of ``h_v`` the noise of the information bottleneck hides, per step of ``steps``.
 
