@@ -2,7 +2,8 @@
 
 Prints, per checkpoint and demonstrated order, :func:`wldm.eval.diagnostics.opening_error`: the action
 error (argmax bins, each demonstration with its own video) at the expert's states of the first
-``--steps`` steps (every 4th), on the ``--split`` demonstrations. On the training split, an order whose
+``--steps`` steps (every 4th), on the ``--split`` demonstrations, acting on ``h_v``'s mean and on its
+samples, with the posterior's std. On the training split, an order whose
 opening errs far more than the others is one the policy has not learned from its own data.
 """
 
@@ -32,10 +33,12 @@ def main() -> None:
                for ckpt in args.checkpoints}
     orders = list(next(iter(results.values())))
     print(f"{args.split} split: action MSE over the first {args.steps} steps (every 4th), per order")
+    print("(each cell: on h_v's mean, as evaluated / on samples of h_v, as trained / the posterior's std)")
     print("| checkpoint | " + " | ".join(orders) + " |")
     print("|---|" + "---|" * len(orders))
     for ckpt, per_order in results.items():
-        print(f"| {ckpt} | " + " | ".join(f"{per_order[o]['mse']:.3f}" for o in orders) + " |")
+        cells = [f"{v['mse']:.3f} / {v['mse_sampled']:.3f} / {v['scale']:.2f}" for v in (per_order[o] for o in orders)]
+        print(f"| {ckpt} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -570,6 +570,9 @@ def test_opening_error_is_the_own_video_error_of_each_orders_demonstrations(tiny
     opening = opening_error(parts, train, steps=(0, 30))
     seen = video_dependence(parts, train, steps=(0, 30))
     assert set(opening) == {"DOWB", "BODW"} and all(v["demos"] == 1 for v in opening.values())
+    assert all(v["scale"] == 0 and v["mse_sampled"] == v["mse"] for v in opening.values())  # V-BET: deterministic
+    wldm = opening_error(parts_from_checkpoint(load_checkpoint(PRETRAINED_DIR / "wldm.pt")), train, steps=(0, 30))
+    assert all(v["scale"] > 1e-3 and v["mse_sampled"] != v["mse"] for v in wldm.values()), wldm
     for order, first in (("DOWB", "D"), ("BODW", "B")):
         assert opening[order]["mse"] == pytest.approx((seen[first][0]["own_mse"] + seen[first][30]["own_mse"]) / 2)
     blind = copy.deepcopy(parts)

@@ -106,11 +106,14 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
 
 
 @torch.no_grad()
-def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4))) -> dict[str, dict[str, float]]:
+def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)), draws: int = 4,
+                  seed: int = 0) -> dict[str, dict[str, float]]:
     """The policy's open-loop action error at the start of each demonstrated order: every demonstration of
     ``split`` is acted on (argmax bins, as evaluated; its own video) at the expert's states of ``steps``
     (clipped to its length), and per order (its letters, e.g. ``"BWOD"``) ``mse`` is the squared error
-    against the labels (mean over demonstrations, steps and action dimensions), with ``demos`` counted.
+    against the labels (mean over demonstrations, steps and action dimensions), with ``demos`` counted;
+    ``mse_sampled`` the same acting on ``draws`` samples ``loc + scale * eps`` of ``h_v`` (as BC trains the
+    head), and ``scale`` the posterior's std there (mean over its dimensions; 0 for a deterministic encoder).
 
     Closed loop, an opening the policy gets wrong sends every later task astray; open loop on the
     training split, a large error for one order says the policy has not learned that order's start from
@@ -123,18 +126,24 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)))
     sampler = split.sampler(1, spec=WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames))
     letters = get_suite(split.suite_name).letters
     orders = ["".join(letters[i] for i in row) for row in split.episodes["tasks"].tolist()]
+    noise = torch.Generator().manual_seed(seed)
     out: dict[str, dict[str, float]] = {}
     for order in dict.fromkeys(orders):
         demos = torch.tensor([e for e, o in enumerate(orders) if o == order])  # [n]
-        errors = []
+        errors, sampled, scales = [], [], []
         for t in steps:
             at = demos.new_full(demos.shape, t).minimum(split.episodes["length"][demos] - 1)  # [n]
             b = sampler.gather(demos, at, torch.Generator().manual_seed(0))
-            loc, _ = encoder(b["observation"], b["mask"], b["demo", "video"] if encoder.sees_video else None,
-                             b["demo", "mask"] if encoder.sees_video else None, b["action"])
-            act = head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"][:, -1]))  # [n, A]
-            errors.append((act - b["action"][:, -1]).pow(2).mean(-1))  # [n]
-        out[order] = {"mse": float(torch.stack(errors).mean()), "demos": len(demos)}
+            loc, scale = encoder(b["observation"], b["mask"], b["demo", "video"] if encoder.sees_video else None,
+                                 b["demo", "mask"] if encoder.sees_video else None, b["action"])
+            loc, scale, label = loc[:, -1], scale[:, -1], b["action"][:, -1]  # [n, D], [n, D], [n, A]
+            state = decoder_state(encoder, head, b["observation"][:, -1])
+            errors.append((head.act(loc, state=state) - label).pow(2).mean(-1))  # [n]
+            draw = [head.act(loc + scale * torch.randn(loc.shape, generator=noise), state=state) for _ in range(draws)]
+            sampled.append(torch.stack([(a - label).pow(2).mean(-1) for a in draw]).mean(0))  # [n]
+            scales.append(scale.mean(-1))  # [n]
+        out[order] = {"mse": float(torch.stack(errors).mean()), "mse_sampled": float(torch.stack(sampled).mean()),
+                      "scale": float(torch.stack(scales).mean()), "demos": len(demos)}
     return out
 
 
