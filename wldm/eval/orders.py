@@ -93,10 +93,10 @@ def first_completion_position(episodes: list[dict]) -> dict[str, dict[str, float
         demanded, done = e["combo"], e["completed"]
         where = "none" if not done else str(demanded.index(done[0]) + 1) if done[0] in demanded else "other"
         groups.setdefault(demanded[0], Counter())[where] += 1
+    keys = [str(k) for k in range(1, max((len(e["combo"]) for e in episodes), default=0) + 1)] + ["none"]
     out = {}
     for letter, counts in groups.items():
         n = sum(counts.values())
-        keys = [str(k) for k in range(1, max(len(e["combo"]) for e in episodes) + 1)] + ["none"]
         out[letter] = {k: counts[k] / n for k in keys} | ({"other": counts["other"] / n} if counts["other"] else {})
         out[letter]["episodes"] = n
     return out
