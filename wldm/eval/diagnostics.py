@@ -60,6 +60,21 @@ def representations(encoder, split, *, window: int, video_frames: int, frames: s
             "t": np.concatenate(ts)}
 
 
+def _windows_at(split, sampler, demos: torch.Tensor, t: int):
+    """The windows of the demonstrations ``demos`` ``[n]`` of ``split`` at step ``t``, clipped to each one's length."""
+    at = demos.new_full(demos.shape, t).minimum(split.episodes["length"][demos] - 1)  # [n]
+    return sampler.gather(demos, at, torch.Generator().manual_seed(0))
+
+
+def _last_step(encoder, head, b, demo=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """``(loc [n, D], scale [n, D], decoder state)`` of ``encoder`` at the last step of the windows ``b``,
+    conditioned on ``demo`` (a ``("demo", ...)`` sub-tensordict; ``None``: the windows' own videos)."""
+    demo = b["demo"] if demo is None else demo
+    loc, scale = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
+                         demo["mask"] if encoder.sees_video else None, b["action"])
+    return loc[:, -1], scale[:, -1], decoder_state(encoder, head, b["observation"][:, -1])
+
+
 @torch.no_grad()
 def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max_demos: int | None = None) -> dict:
     """Does the policy act on its video? At each step of ``steps``, every demonstration of ``split`` is
@@ -90,13 +105,11 @@ def video_dependence(parts, split, steps: tuple[int, ...] = (0, 15, 30, 60), max
         video = sampler.gather(swap, torch.zeros_like(swap), torch.Generator().manual_seed(0))["demo"]
         per_step = {}
         for t in steps:
-            at = own.new_full(own.shape, t).minimum(split.episodes["length"][own] - 1)  # [n]
-            b = sampler.gather(own, at, torch.Generator().manual_seed(0))
+            b = _windows_at(split, sampler, own, t)
             acts = []
             for demo in (b["demo"], video):
-                loc, _ = encoder(b["observation"], b["mask"], demo["video"] if encoder.sees_video else None,
-                                 demo["mask"] if encoder.sees_video else None, b["action"])
-                acts.append(head.act(loc[:, -1], state=decoder_state(encoder, head, b["observation"][:, -1])))  # [n, A]
+                loc, _, state = _last_step(encoder, head, b, demo)
+                acts.append(head.act(loc, state=state))  # [n, A]
             label = b["action"][:, -1]  # [n, A]
             per_step[int(t)] = {"own_mse": float((acts[0] - label).pow(2).mean()),
                                 "swapped_mse": float((acts[1] - label).pow(2).mean()),
@@ -124,20 +137,16 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)),
     cfg = parts.config
     encoder, head = parts.encoder.module.eval(), parts.action_head.eval()
     sampler = split.sampler(1, spec=WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames))
-    letters = get_suite(split.suite_name).letters
-    orders = ["".join(letters[i] for i in row) for row in split.episodes["tasks"].tolist()]
+    orders = [get_suite(split.suite_name).format(row) for row in split.episodes["tasks"].tolist()]
     noise = torch.Generator().manual_seed(seed)
     out: dict[str, dict[str, float]] = {}
     for order in dict.fromkeys(orders):
         demos = torch.tensor([e for e, o in enumerate(orders) if o == order])  # [n]
         errors, sampled, scales = [], [], []
         for t in steps:
-            at = demos.new_full(demos.shape, t).minimum(split.episodes["length"][demos] - 1)  # [n]
-            b = sampler.gather(demos, at, torch.Generator().manual_seed(0))
-            loc, scale = encoder(b["observation"], b["mask"], b["demo", "video"] if encoder.sees_video else None,
-                                 b["demo", "mask"] if encoder.sees_video else None, b["action"])
-            loc, scale, label = loc[:, -1], scale[:, -1], b["action"][:, -1]  # [n, D], [n, D], [n, A]
-            state = decoder_state(encoder, head, b["observation"][:, -1])
+            b = _windows_at(split, sampler, demos, t)
+            loc, scale, state = _last_step(encoder, head, b)  # [n, D], [n, D]
+            label = b["action"][:, -1]  # [n, A]
             errors.append((head.act(loc, state=state) - label).pow(2).mean(-1))  # [n]
             draw = [head.act(loc + scale * torch.randn(loc.shape, generator=noise), state=state) for _ in range(draws)]
             sampled.append(torch.stack([(a - label).pow(2).mean(-1) for a in draw]).mean(0))  # [n]
@@ -177,14 +186,9 @@ def bottleneck_noise(parts, split, steps: tuple[int, ...] = (0, 20, 40), draws: 
     noise = torch.Generator().manual_seed(seed)
     out: dict[int, dict[str, float]] = {}
     for t in steps:
-        at = demos.new_full(demos.shape, t).minimum(split.episodes["length"] - 1)  # [E]
-        b = sampler.gather(demos, at, torch.Generator().manual_seed(0))
-        video = b["demo"]["video"] if encoder.sees_video else None
-        video_mask = b["demo"]["mask"] if encoder.sees_video else None
-        loc, scale = encoder(b["observation"], b["mask"], video, video_mask, b["action"])
-        loc, scale = loc[:, -1], scale[:, -1]  # [E, D]
+        b = _windows_at(split, sampler, demos, t)
+        loc, scale, state = _last_step(encoder, head, b)  # [E, D], [E, D], [E, hidden] or None
         label = b["action"][:, -1]  # [E, A]
-        state = decoder_state(encoder, head, b["observation"][:, -1])  # [E, hidden] or None
         means = torch.stack([loc[first == g].mean(0) for g in groups])  # [G, D]
         pairs = torch.combinations(torch.arange(len(groups)))  # [P, 2]
         between = (means[pairs[:, 0]] - means[pairs[:, 1]]).pow(2).mean(-1).sqrt().mean()
