@@ -579,6 +579,26 @@ def test_opening_error_is_the_own_video_error_of_each_orders_demonstrations(tiny
     blind.encoder.module.sees_video = False
     assert opening_error(blind, train, steps=(0, 30)) != opening
 
+    # a head sure of one bin k: both bin measures are the share of the labels whose k-means bin is k
+    sure = copy.deepcopy(parts)
+    last = sure.action_head.mlp[-1]
+    K = sure.action_head.n_bins
+    labels = {order: torch.stack([train.episode(e)["action"][t] for t in (0, 30)])  # [2, A]
+              for order, e in (("DOWB", 0), ("BODW", 1))}
+    assert train.episodes["tasks"].tolist() == [[0, 1, 3, 2], [2, 1, 0, 3]]  # DOWB, BODW (letters DOBW)
+    k = int(sure.action_head.kmeans(labels["DOWB"][:1])[0])
+    with torch.no_grad():
+        last.weight[:K].zero_()
+        last.bias[:K] = -50.0
+        last.bias[k] = 50.0
+    measured = opening_error(sure, train, steps=(0, 30))
+    for order, label in labels.items():
+        share = float((sure.action_head.kmeans(label)[0] == k).float().mean())
+        assert measured[order]["bin_probability"] == pytest.approx(share, abs=1e-6)
+        assert measured[order]["bin_accuracy"] == share
+    assert measured["DOWB"]["bin_accuracy"] > 0
+    assert 0 < opening["DOWB"]["bin_probability"] < 1 and opening["DOWB"]["bin_probability"] != measured["DOWB"]["bin_probability"]
+
 
 def test_bottleneck_noise_separates_the_noise_from_what_the_video_says(tiny):
     """make run's committed WL-DM trains its head under noise, V-BET has none; the first tasks' distance

@@ -126,7 +126,12 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)),
     (clipped to its length), and per order (its letters, e.g. ``"BWOD"``) ``mse`` is the squared error
     against the labels (mean over demonstrations, steps and action dimensions), with ``demos`` counted;
     ``mse_sampled`` the same acting on ``draws`` samples ``loc + scale * eps`` of ``h_v`` (as BC trains the
-    head), and ``scale`` the posterior's std there (mean over its dimensions; 0 for a deterministic encoder).
+    head), and ``scale`` the posterior's std there (mean over its dimensions; 0 for a deterministic encoder);
+    ``bin_probability``, the head's softmax mass on the expert's bin (its action's k-means cluster, on
+    ``h_v``'s mean), and ``bin_accuracy``, how often the argmax is that bin.
+
+    Where every demonstration starts from one pose (Meta-World's composed scene), at step 0 only the video
+    says where to go: ``steps=(0,)`` measures how surely the policy reads its first task from the video.
 
     Closed loop, an opening the policy gets wrong sends every later task astray; open loop on the
     training split, a large error for one order says the policy has not learned that order's start from
@@ -142,17 +147,22 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)),
     out: dict[str, dict[str, float]] = {}
     for order in dict.fromkeys(orders):
         demos = torch.tensor([e for e, o in enumerate(orders) if o == order])  # [n]
-        errors, sampled, scales = [], [], []
+        errors, sampled, scales, expert_p, expert_hit = [], [], [], [], []
         for t in steps:
             b = _windows_at(split, sampler, demos, t)
             loc, scale, state = _last_step(encoder, head, b)  # [n, D], [n, D]
             label = b["action"][:, -1]  # [n, A]
             errors.append((head.act(loc, state=state) - label).pow(2).mean(-1))  # [n]
+            logits, _ = head(loc, state)  # [n, K]
+            expert_bin, _ = head.kmeans(label)  # [n]
+            expert_p.append(logits.softmax(-1).gather(-1, expert_bin[:, None]).squeeze(-1))  # [n]
+            expert_hit.append((logits.argmax(-1) == expert_bin).float())  # [n]
             draw = [head.act(loc + scale * torch.randn(loc.shape, generator=noise), state=state) for _ in range(draws)]
             sampled.append(torch.stack([(a - label).pow(2).mean(-1) for a in draw]).mean(0))  # [n]
             scales.append(scale.mean(-1))  # [n]
         out[order] = {"mse": float(torch.stack(errors).mean()), "mse_sampled": float(torch.stack(sampled).mean()),
-                      "scale": float(torch.stack(scales).mean()), "demos": len(demos)}
+                      "scale": float(torch.stack(scales).mean()), "bin_probability": float(torch.stack(expert_p).mean()),
+                      "bin_accuracy": float(torch.stack(expert_hit).mean()), "demos": len(demos)}
     return out
 
 
