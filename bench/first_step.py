@@ -70,8 +70,10 @@ def train_head(parts, split, steps: int, lr: float, offset_loss_scale: float, fo
     if head.state_dim:
         raise SystemExit("--head-steps trains a head that reads h_v alone (model.decoder_state: false)")
     spec = WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames)
-    batches = itertools.chain.from_iterable(split.sampler(64, spec=spec, seed=seed) for _ in itertools.count())
+    sampler = split.sampler(64, spec=spec, seed=seed)
+    batches = itertools.chain.from_iterable(sampler for _ in itertools.count())  # each pass its own epoch's order
     noise = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)  # the encoder's dropout draws from the global generator
     optimizer = torch.optim.Adam(head.parameters(), lr=lr)
     for step, b in zip(range(1, steps + 1), batches):
         encoder.train(encoder_dropout)
