@@ -35,7 +35,7 @@ def step0_features(parts, split) -> dict[str, np.ndarray]:
     demos = torch.arange(len(split))
     with torch.no_grad():
         loc, _, state = _last_step(encoder, head, _windows_at(split, sampler, demos, 0))  # [E, D]
-        hidden = head.mlp[1](head.mlp[0](decoder_input(loc, state, head.state_dim)))  # [E, hidden]
+        hidden = head.mlp[:-1](decoder_input(loc, state, head.state_dim))  # [E, hidden]: all but the output layer
     return {"h": loc.numpy(), "head": hidden.numpy(), "first": split.episodes["tasks"][:, 0].numpy(),
             "episode": demos.numpy()}
 
@@ -84,9 +84,9 @@ def train_head(parts, split, steps: int, lr: float, offset_loss_scale: float, fo
             h = loc + scale * torch.randn(loc.shape, generator=noise)
         head.train()
         logits, offsets = head(h)
-        focal, offset_error, _ = head.loss_terms(logits, offsets, b["action"], focal_gamma)  # [B, W]
+        per_step, _ = head.loss(logits, offsets, b["action"], focal_gamma, offset_loss_scale)  # [B, W]
         valid = b["mask"].float()
-        loss = ((focal + offset_loss_scale * offset_error) * valid).sum() / valid.sum()
+        loss = (per_step * valid).sum() / valid.sum()
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(head.parameters(), 1.0)

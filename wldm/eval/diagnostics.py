@@ -152,8 +152,9 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)),
             b = _windows_at(split, sampler, demos, t)
             loc, scale, state = _last_step(encoder, head, b)  # [n, D], [n, D]
             label = b["action"][:, -1]  # [n, A]
-            errors.append((head.act(loc, state=state) - label).pow(2).mean(-1))  # [n]
-            logits, _ = head(loc, state)  # [n, K]
+            logits, offsets = head(loc, state)  # [n, K], [n, K, A]
+            acted = head.reconstruct(logits.argmax(-1), offsets)  # [n, A]: head.act's argmax action
+            errors.append((acted - label).pow(2).mean(-1))  # [n]
             expert_bin, _ = head.kmeans(label)  # [n]
             expert_p.append(logits.softmax(-1).gather(-1, expert_bin[:, None]).squeeze(-1))  # [n]
             expert_hit.append((logits.argmax(-1) == expert_bin).float())  # [n]
