@@ -4,7 +4,8 @@ Every Meta-World demonstration starts from one pose, so the first action depends
 checkpoint this prints (1) a logistic-regression probe of the demonstration's first task from ``h_v``'s
 mean at step 0 and from the action head's hidden layer there (:func:`wldm.eval.diagnostics.probe`:
 fitted on half of the training demonstrations, scored on the other half; and fitted on the training
-orders, scored on the held-out ones), with the distance between each pair of first tasks' mean ``h_v``;
+orders, scored on the held-out ones, with what it reads the held-out ``--task`` openings as), with the
+distance between each pair of first tasks' mean ``h_v``;
 (2) :func:`wldm.eval.diagnostics.opening_error` at step 0, pooled over the orders that open with
 ``--task`` (default ``B``, the button) and over the others. ``--head-steps N`` then trains the action head
 alone (Adam at ``--lr``, gradients clipped at 1, batch 64) on samples of the frozen encoder's ``h_v`` over
@@ -26,6 +27,7 @@ import torch
 def step0_features(parts, split) -> dict[str, np.ndarray]:
     """``h_v``'s mean and the action head's hidden layer at step 0 of every demonstration of ``split``, with its first task."""
     from wldm.data.windows import WindowSpec
+    from wldm.envs.tasks import get_suite
     from wldm.eval.diagnostics import _last_step, _windows_at
     from wldm.modules.heads import decoder_input
 
@@ -36,8 +38,9 @@ def step0_features(parts, split) -> dict[str, np.ndarray]:
     with torch.no_grad():
         loc, _, state = _last_step(encoder, head, _windows_at(split, sampler, demos, 0))  # [E, D]
         hidden = head.mlp[:-1](decoder_input(loc, state, head.state_dim))  # [E, hidden]: all but the output layer
+    orders = np.array([get_suite(split.suite_name).format(row) for row in split.episodes["tasks"].tolist()])
     return {"h": loc.numpy(), "head": hidden.numpy(), "first": split.episodes["tasks"][:, 0].numpy(),
-            "episode": demos.numpy()}
+            "episode": demos.numpy(), "order": orders}
 
 
 def pooled_step0(parts, split, task: int) -> str:
@@ -56,6 +59,12 @@ def pooled_step0(parts, split, task: int) -> str:
                          f"argmax right {mean['bin_accuracy']:.2f}")
     orders = " ".join(f"{o} {v['mse']:.2f}" for o, v in per_order.items() if o[0] == letter)
     return " | ".join(cells) + f" | MSE per {letter}-first order: {orders}"
+
+
+def read_as(result: dict, task: int, letters: str) -> str:
+    """The classes a probe reads ``task``'s scored steps as, by share (``probe``'s ``read_as``)."""
+    shares = sorted(result.get("read_as", {}).get(task, {}).items(), key=lambda kv: -kv[1])
+    return " ".join(f"{letters[c]} {v:.2f}" for c, v in shares) or "none scored"
 
 
 def train_head(parts, split, steps: int, lr: float, offset_loss_scale: float, focal_gamma: float,
@@ -128,7 +137,12 @@ def main() -> None:
             held = probe(test, "first", features=features, fit=train)
             print(f"first task from {name} at step 0: training demonstrations {half['accuracy']:.2f} "
                   f"({args.task} first {half['per_class'].get(task, float('nan')):.2f}); fitted on the training orders, "
-                  f"held out {held['accuracy']:.2f} ({args.task} first {held['per_class'].get(task, float('nan')):.2f})")
+                  f"held out {held['accuracy']:.2f} ({args.task} first {held['per_class'].get(task, float('nan')):.2f}, "
+                  f"read as {read_as(held, task, suite.letters)})")
+            for order in dict.fromkeys(o for o in test["order"] if o[0] == args.task):
+                keep = test["order"] == order
+                alone = probe({k: v[keep] for k, v in test.items()}, "first", features=features, fit=train)
+                print(f"  held out {order}: read as {read_as(alone, task, suite.letters)}")
         means = {k: train["h"][train["first"] == k].mean(0) for k in np.unique(train["first"])}
         pairs = {suite.letters[i] + suite.letters[j]: float(np.linalg.norm(means[i] - means[j]))
                  for i, j in itertools.combinations(sorted(means), 2)}

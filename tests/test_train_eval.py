@@ -522,8 +522,9 @@ def test_hv_diagnostics_probe_and_plot(tiny, tmp_path):
     assert probe(reps, "current", fit=encoded(np.eye(4)))["accuracy"] == 1.0
     assert probe(reps, "current", fit=encoded(np.eye(4)[[1, 2, 3, 0]]))["accuracy"] == 0.0
     # per true class: a new demonstration that encodes only class 3 as the fitted ones encode class 0
-    per_class = probe(encoded(np.eye(4)[[0, 1, 2, 0]]), "current", fit=encoded(np.eye(4)))["per_class"]
-    assert per_class == {0: 1.0, 1: 1.0, 2: 1.0, 3: 0.0}
+    one_short = probe(encoded(np.eye(4)[[0, 1, 2, 0]]), "current", fit=encoded(np.eye(4)))
+    assert one_short["per_class"] == {0: 1.0, 1: 1.0, 2: 1.0, 3: 0.0}
+    assert one_short["read_as"][3] == {0: 1.0} and one_short["read_as"][1] == {1: 1.0}  # its misses read as class 0
 
 
 def test_probed_demonstrations_are_spread_over_the_splits_orders():
@@ -759,7 +760,8 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
     for table, suite, key in (("kitchen_width", "kitchen", "model.hidden"),
                               ("kitchen_window", "kitchen", "windows.window"),
                               ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout"),
-                              ("vdt_action_noise", "metaworld", "method.trunk.action_noise")):
+                              ("vdt_action_noise", "metaworld", "method.trunk.action_noise"),
+                              ("standardise", "metaworld", "model.standardise_obs")):
         entries = table_entries(cfg.tables[table])
         check_rows(table, suite, entries, [])
         for label, row_method, overrides in entries:
@@ -767,10 +769,10 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
             table1 = OmegaConf.to_container(row_config(suite, row_method, [], []), resolve=True)
             assert (not config_differences(table1, row)) == (not overrides), label  # the default row is table1's run
             if overrides:  # the label names the table's key first, e.g. "vbet window=40 positions=20"
-                assert str(OmegaConf.select(row, key)) == label.split()[1].split("=")[1], label
+                assert str(OmegaConf.select(row, key)).lower() == label.split()[1].split("=")[1], label
                 for override in overrides:
                     name, value = override.split("=")
-                    assert str(OmegaConf.select(row, name)) == value, (label, override)
+                    assert str(OmegaConf.select(row, name)).lower() == value, (label, override)
     # --quick sets every row's epochs and width: the rows that differ only by them would train one run
     with pytest.raises(ValueError, match=r"rows 'vbet' and 'vbet epochs=20' train the same run under the "
                                          r"profile's overrides \['epochs=3'"):

@@ -221,7 +221,8 @@ def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str
     With ``fit`` (other demonstrations' :func:`representations`, e.g. of the training orders) the
     probe is fitted on all of ``fit`` and scored on all of ``reps``; else on half of ``reps``'
     demonstrations and scored on the other half. ``per_class``: the accuracy on the scored steps of each
-    true class (e.g. each task, for ``target="current"``).
+    true class (e.g. each task, for ``target="current"``); ``read_as``: per true class, the share of its
+    scored steps the probe assigns to each class (what a miss is read as).
     """
     from sklearn.linear_model import LogisticRegression
     from sklearn.preprocessing import StandardScaler
@@ -240,10 +241,14 @@ def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str
         return {"accuracy": float("nan"), "majority": float("nan"), "n_test": int(te.sum())}
     scaler = StandardScaler().fit(fit_x[tr])
     clf = LogisticRegression(max_iter=2000).fit(scaler.transform(fit_x[tr]), fit_y[tr])
-    hit = clf.predict(scaler.transform(x[te])) == y[te]  # [n_test]
+    predicted = clf.predict(scaler.transform(x[te]))  # [n_test]
+    hit = predicted == y[te]
     majority = float(np.max(np.bincount(fit_y[tr])) / tr.sum())
     per_class = {int(c): float(hit[y[te] == c].mean()) for c in np.unique(y[te])}
-    return {"accuracy": float(hit.mean()), "majority": majority, "n_test": int(te.sum()), "per_class": per_class}
+    read_as = {int(c): {int(p): float((predicted[y[te] == c] == p).mean()) for p in np.unique(predicted[y[te] == c])}
+               for c in np.unique(y[te])}
+    return {"accuracy": float(hit.mean()), "majority": majority, "n_test": int(te.sum()), "per_class": per_class,
+            "read_as": read_as}
 
 
 def plot_trajectories(reps: dict[str, np.ndarray], task_names: list[str], path: str | Path, demos: int = 3) -> Path:
