@@ -27,8 +27,7 @@ import torch
 def step0_features(parts, split) -> dict[str, np.ndarray]:
     """``h_v``'s mean and the action head's hidden layer at step 0 of every demonstration of ``split``, with its first task."""
     from wldm.data.windows import WindowSpec
-    from wldm.envs.tasks import get_suite
-    from wldm.eval.diagnostics import _last_step, _windows_at
+    from wldm.eval.diagnostics import _last_step, _windows_at, demo_orders
     from wldm.modules.heads import decoder_input
 
     cfg = parts.config
@@ -38,7 +37,7 @@ def step0_features(parts, split) -> dict[str, np.ndarray]:
     with torch.no_grad():
         loc, _, state = _last_step(encoder, head, _windows_at(split, sampler, demos, 0))  # [E, D]
         hidden = head.mlp[:-1](decoder_input(loc, state, head.state_dim))  # [E, hidden]: all but the output layer
-    orders = np.array([get_suite(split.suite_name).format(row) for row in split.episodes["tasks"].tolist()])
+    orders = np.array(demo_orders(split))  # [E]
     return {"h": loc.numpy(), "head": hidden.numpy(), "first": split.episodes["tasks"][:, 0].numpy(),
             "episode": demos.numpy(), "order": orders}
 

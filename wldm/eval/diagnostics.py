@@ -18,6 +18,14 @@ from wldm.data.windows import WindowSpec
 from wldm.modules.heads import decoder_state
 
 
+def demo_orders(split) -> list[str]:
+    """The demanded order of each of ``split``'s demonstrations, as the suite writes it (e.g. ``"BDOW"``)."""
+    from wldm.envs.tasks import get_suite
+
+    suite = get_suite(split.suite_name)
+    return [suite.format(row) for row in split.episodes["tasks"].tolist()]
+
+
 def spread_demos(split, n: int | None = None) -> list[int]:
     """Indices of ``n`` of ``split``'s demonstrations (all if ``None``), taken in turn from each of its
     orders: a split stores its demonstrations order by order, so its first ``n`` would be one or two orders."""
@@ -137,12 +145,10 @@ def opening_error(parts, split, steps: tuple[int, ...] = tuple(range(0, 80, 4)),
     training split, a large error for one order says the policy has not learned that order's start from
     its own demonstrations (not a generalisation failure).
     """
-    from wldm.envs.tasks import get_suite
-
     cfg = parts.config
     encoder, head = parts.encoder.module.eval(), parts.action_head.eval()
     sampler = split.sampler(1, spec=WindowSpec(window=cfg.window, video_frames=cfg.video_frames, frames=cfg.frames))
-    orders = [get_suite(split.suite_name).format(row) for row in split.episodes["tasks"].tolist()]
+    orders = demo_orders(split)
     noise = torch.Generator().manual_seed(seed)
     out: dict[str, dict[str, float]] = {}
     for order in dict.fromkeys(orders):
@@ -244,9 +250,9 @@ def probe(reps: dict[str, np.ndarray], target: str, seed: int = 0, features: str
     predicted = clf.predict(scaler.transform(x[te]))  # [n_test]
     hit = predicted == y[te]
     majority = float(np.max(np.bincount(fit_y[tr])) / tr.sum())
-    per_class = {int(c): float(hit[y[te] == c].mean()) for c in np.unique(y[te])}
     read_as = {int(c): {int(p): float((predicted[y[te] == c] == p).mean()) for p in np.unique(predicted[y[te] == c])}
                for c in np.unique(y[te])}
+    per_class = {c: shares.get(c, 0.0) for c, shares in read_as.items()}
     return {"accuracy": float(hit.mean()), "majority": majority, "n_test": int(te.sum()), "per_class": per_class,
             "read_as": read_as}
 
