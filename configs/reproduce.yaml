@@ -127,13 +127,14 @@ tables:
        grid: {row: V-BET, col: "window 40, BC at its last 20"}}   # window 20's BC labels per batch, 40 steps of history
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: "window 20"}}
     - {label: "wldm window=40", method: wldm, overrides: [windows.window=40], grid: {row: WL-DM, col: "window 40"}}
-  standardise:                # observations and state video frames standardised by the training split's statistics
-                              # (model.standardise_obs) against raw (the default; table1's rows, shared): raw, Meta-World's
-                              # button moves its two state dims by 0.06 where the door's angle moves by 1.5
-    - {label: vbet, method: vbet, grid: {row: V-BET, col: raw}}
-    - {label: "vbet standardise_obs=true", method: vbet, overrides: [model.standardise_obs=true], grid: {row: V-BET, col: standardised}}
-    - {label: wldm, method: wldm, grid: {row: WL-DM, col: raw}}
-    - {label: "wldm standardise_obs=true", method: wldm, overrides: [model.standardise_obs=true], grid: {row: WL-DM, col: standardised}}
+  standardise:                # Meta-World (`--suite metaworld`): observations and state video frames standardised by the
+                              # training split's statistics (model.standardise_obs, experiment=mw's default; table1's rows,
+                              # shared) against raw (C-BeT's): raw, the button moves its two state dims by 0.06 where the
+                              # door's angle moves by 1.5 (bench/state_scales.py)
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: standardised}}
+    - {label: "vbet standardise_obs=false", method: vbet, overrides: [model.standardise_obs=false], grid: {row: V-BET, col: raw}}
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: standardised}}
+    - {label: "wldm standardise_obs=false", method: wldm, overrides: [model.standardise_obs=false], grid: {row: WL-DM, col: raw}}
   vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
                               # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale;
                               # at 1 it never sees an action (the control: the DT layout, V-BET's information)

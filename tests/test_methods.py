@@ -185,3 +185,12 @@ def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_o
 def test_kitchen_anneals_its_learning_rate_and_meta_world_keeps_c_bets_constant_one():
     assert load_config("train", ["experiment=kitchen", "method=vbet"]).lr_schedule == "cosine"
     assert load_config("train", ["experiment=mw", "method=vbet"]).lr_schedule == "constant"
+
+
+@pytest.mark.parametrize("method", ["wldm", "vbet", "vdt", "vima"])
+def test_meta_world_standardises_its_observations_and_kitchen_keeps_them_raw(method):
+    # measured on Meta-World's training combinations (configs/experiment/mw.yaml); C-BeT's raw frames on Kitchen
+    assert load_config("train", ["experiment=mw", f"method={method}"]).model.standardise_obs is True
+    assert load_config("train", ["experiment=kitchen", f"method={method}"]).model.standardise_obs is False
+    raw = load_config("train", ["experiment=mw", f"method={method}", "model.standardise_obs=false"])
+    assert raw.model.standardise_obs is False

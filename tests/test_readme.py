@@ -18,7 +18,8 @@ def test_the_readmes_examples_run(tmp_path):
     substitutions = [
         ('pixels=True, image_size=64', 'pixels=False'),  # (rendering adds nothing the example checks)
         ('load_dataset("data/mw")', f'load_dataset("{data}")'),
-        ('make_policy("gpt", data)', 'make_policy("gpt", data, hidden=32, layers=1, heads=2)'),
+        ('make_policy("gpt", data, standardise_obs=True)',
+         'make_policy("gpt", data, standardise_obs=True, hidden=32, layers=1, heads=2)'),
         ('for epoch in range(30):', 'for epoch in range(1):'),
         ('    for batch in data.train.sampler(batch_size=64, seed=epoch):',
          '    for _, batch in zip(range(2), data.train.sampler(batch_size=64, seed=epoch)):'),

@@ -1226,6 +1226,25 @@ def test_reproduce_reports_the_floor_per_seed_and_reuses_it(tiny, tmp_path):
     assert not (tmp_path / "refused-mw-quick").exists()
 
 
+def test_grid_gives_one_seeds_avg_over_combinations_and_several_seeds_mean_over_seeds():
+    from wldm.reproduce.report import grid_lines
+
+    def report(*ordered: int) -> EvalReport:  # one episode per combination, its ordered count
+        combos = ["ODWB", "DOBW"][: len(ordered)]
+        return EvalReport("metaworld", combos, [{"combo": c, "video": 0, "run": 0, "ordered": o, "set": 4, "steps": 10}
+                                                for c, o in zip(combos, ordered)])
+
+    spec = [{"label": "a", "method": "wldm", "grid": {"row": "a1=1", "col": "a2=1"}},
+            {"label": "b", "method": "wldm", "grid": {"row": "a1=1", "col": "a2=2"}}]
+    one = grid_lines(spec, [[report(1, 3)], [report(4, 4)]])
+    assert "over the held-out combinations" in one[0] and one[-1] == "| a1=1 | 2.00 ± 1.00 | 4.00 ± 0.00 |"
+    seeds = grid_lines(spec, [[report(1, 3), report(4, 4)], [report(0, 0), report(2, 2)]])  # Avgs 2, 4 and 0, 2
+    assert "over training seeds" in seeds[0] and seeds[-1] == "| a1=1 | 3.00 ± 1.00 | 1.00 ± 1.00 |"
+    assert grid_lines([spec[0], {"label": "c", "method": "vbet"}], [[report(1)], [report(2)]]) == []
+    with pytest.raises(ValueError, match="1 rows of reports for the spec's 2 rows"):
+        grid_lines(spec, [[report(1)]])
+
+
 def test_report_averages_per_combination_then_over_combinations():
     from wldm.eval.evaluate import EvalReport
 

@@ -21,19 +21,29 @@ def per_combo_lines(reports) -> list[str]:
     return lines
 
 
-def grid_lines(spec, reports) -> list[str]:
-    """The ordered-count Avg +- std of each row in a grid, as the paper's Table 8 (alpha1 rows x
-    alpha2 columns), for table specs whose every row names its ``grid: {row, col}`` cell; else ``[]``."""
+def grid_lines(spec, reports: list[list]) -> list[str]:
+    """The ordered count of each row in a grid, as the paper's Table 8 (alpha1 rows x alpha2 columns), for table
+    specs whose every row names its ``grid: {row, col}`` cell; else ``[]``. ``reports``: per row of ``spec``, its
+    reports, one per training seed. A cell is the Avg ± std over the held-out combinations for one seed, and the
+    mean ± std over seeds of the Avg for several."""
     cells = [None if isinstance(item, str) else item.get("grid") for item in spec]
     if not cells or any(c is None for c in cells):
         return []
+    if len(reports) != len(cells):
+        raise ValueError(f"grid_lines: {len(reports)} rows of reports for the spec's {len(cells)} rows")
     rows = list(dict.fromkeys(str(c["row"]) for c in cells))
     cols = list(dict.fromkeys(str(c["col"]) for c in cells))
+    seeds = {len(row_reports) for row_reports in reports}
     value = {}
-    for c, report in zip(cells, reports):
-        s = report.summary()
-        value[str(c["row"]), str(c["col"])] = f"{s['ordered_mean']:.2f} ± {s['ordered_std']:.2f}"
-    lines = ["Ordered success count (Avg ± std over the held-out combinations):", "",
+    for c, row_reports in zip(cells, reports):
+        if len(row_reports) == 1:
+            s = row_reports[0].summary()
+            value[str(c["row"]), str(c["col"])] = f"{s['ordered_mean']:.2f} ± {s['ordered_std']:.2f}"
+        elif row_reports:
+            value[str(c["row"]), str(c["col"])] = spread([r.summary()["ordered_mean"] for r in row_reports])
+    over = ("the held-out combinations" if seeds == {1} else
+            "training seeds of the held-out Avg" if 1 not in seeds else "the held-out combinations (one seed) or seeds")
+    lines = [f"Ordered success count (Avg ± std over {over}):", "",
              "| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
     lines += [f"| {r} | " + " | ".join(value.get((r, c), "") for c in cols) + " |" for r in rows]
     return lines

@@ -124,7 +124,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     lines += per_combo_lines(rows) + [""]
     if len(seeds) > 1 or len(bins) > 1:
         lines += seed_lines(by_row, bins) + [""]
-    grid = grid_lines(cfg.tables[table], [rs[0].report for rs in by_row.values()] if len(seeds) == 1 else [])
+    grid = grid_lines(cfg.tables[table], [[r.report for r in rs] for rs in by_row.values()])
     if grid:
         lines += grid + [""]
     if validation:
