@@ -17,8 +17,11 @@ SMALL = ["model.hidden=16", "model.layers=1", "model.heads=2"]
 
 
 def shapes() -> SimpleNamespace:
+    """A dataset's shapes, k-means and training statistics (Meta-World standardises its observations)."""
     torch.manual_seed(0)
-    return SimpleNamespace(obs_dim=20, act_dim=4, kmeans=ActionKMeans(torch.rand(8, 4) * 2 - 1), meta={})
+    observations = torch.randn(100, 20) * torch.rand(20)  # [steps, obs_dim]
+    train = SimpleNamespace(observation_statistics=lambda: (observations.mean(0), observations.std(0)))
+    return SimpleNamespace(obs_dim=20, act_dim=4, kmeans=ActionKMeans(torch.rand(8, 4) * 2 - 1), meta={}, train=train)
 
 
 def test_hyperparameters_are_the_keyword_arguments_of_the_loss_and_of_those_it_passes_them_to():
@@ -194,3 +197,14 @@ def test_meta_world_standardises_its_observations_and_kitchen_keeps_them_raw(met
     assert load_config("train", ["experiment=kitchen", f"method={method}"]).model.standardise_obs is False
     raw = load_config("train", ["experiment=mw", f"method={method}", "model.standardise_obs=false"])
     assert raw.model.standardise_obs is False
+
+
+def test_standardising_without_a_training_split_is_refused_by_name():
+    from wldm.modules import make_policy
+
+    no_split = shapes()
+    del no_split.train
+    with pytest.raises(ValueError, match=r"standardise_obs=True needs a dataset with a training split .* got "
+                                         r"SimpleNamespace"):
+        make_policy("gpt", no_split, standardise_obs=True, hidden=16, layers=1, heads=2)
+    make_policy("gpt", no_split, standardise_obs=False, hidden=16, layers=1, heads=2)

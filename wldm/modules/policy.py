@@ -174,7 +174,13 @@ def make_policy(
     if cfg.skill_head:
         parts.skill_head = SkillHead(repr_dim, kmeans.n_clusters, cfg.skill_horizon, state_dim=state_dim)
     if cfg.standardise_obs and dataset is not None:  # (without a dataset: the statistics come with the weights)
-        stats = dataset.train.observation_statistics()
+        split = getattr(dataset, "train", None)
+        if split is None or not hasattr(split, "observation_statistics"):
+            raise ValueError(f"standardise_obs=True needs a dataset with a training split (a DemoDataset, whose "
+                             f".train gives the observation statistics), got {type(dataset).__name__}; pass "
+                             f"dataset=None and set_observation_statistics(mean, std) on the encoders, or "
+                             f"standardise_obs=False")
+        stats = split.observation_statistics()
         for module in (parts.encoder, parts.prior):
             if module is not None:
                 module.module.set_observation_statistics(*stats)
