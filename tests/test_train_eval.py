@@ -148,11 +148,19 @@ def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_
 def _row_that_fails_or_waits(label: str, flag: str) -> str:
     import wldm.reproduce.pool as rp
 
-    if label == "bad":
+    import time
+
+    started = Path(flag, "slow started")
+    if label == "bad":  # fails once "slow" runs, however long its worker took to unpickle and start it
+        deadline = time.monotonic() + 120
+        while not started.exists():
+            assert time.monotonic() < deadline, "the slow row never started"
+            time.sleep(0.05)
         raise ValueError("bad row's config")
     if label == "slow":
-        # held until "bad" has failed, however long the other worker takes to unpickle and start it; then
-        # each queued row is taken after the stop was set, by this worker or by the one that failed
+        # held until "bad" has failed; then each queued row is taken after the stop was set, by this worker
+        # or by the one that failed
+        started.write_text("")
         assert rp._stop.wait(timeout=120), "the failed row never set the stop event"
     Path(flag, label).write_text("")
     return label
