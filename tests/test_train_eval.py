@@ -3,6 +3,7 @@
 import json
 import os
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -147,8 +148,6 @@ def test_reproduce_workers_count_their_rows_and_a_row_left_alone_takes_the_idle_
 
 def _row_that_fails_or_waits(label: str, flag: str) -> str:
     import wldm.reproduce.pool as rp
-
-    import time
 
     started = Path(flag, "slow started")
     if label == "bad":  # fails once "slow" runs, however long its worker took to unpickle and start it
