@@ -33,16 +33,15 @@ def grid_lines(spec, reports: list[list]) -> list[str]:
         raise ValueError(f"grid_lines: {len(reports)} rows of reports for the spec's {len(cells)} rows")
     rows = list(dict.fromkeys(str(c["row"]) for c in cells))
     cols = list(dict.fromkeys(str(c["col"]) for c in cells))
-    seeds = {len(row_reports) for row_reports in reports}
+    one_seed = all(len(row_reports) == 1 for row_reports in reports)  # (every row has the table's seeds)
     value = {}
     for c, row_reports in zip(cells, reports):
-        if len(row_reports) == 1:
+        if one_seed:
             s = row_reports[0].summary()
             value[str(c["row"]), str(c["col"])] = f"{s['ordered_mean']:.2f} ± {s['ordered_std']:.2f}"
-        elif row_reports:
+        else:
             value[str(c["row"]), str(c["col"])] = spread([r.summary()["ordered_mean"] for r in row_reports])
-    over = ("the held-out combinations" if seeds == {1} else
-            "training seeds of the held-out Avg" if 1 not in seeds else "the held-out combinations (one seed) or seeds")
+    over = "the held-out combinations" if one_seed else "training seeds of the held-out Avg"
     lines = [f"Ordered success count (Avg ± std over {over}):", "",
              "| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
     lines += [f"| {r} | " + " | ".join(value.get((r, c), "") for c in cols) + " |" for r in rows]
