@@ -988,6 +988,8 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     from omegaconf import OmegaConf
 
     from wldm.reproduce import reproduce
+    from wldm.reproduce.status import table_status
+    from wldm.reproduce.table import stored_seeds
 
     def table_cfg(out: Path, *extra: str):
         cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
@@ -1014,6 +1016,11 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     (store / "notes.json").write_text(json.dumps({"not": "an evaluation"}))
     shutil.rmtree(first)
     second = tmp_path / "second"
+    # --status says which rows the table would read back, and runs nothing
+    cfg = table_cfg(second, f"stored_evals=[{store}]")
+    status = table_status("pair", cfg, quick=True, stored=stored_seeds("pair", cfg, quick=True))
+    assert status.endswith(f"] wldm: read from {store / 'wldm_seed0_heldout.json'} | vbet: queued"), status
+    assert not (second / "runs").exists()
     text = reproduce("pair", table_cfg(second, f"stored_evals=[{store}]"), quick=True).read_text()
     after = json.loads((second / "results" / "pair-mw-quick.json").read_text())["rows"]
     assert not (second / "runs" / "mw-quick" / "wldm" / "last.pt").exists()  # read back, not trained

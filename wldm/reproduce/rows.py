@@ -107,6 +107,15 @@ def stored_row(folders: tuple[str, ...], cfg: DictConfig, data, ev: dict, *, lab
     return RowResult(reports, 0.0, False, f"stored {heldout_file}", checks, 0.0, True, seed, stored=heldout_file)
 
 
+def row_run_config(suite: str, method: str, overrides: list[str], *, data_dir: Path, out: Path, seed: int,
+                   extra_train: list[str], threads: int | Callable[[], int] | None = None) -> DictConfig:
+    """The training config of one table row and seed, run in ``out`` on the table's data ``data_dir`` (unless
+    the row names its own); a fixed number of ``threads`` is part of it, a function asked as it goes is not."""
+    fixed = [f"threads={threads}"] if isinstance(threads, int) else []
+    return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
+                                      *overrides, *fixed], extra_train)
+
+
 def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
     """Train (or resume) one table row and evaluate it.
 
@@ -154,9 +163,8 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     set_phase(own_dir, "starting")
 
     def config(out: Path) -> DictConfig:
-        fixed = [f"threads={threads}"] if isinstance(threads, int) else []
-        return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
-                                          *overrides, *fixed], extra_train)
+        return row_run_config(suite, method, overrides, data_dir=data_dir, out=out, seed=seed,
+                              extra_train=extra_train, threads=threads)
 
     run_cfg = config(run_dir)
     data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one

@@ -38,14 +38,19 @@ def duration_text(seconds: float) -> str:
     return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
-def status_line(labels: list[str], runs: Path, since: float | None, ages: bool = False) -> str:
+def status_line(labels: list[str], runs: Path, since: float | None, ages: bool = False,
+                stored: dict[str, str] | None = None) -> str:
     """``[hh:mm:ss] wldm: step 5940/23000 (6.5/s, 44 min left) | vbet: evaluating | ...``: each row's phase,
     from the ``progress.json`` of its run directory (``queued`` if it has none, or one older than ``since``);
-    the time left is the row's training at its last rate. ``ages``: also how long ago each was written."""
+    the time left is the row's training at its last rate. ``ages``: also how long ago each was written.
+    ``stored``: rows read back from stored evaluations instead (label -> file), ``read from <file>``."""
     from wldm.train import PROGRESS_FILE
 
     parts = []
     for label in labels:
+        if stored and label in stored:
+            parts.append(f"{label}: read from {stored[label]}")
+            continue
         state = read_progress(runs / run_name(label), since)
         phase = state.get("phase", "queued")
         if phase == "train":
@@ -104,12 +109,13 @@ class CommandClock:
         write_json_atomic(self.path, {"commands": self.commands})
 
 
-def table_status(table: str, cfg: DictConfig, quick: bool = False) -> str:
+def table_status(table: str, cfg: DictConfig, quick: bool = False, stored: dict[str, str] | None = None) -> str:
     """Where ``table``'s rows stand, read from their runs' ``progress.json`` and the table's
-    ``commands.json``; runs nothing (``wldm reproduce TABLE --status``)."""
+    ``commands.json``; runs nothing (``wldm reproduce TABLE --status``). ``stored``: the rows that
+    ``stored_evals`` holds (:func:`wldm.reproduce.table.stored_seeds`), which the table reads back."""
     out, runs, _ = table_dirs(table, cfg, quick)
     labels = [seed_label(label, s) for label, *_ in table_entries(cfg.tables[table]) for s in table_seeds(cfg)]
-    lines = [status_line(labels, runs, since=None, ages=True)]
+    lines = [status_line(labels, runs, since=None, ages=True, stored=stored)]
     if (out / "table.md").exists():
         lines.append(f"table: {out / 'table.md'}")
     commands = read_commands(out)

@@ -15,7 +15,7 @@ from wldm.config import import_modules, load_config
 from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
 from wldm.reproduce.pool import run_rows
 from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
-from wldm.reproduce.rows import run_row
+from wldm.reproduce.rows import row_run_config, run_row, stored_row
 from wldm.reproduce.stored import check_folders
 from wldm.reproduce.specs import (
     EXPERIMENTS,
@@ -37,6 +37,59 @@ from wldm.reproduce.specs import (
 from wldm.reproduce.status import COMMANDS_FILE, CommandClock, table_status
 
 
+def table_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:
+    """The training overrides every row of the table gets: its profile's and precision's, the user's
+    ``imports`` (imported here, for the checks) and ``checkpoint_every``."""
+    extra = profile_train_overrides(cfg, quick, precision)
+    imports = [str(m) for m in cfg.get("imports") or []]
+    if imports:  # the rows' trunks may be the user's: imported here (checks) and by each row's training
+        import_modules(imports)
+        extra.append(f"imports=[{','.join(imports)}]")
+    every = cfg.get("checkpoint_every")
+    if every is not None:
+        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
+            raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
+        extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
+    return extra
+
+
+def validation_protocol(cfg: DictConfig) -> dict | None:
+    """The evaluation on the training combinations that ``validation`` asks for, or ``None``."""
+    val = cfg.get("validation") or {}
+    return ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
+            if val.get("enabled") else None)
+
+
+def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, str]:
+    """Each row and seed of ``table`` (its :func:`seed_label`) whose every evaluation is among ``stored_evals``,
+    with the held-out file it would be read back from instead of trained; runs nothing. A row whose data is
+    not collected yet has none (its hash is unknown)."""
+    from wldm.data import load_dataset
+
+    folders = tuple(str(f) for f in cfg.get("stored_evals") or [])
+    if not folders:
+        return {}
+    check_folders(list(folders))
+    _, runs, precision = table_dirs(table, cfg, quick)
+    extra = table_train_overrides(cfg, quick, precision)
+    ev, validation = table_eval_protocol(cfg, quick), validation_protocol(cfg)
+    data_dir, loaded, found = table_data_dir(cfg), {}, {}
+    for seed in table_seeds(cfg):
+        for label, method, overrides in table_entries(cfg.tables[table]):
+            run_cfg = row_run_config(cfg.suite, method, overrides, data_dir=data_dir, out=runs / run_name(label),
+                                     seed=seed, extra_train=extra)
+            where = (str(run_cfg.dataset), run_cfg.get("split"))
+            if not (Path(where[0]) / "meta.json").exists():
+                continue
+            if where not in loaded:
+                loaded[where] = load_dataset(where[0], split=where[1])
+            row = stored_row(folders, run_cfg, loaded[where], ev, label=label, suite=cfg.suite, seed=seed,
+                             bins=table_bins(cfg), validation=validation)
+            if row is not None:
+                found[seed_label(label, seed)] = row.stored
+    return found
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
     """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
 
@@ -51,16 +104,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
     out, runs, precision = table_dirs(table, cfg, quick)
     entries = table_entries(cfg.tables[table])
-    extra = profile_train_overrides(cfg, quick, precision)
-    imports = [str(m) for m in cfg.get("imports") or []]
-    if imports:  # the rows' trunks may be the user's: imported here (checks) and by each row's training
-        import_modules(imports)
-        extra.append(f"imports=[{','.join(imports)}]")
-    every = cfg.get("checkpoint_every")
-    if every is not None:
-        if not isinstance(every, int) or isinstance(every, bool) or every < 1:
-            raise ValueError(f"checkpoint_every must be a positive number of optimizer steps or null, got {every!r}")
-        extra.append(f"checkpoint_every={every}")  # how often, not what a row trains: runs stay resumable and shared
+    extra = table_train_overrides(cfg, quick, precision)
     share, reuse_evals = cfg.get("share_idle_cores", False), cfg.get("reuse_evals", True)
     for key, flag in (("share_idle_cores", share), ("reuse_evals", reuse_evals)):
         if not isinstance(flag, bool):
@@ -94,9 +138,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     if jobs > 1:
         threads = threads or max(1, (os.cpu_count() or 1) // jobs)
         extra.append("log.progress=false")  # parallel bars would interleave
-    val = cfg.get("validation") or {}
-    validation = ({"videos_per_combo": int(val.videos_per_combo), "runs_per_video": int(val.runs_per_video)}
-                  if val.get("enabled") else None)
+    validation = validation_protocol(cfg)
     row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
                   ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
                   stored_evals=tuple(str(f) for f in stored_evals))
@@ -168,7 +210,7 @@ def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int
         check_table(table, cfg)
         cfg.tables[table] = select_rows(table, cfg.tables[table], list(rows))
     if status:
-        print(table_status(table, cfg, quick=quick))
+        print(table_status(table, cfg, quick=quick, stored=stored_seeds(table, cfg, quick)))
         return None
     if estimate:
         from wldm.reproduce.estimate import estimate as estimate_table
