@@ -66,25 +66,24 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
     not collected yet has none (its hash is unknown)."""
     from wldm.data import load_dataset
 
-    folders = tuple(str(f) for f in cfg.get("stored_evals") or [])
+    folders = tuple(str(f) for f in cfg.get("stored_evals") or [])  # (checked by stored_row)
     if not folders:
         return {}
-    check_folders(list(folders))
     _, runs, precision = table_dirs(table, cfg, quick)
     extra = table_train_overrides(cfg, quick, precision)
-    ev, validation = table_eval_protocol(cfg, quick), validation_protocol(cfg)
+    ev, validation, bins = table_eval_protocol(cfg, quick), validation_protocol(cfg), table_bins(cfg)
     data_dir, loaded, found = table_data_dir(cfg), {}, {}
     for seed in table_seeds(cfg):
         for label, method, overrides in table_entries(cfg.tables[table]):
             run_cfg = row_run_config(cfg.suite, method, overrides, data_dir=data_dir, out=runs / run_name(label),
                                      seed=seed, extra_train=extra)
-            where = (str(run_cfg.dataset), run_cfg.get("split"))
-            if not (Path(where[0]) / "meta.json").exists():
+            dataset, split = str(run_cfg.dataset), run_cfg.get("split")
+            if not (Path(dataset) / "meta.json").exists():
                 continue
-            if where not in loaded:
-                loaded[where] = load_dataset(where[0], split=where[1])
-            row = stored_row(folders, run_cfg, loaded[where], ev, label=label, suite=cfg.suite, seed=seed,
-                             bins=table_bins(cfg), validation=validation)
+            if (dataset, split) not in loaded:
+                loaded[dataset, split] = load_dataset(dataset, split=split)
+            row = stored_row(folders, run_cfg, loaded[dataset, split], ev, label=label, suite=cfg.suite, seed=seed,
+                             bins=bins, validation=validation)
             if row is not None:
                 found[seed_label(label, seed)] = row.stored
     return found
