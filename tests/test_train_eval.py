@@ -359,8 +359,11 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     assert made["dataset_hash"] == made["trained_dataset_hash"] == data.hash
     assert made["train_config"] == load_checkpoint(Path(run) / "last.pt")["config"] and made["seed"] == 0
     window = made["train_config"]["windows"]["window"]
-    assert made["protocol"] == {"combos": ["ODWB"], "videos_per_combo": 1, "runs_per_video": 2,
-                                "max_episode_steps": 40, "bins": "argmax", "history": window}
+    # a table row's keys (the training window's history is every row's, so it is left out)
+    assert made["protocol"] == {"suite": "metaworld", "combos": ["ODWB"], "videos_per_combo": 1, "runs_per_video": 2,
+                                "max_episode_steps": 40, "frames": "state",
+                                "video_frames": parts_from_checkpoint(load_checkpoint(Path(run) / "last.pt")).config.video_frames,
+                                "seed": 0, "label": "wldm", "workers": 1, "envs_per_combo": None, "bins": "argmax"}
     assert made["version"] == wldm.__version__ and made["commit"] == git_commit() != "unknown"
     assert "torch" in made["machine"] and made["date"][:4].isdigit()
     assert EvalReport.load(out).provenance == made
@@ -1050,6 +1053,63 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     with pytest.raises(ValueError, match=r"stored_evals must be a list of folders, got '.*store'"):
         reproduce("pair", table_cfg(tmp_path / "fourth", f"stored_evals={store}"), quick=True)
     assert not (tmp_path / "fourth" / "runs").exists()
+
+
+def test_a_table_reads_back_the_evaluations_that_wldm_eval_wrote_of_its_checkpoints(tiny, tmp_path):
+    """`wldm eval` of a row's checkpoint under the row's protocol (here the sampled bins the table did not
+    run) is read back by `stored_evals` as the row's own evaluation would be, its combinations listed where
+    the row names the split; a shorter history is not."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from wldm.eval.run import evaluate_checkpoint
+    from wldm.reproduce import reproduce
+
+    def table_cfg(out: Path, *extra: str):
+        cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
+                                        "eval.max_episode_steps=20", "validation.enabled=true", "validation.videos_per_combo=1",
+                                        "validation.runs_per_video=1", *extra])
+        OmegaConf.set_struct(cfg, False)
+        cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2",
+                           "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
+                           "log.wandb=false", "log.progress=false"]
+        cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 2}
+        cfg.tables.pair = ["wldm"]
+        return cfg
+
+    first = tmp_path / "first"
+    reproduce("pair", table_cfg(first, "eval.bins=[argmax]"), quick=True)
+    run = first / "runs" / "mw-quick" / "wldm"
+    store = tmp_path / "store"
+    store.mkdir()
+    shutil.copy(run / "eval-argmax" / "results.json", store / "heldout_argmax.json")
+    shutil.copy(run / "eval-train-argmax" / "results.json", store / "train_argmax.json")
+
+    def wldm_eval(out: str, *extra: str) -> dict:
+        evaluate_checkpoint(load_config("eval", [f"checkpoint={run / 'last.pt'}", "sample=true", "max_episode_steps=20",
+                                                 "progress=false", f"out_dir={tmp_path / out}", *extra]))
+        return json.loads((tmp_path / out / "results.json").read_text())
+
+    held = wldm_eval("held", "combos=test", "videos_per_combo=1", "runs_per_video=2")
+    train_combos = wldm_eval("train", "combos=train", "videos_per_combo=1", "runs_per_video=1")
+    short = wldm_eval("short", "combos=test", "videos_per_combo=1", "runs_per_video=2", "history=2")
+    (store / "heldout_sampled.json").write_text(json.dumps(held))
+    (store / "train_sampled.json").write_text(json.dumps(train_combos))
+    shutil.rmtree(first)
+
+    both = table_cfg(tmp_path / "second", "eval.bins=[argmax,sampled]", f"stored_evals=[{store}]")
+    reproduce("pair", both, quick=True)
+    assert not (tmp_path / "second" / "runs" / "mw-quick" / "wldm" / "last.pt").exists()  # read back, not trained
+    row = json.loads((tmp_path / "second" / "results" / "pair-mw-quick.json").read_text())["rows"]["wldm"]
+    sampled = EvalReport.from_saved(held).summary()
+    assert row["by_bins"]["sampled"]["heldout_ordered"] == [sampled["ordered_mean"]]
+    assert row["by_bins"]["sampled"]["train_ordered"] == [EvalReport.from_saved(train_combos).summary()["ordered_mean"]]
+    # an evaluation that acted with fewer observations than the row does is not the row's
+    (store / "heldout_sampled.json").write_text(json.dumps(short))
+    reproduce("pair", table_cfg(tmp_path / "third", "eval.bins=[argmax,sampled]", f"stored_evals=[{store}]"),
+              quick=True)
+    assert (tmp_path / "third" / "runs" / "mw-quick" / "wldm" / "last.pt").exists()
 
 
 def test_a_table_runs_its_rows_in_order_each_on_the_first_free_worker():

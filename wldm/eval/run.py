@@ -41,9 +41,15 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
     policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=cfg.get("history"))
     history = policy.window  # observations it keeps (null: the training window)
-    protocol = {"combos": combos, "videos_per_combo": int(cfg.videos_per_combo),
+    # the keys a table row's evaluation records, so that `stored_evals` reads this one back for that row; a
+    # history shorter than the training window is a protocol no row runs, and is recorded only then
+    protocol = {"suite": dataset.suite, "videos_per_combo": int(cfg.videos_per_combo),
                 "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
-                "bins": "sampled" if cfg.sample else "argmax", "history": history}
+                "frames": parts.config.frames, "video_frames": parts.config.video_frames, "seed": int(cfg.seed),
+                "label": state["method"], "workers": int(cfg.get("workers") or 1),
+                "envs_per_combo": cfg.get("envs_per_combo"), "bins": "sampled" if cfg.sample else "argmax"}
+    if history != parts.config.window:
+        protocol["history"] = history
     report = evaluate(
         policy,
         dataset,

@@ -91,16 +91,17 @@ def stored_row(folders: tuple[str, ...], cfg: DictConfig, data, ev: dict, *, lab
 
     stored = load_stored(list(folders))
     held = ev | {"max_episode_steps": episode_budget(ev, data), "suite": suite, "seed": seed}
+    named = {"test": list(data.test.combos), "train": list(data.train.combos)}
     reports, checks, heldout_file = {}, {}, ""
     for mode in bins:
-        found = find_stored(stored, cfg, data.hash, seed, held | {"bins": mode})
+        found = find_stored(stored, cfg, data.hash, seed, held | {"bins": mode}, named)
         if found is None:
             return None
         reports[mode] = found.report(label)
         heldout_file = heldout_file or str(found.path)
         if validation:
             val = held | validation | {"combos": list(data.train.combos), "bins": mode}
-            check = find_stored(stored, cfg, data.hash, seed, val)
+            check = find_stored(stored, cfg, data.hash, seed, val, named)
             if check is None:
                 return None
             checks[mode] = check.report(label)

@@ -5,7 +5,7 @@ sessions or machines trained and whose run directories are gone."""
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,27 +62,38 @@ def load_stored(folders: list[str | Path]) -> list[StoredEvaluation]:
     return found
 
 
-def _protocol(protocol: dict) -> dict:
-    return {k: v for k, v in protocol.items() if k not in _NOT_COMPARED}
+def _protocol(protocol: dict, named_combos: Mapping[str, Sequence[str]]) -> dict:
+    """What is compared of an evaluation's ``protocol``: its combinations as a list, a split's name
+    (``test``, ``train``: how a table row records them) resolved by ``named_combos`` (how ``wldm eval``
+    records them)."""
+    compared = {k: v for k, v in protocol.items() if k not in _NOT_COMPARED}
+    combos = compared.get("combos")
+    if isinstance(combos, str):
+        compared["combos"] = list(named_combos.get(combos, [combos]))
+    elif combos is not None:
+        compared["combos"] = list(combos)
+    return compared
 
 
 def find_stored(stored: list[StoredEvaluation], cfg: DictConfig, dataset_hash: str, seed: int,
-                protocol: dict) -> StoredEvaluation | None:
+                protocol: dict, named_combos: Mapping[str, Sequence[str]] | None = None) -> StoredEvaluation | None:
     """The evaluation in ``stored`` of a checkpoint that trained what ``cfg`` trains (the same config, length,
     training seed and data by its hash), evaluated under ``protocol`` (as the provenance records it; the
-    label is not compared) on the same data; ``None`` if there is none. Two such evaluations of different
-    checkpoints (e.g. trained on two machines, whose float rounding differs) raise ``ValueError``: which one
-    is the row's is the user's choice, by the folders given."""
+    label is not compared; ``named_combos``: the combinations of the data's ``test`` and ``train`` splits,
+    to compare a split's name with its list) on the same data; ``None`` if there is none. Two such
+    evaluations of different checkpoints (e.g. trained on two machines, whose float rounding differs) raise
+    ``ValueError``: which one is the row's is the user's choice, by the folders given."""
     from wldm.reproduce.specs import LENGTH_KEYS
     from wldm.train import config_differences
 
     length = {k: cfg.get(k) for k in LENGTH_KEYS}
-    want = _protocol(protocol)
+    named = dict(named_combos or {})
+    want = _protocol(protocol, named)
     hits: dict[str, StoredEvaluation] = {}
     for ev in stored:
         p = ev.provenance
         if (p.get("dataset_hash") != dataset_hash or p.get("trained_dataset_hash") != dataset_hash
-                or p.get("seed") != seed or _protocol(p["protocol"]) != want):
+                or p.get("seed") != seed or _protocol(p["protocol"], named) != want):
             continue
         trained = p["train_config"]
         if {k: trained.get(k) for k in LENGTH_KEYS} != length or config_differences(trained, cfg):
