@@ -11,6 +11,10 @@ the share of episodes per demanded first task that completed that task first
 (:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files. ``--first-position`` adds, per
 demanded first task, where in the demanded order the first completed task stands (1st, 2nd, ...; pooled:
 :func:`wldm.eval.orders.first_completion_position`): a policy that skips the video's first task shows as "2".
+``--seen FILE`` (an evaluation on the training combinations, e.g. ``*-train-argmax.json``) adds each step of the
+demanded orders split by its prefix (:func:`wldm.eval.orders.novel_prefixes`): done once its turn came where the
+tasks so far begin a training order ("seen"), and where they begin none ("novel": the video alone says what
+comes next), with the novel prefixes' own rates.
 """
 
 from __future__ import annotations
@@ -18,12 +22,16 @@ from __future__ import annotations
 import argparse
 import json
 
-from wldm.eval.orders import by_first_task, by_task_in_order, first_completion_position
+from wldm.eval.orders import by_first_task, by_prefix, by_task_in_order, first_completion_position, novel_prefixes
 from wldm.reproduce.report import spread
 
 
-def row(label: str, paths: list[str], first_position: bool = False) -> str:
-    """One markdown row for the evaluations in ``paths`` (one per seed)."""
+def rate(tally: dict) -> str:
+    return f"{tally['done']}/{tally['attempts']}" + (f" ({tally['rate']:.2f})" if tally["attempts"] else "")
+
+
+def row(label: str, paths: list[str], first_position: bool = False, seen: list[str] | None = None) -> str:
+    """One markdown row for the evaluations in ``paths`` (one per seed); ``seen``: the training orders."""
     ordered, sets, episodes = [], [], []
     for path in paths:
         with open(path) as f:
@@ -39,6 +47,12 @@ def row(label: str, paths: list[str], first_position: bool = False) -> str:
         places = first_completion_position(episodes)
         line += " " + "; ".join(f"{k}: " + " ".join(f"{p} {v[p]:.2f}" for p in v if p != "episodes" and v[p])
                                 for k, v in places.items()) + " |"
+    if seen is not None:
+        prefixes = by_prefix(episodes)
+        pooled = novel_prefixes(prefixes, seen)
+        novel = ", ".join(f"{p} {rate(t)}" for p, t in prefixes.items()
+                          if not any(order.startswith(p) for order in seen))
+        line += f" {rate(pooled['seen'])} | {rate(pooled['novel'])} | {novel} |"
     return line
 
 
@@ -47,16 +61,24 @@ def main() -> None:
     parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
     parser.add_argument("--first-position", action="store_true",
                         help="add where in the demanded order each episode's first completed task stands")
+    parser.add_argument("--seen", metavar="FILE", help="an evaluation on the training combinations: its combinations "
+                                                        "are the training orders; adds the steps by seen/novel prefix")
     args = parser.parse_args()
+    seen = None
+    if args.seen:
+        with open(args.seen) as f:
+            seen = list(json.load(f)["combos"])
     extra = " place of the first completed task in the order, by demanded first task |" if args.first_position else ""
+    extra += (" steps after a prefix of a training order | steps after a novel prefix | each novel prefix |"
+              if seen is not None else "")
     print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task "
           "| done once its turn came |" + extra)
-    print("|---|---|---|---|---|---|" + ("---|" if args.first_position else ""))
+    print("|---|---|---|---|---|---|" + "---|" * extra.count("|"))
     for arg in args.rows:
         label, sep, files = arg.rpartition("=")  # the last "=": labels such as "a1=0.01" keep theirs
         if not sep or not label or not files:
             parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
-        print(row(label, files.split(","), args.first_position))
+        print(row(label, files.split(","), args.first_position, seen))
 
 
 if __name__ == "__main__":

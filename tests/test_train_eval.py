@@ -1377,6 +1377,25 @@ def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
         by_task_in_order([{"combo": "MBTH", "ordered": 1}])
 
 
+def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_training_order_begins_with():
+    from wldm.eval.orders import by_prefix, novel_prefixes
+
+    episodes = [{"combo": "BDOW", "completed": c} for c in ("BDOW", "BDW", "BO", "", "DB")]
+    episodes += [{"combo": "BODW", "completed": c} for c in ("BOD", "B")]
+    prefixes = by_prefix(episodes)
+    # an episode's step is attempted once the steps before it were done in order ("BO" attempts BD, fails it)
+    assert prefixes == {"B": {"attempts": 7, "done": 5, "rate": 5 / 7}, "BD": {"attempts": 3, "done": 2, "rate": 2 / 3},
+                        "BDO": {"attempts": 2, "done": 1, "rate": 0.5}, "BDOW": {"attempts": 1, "done": 1, "rate": 1.0},
+                        "BO": {"attempts": 2, "done": 1, "rate": 0.5}, "BOD": {"attempts": 1, "done": 1, "rate": 1.0},
+                        "BODW": {"attempts": 1, "done": 0, "rate": 0.0}}
+    # BODW is a training order: B, BO, BOD, BODW are seen; BD, BDO, BDOW begin none
+    assert novel_prefixes(prefixes, ["BODW", "ODBW"]) == {"seen": {"attempts": 11, "done": 7, "rate": 7 / 11},
+                                                          "novel": {"attempts": 6, "done": 4, "rate": 4 / 6}}
+    assert novel_prefixes({}, ["BODW"])["novel"] == {"attempts": 0, "done": 0, "rate": None}
+    with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
+        by_prefix([{"combo": "MBTH", "ordered": 1}])
+
+
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
     from wldm.eval.orders import second_task_choices
 

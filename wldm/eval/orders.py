@@ -100,3 +100,37 @@ def first_completion_position(episodes: list[dict]) -> dict[str, dict[str, float
         out[letter] = {k: counts[k] / n for k in keys} | ({"other": counts["other"] / n} if counts["other"] else {})
         out[letter]["episodes"] = n
     return out
+
+
+def by_prefix(episodes: list[dict]) -> dict[str, dict]:
+    """Per demanded prefix (the tasks of an order up to the one whose turn it is: ``"B"``, ``"BD"``,
+    ``"BDO"``, ...), how often an episode that had done the tasks before it in order then did its last:
+    ``{"attempts", "done", "rate"}`` over ``episodes`` (dicts with ``combo`` and ``completed``), in order
+    of first appearance.
+
+    A held-out order's prefixes that begin no training order are the steps where the video, not the
+    training orders, must say what comes next; :func:`novel_prefixes` splits them from the others."""
+    counts: dict[str, list[int]] = {}
+    for e in episodes:
+        if "completed" not in e or "combo" not in e:
+            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
+        demanded, done = e["combo"], e["completed"]
+        for k in range(len(demanded)):
+            tally = counts.setdefault(demanded[: k + 1], [0, 0])
+            tally[0] += 1
+            if len(done) <= k or done[k] != demanded[k]:
+                break
+            tally[1] += 1
+    return {prefix: {"attempts": a, "done": d, "rate": d / a} for prefix, (a, d) in counts.items()}
+
+
+def novel_prefixes(prefixes: dict[str, dict], seen_orders: list[str]) -> dict[str, dict]:
+    """:func:`by_prefix`'s counts pooled into ``"seen"`` (prefixes that begin one of ``seen_orders``, e.g. the
+    training orders) and ``"novel"`` (prefixes that begin none of them): ``{"attempts", "done", "rate"}``
+    each (``rate`` ``None`` without attempts)."""
+    pooled = {"seen": [0, 0], "novel": [0, 0]}
+    for prefix, tally in prefixes.items():
+        kind = "seen" if any(order.startswith(prefix) for order in seen_orders) else "novel"
+        pooled[kind][0] += tally["attempts"]
+        pooled[kind][1] += tally["done"]
+    return {kind: {"attempts": a, "done": d, "rate": d / a if a else None} for kind, (a, d) in pooled.items()}
