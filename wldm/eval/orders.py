@@ -134,3 +134,19 @@ def novel_prefixes(prefixes: dict[str, dict], seen_orders: list[str]) -> dict[st
         pooled[kind][0] += tally["attempts"]
         pooled[kind][1] += tally["done"]
     return {kind: {"attempts": a, "done": d, "rate": d / a if a else None} for kind, (a, d) in pooled.items()}
+
+
+def other_seen_order_done(episodes: list[dict], seen_orders: list[str]) -> dict[str, dict]:
+    """Per demanded order, the episodes that completed every task in one of ``seen_orders`` (e.g. the training
+    orders) other than the demanded one: ``{"episodes", "other_seen", "rate"}``, in order of appearance.
+
+    A policy that recalls a whole training order when shown a new one shows here, where the ordered count
+    only shows a chain that broke and the set count a policy that did everything."""
+    counts: dict[str, list[int]] = {}
+    for e in episodes:
+        if "completed" not in e or "combo" not in e:
+            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
+        tally = counts.setdefault(e["combo"], [0, 0])
+        tally[0] += 1
+        tally[1] += e["completed"] != e["combo"] and e["completed"] in seen_orders
+    return {order: {"episodes": n, "other_seen": k, "rate": k / n} for order, (n, k) in counts.items()}
