@@ -14,8 +14,8 @@ demanded first task, where in the demanded order the first completed task stands
 ``--seen FILE`` (an evaluation on the training combinations, e.g. ``*-train-argmax.json``) adds each step of the
 demanded orders split by its prefix (:func:`wldm.eval.orders.novel_prefixes`): done once its turn came where the
 tasks so far begin a training order ("seen"), and where they begin none ("novel": the video alone says what
-comes next), with the novel prefixes' own rates, and the episodes that completed another, training, order in
-full (:func:`wldm.eval.orders.other_seen_order_done`).
+comes next), with the novel prefixes' own rates, and of the episodes that did every task, the share that did
+them in the demanded order and in another, training, order (:func:`wldm.eval.orders.whole_orders`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import argparse
 import json
 
 from wldm.eval.orders import (by_first_task, by_prefix, by_task_in_order, first_completion_position, novel_prefixes,
-                              other_seen_order_done)
+                              whole_orders)
 from wldm.reproduce.report import spread
 
 
@@ -54,11 +54,12 @@ def row(label: str, paths: list[str], first_position: bool = False, seen: list[s
         pooled = novel_prefixes(prefixes, seen)
         novel = ", ".join(f"{p} {rate(t)}" for p, t in prefixes.items()
                           if not any(order.startswith(p) for order in seen))
-        recalled = other_seen_order_done(episodes, seen)
-        other = sum(v["other_seen"] for v in recalled.values())
-        line += (f" {rate(pooled['seen'])} | {rate(pooled['novel'])} | {novel} | {other}/{len(episodes)}"
-                 f" ({other / len(episodes):.2f}): " + ", ".join(f"{k} {v['other_seen']}/{v['episodes']}"
-                                                                for k, v in recalled.items()) + " |")
+        whole = whole_orders(episodes, seen)
+        complete, demanded, other = (sum(v[k] for v in whole.values()) for k in ("complete", "demanded", "other_seen"))
+        share = (lambda k: f"{k / complete:.2f}") if complete else (lambda k: "-")
+        line += (f" {rate(pooled['seen'])} | {rate(pooled['novel'])} | {novel} | {complete}: demanded {share(demanded)},"
+                 f" another training order {share(other)}; " + ", ".join(
+                     f"{k} {v['demanded']}/{v['other_seen']}/{v['complete']}" for k, v in whole.items()) + " |")
     return line
 
 
@@ -76,7 +77,8 @@ def main() -> None:
             seen = list(json.load(f)["combos"])
     extra = " place of the first completed task in the order, by demanded first task |" if args.first_position else ""
     extra += (" steps after a prefix of a training order | steps after a novel prefix | each novel prefix "
-              "| episodes that did a whole training order instead |" if seen is not None else "")
+              "| episodes that did every task: in the demanded order, in another training order (per order: "
+              "demanded/other training/all) |" if seen is not None else "")
     print("| row | ordered, mean ± std over seeds | per seed | set | first task done first, by demanded first task "
           "| done once its turn came |" + extra)
     print("|---|---|---|---|---|---|" + "---|" * extra.count("|"))

@@ -1378,7 +1378,7 @@ def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
 
 
 def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_training_order_begins_with():
-    from wldm.eval.orders import by_prefix, novel_prefixes, other_seen_order_done
+    from wldm.eval.orders import by_prefix, novel_prefixes, whole_orders
 
     episodes = [{"combo": "BDOW", "completed": c} for c in ("BDOW", "BDW", "BO", "", "DB")]
     episodes += [{"combo": "BODW", "completed": c} for c in ("BOD", "B")]
@@ -1392,10 +1392,11 @@ def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_train
     assert novel_prefixes(prefixes, ["BODW", "ODBW"]) == {"seen": {"attempts": 11, "done": 7, "rate": 7 / 11},
                                                           "novel": {"attempts": 6, "done": 4, "rate": 4 / 6}}
     assert novel_prefixes({}, ["BODW"])["novel"] == {"attempts": 0, "done": 0, "rate": None}
-    # BDOW shown, the training order BODW done in full (one of 5); BODW's own complete run is no other order's
-    episodes += [{"combo": "BDOW", "completed": "BODW"}, {"combo": "BODW", "completed": "BODW"}]
-    assert other_seen_order_done(episodes, ["BODW", "ODBW"]) == {
-        "BDOW": {"episodes": 6, "other_seen": 1, "rate": 1 / 6}, "BODW": {"episodes": 3, "other_seen": 0, "rate": 0.0}}
+    # BDOW shown: done as demanded once, as the training order BODW once, as BWOD (no training order) once
+    episodes += [{"combo": "BDOW", "completed": c} for c in ("BODW", "BWOD")] + [{"combo": "BODW", "completed": "BODW"}]
+    assert whole_orders(episodes, ["BODW", "ODBW"]) == {
+        "BDOW": {"episodes": 7, "complete": 3, "demanded": 1, "other_seen": 1},
+        "BODW": {"episodes": 3, "complete": 1, "demanded": 1, "other_seen": 0}}
     with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
         by_prefix([{"combo": "MBTH", "ordered": 1}])
 

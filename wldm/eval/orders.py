@@ -136,17 +136,21 @@ def novel_prefixes(prefixes: dict[str, dict], seen_orders: list[str]) -> dict[st
     return {kind: {"attempts": a, "done": d, "rate": d / a if a else None} for kind, (a, d) in pooled.items()}
 
 
-def other_seen_order_done(episodes: list[dict], seen_orders: list[str]) -> dict[str, dict]:
-    """Per demanded order, the episodes that completed every task in one of ``seen_orders`` (e.g. the training
-    orders) other than the demanded one: ``{"episodes", "other_seen", "rate"}``, in order of appearance.
+def whole_orders(episodes: list[dict], seen_orders: list[str]) -> dict[str, dict]:
+    """Per demanded order, the episodes that completed every task of it (in any order, ``"complete"``), in
+    the demanded order (``"demanded"``), and in one of ``seen_orders`` (e.g. the training orders) other than
+    the demanded one (``"other_seen"``), with ``"episodes"``; in order of appearance.
 
     A policy that recalls a whole training order when shown a new one shows here, where the ordered count
     only shows a chain that broke and the set count a policy that did everything."""
-    counts: dict[str, list[int]] = {}
+    counts: dict[str, dict[str, int]] = {}
     for e in episodes:
         if "completed" not in e or "combo" not in e:
             raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
-        tally = counts.setdefault(e["combo"], [0, 0])
-        tally[0] += 1
-        tally[1] += e["completed"] != e["combo"] and e["completed"] in seen_orders
-    return {order: {"episodes": n, "other_seen": k, "rate": k / n} for order, (n, k) in counts.items()}
+        demanded, done = e["combo"], e["completed"]
+        tally = counts.setdefault(demanded, {"episodes": 0, "complete": 0, "demanded": 0, "other_seen": 0})
+        tally["episodes"] += 1
+        tally["complete"] += sorted(done) == sorted(demanded)
+        tally["demanded"] += done == demanded
+        tally["other_seen"] += done != demanded and done in seen_orders
+    return counts
