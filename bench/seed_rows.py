@@ -23,8 +23,14 @@ from __future__ import annotations
 import argparse
 import json
 
-from wldm.eval.orders import (by_first_task, by_prefix, by_task_in_order, first_completion_position, novel_prefixes,
-                              whole_orders)
+from wldm.eval.orders import (
+    by_first_task,
+    by_prefix,
+    by_task_in_order,
+    first_completion_position,
+    novel_prefixes,
+    whole_orders,
+)
 from wldm.reproduce.report import spread
 
 

@@ -985,27 +985,32 @@ def test_reproduce_tables_share_runs_of_the_same_config_and_run_rows_in_parallel
         reproduce("second", cfg, quick=True)
 
 
+def pair_table_cfg(tiny, out: Path, *extra: str, rows: list[str]):
+    """A reproduce config whose table ``pair`` lists ``rows``, trained for 2 steps of a tiny model at the quick
+    profile and evaluated in a few short episodes, held out and on the training combinations."""
+    from omegaconf import OmegaConf
+
+    cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
+                                    "eval.max_episode_steps=20", "validation.enabled=true",
+                                    "validation.videos_per_combo=1", "validation.runs_per_video=1", *extra])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2",
+                       "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
+                       "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 2}
+    cfg.tables.pair = list(rows)
+    return cfg
+
+
 def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(tiny, tmp_path):
     import shutil
-
-    from omegaconf import OmegaConf
 
     from wldm.reproduce import reproduce
     from wldm.reproduce.status import table_status
     from wldm.reproduce.table import stored_seeds
 
     def table_cfg(out: Path, *extra: str):
-        cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
-                                        "eval.max_episode_steps=20", "eval.combos=[ODWB]", "eval.bins=[argmax]",
-                                        "validation.enabled=true", "validation.videos_per_combo=1",
-                                        "validation.runs_per_video=1", *extra])
-        OmegaConf.set_struct(cfg, False)
-        cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2",
-                           "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
-                           "log.wandb=false", "log.progress=false"]
-        cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 2}
-        cfg.tables.pair = ["wldm", "vbet"]
-        return cfg
+        return pair_table_cfg(tiny, out, "eval.combos=[ODWB]", "eval.bins=[argmax]", *extra, rows=["wldm", "vbet"])
 
     first = tmp_path / "first"
     reproduce("pair", table_cfg(first), quick=True)
@@ -1061,22 +1066,11 @@ def test_a_table_reads_back_the_evaluations_that_wldm_eval_wrote_of_its_checkpoi
     the row names the split; a shorter history is not."""
     import shutil
 
-    from omegaconf import OmegaConf
-
     from wldm.eval.run import evaluate_checkpoint
     from wldm.reproduce import reproduce
 
     def table_cfg(out: Path, *extra: str):
-        cfg = load_config("reproduce", [f"dataset={tiny}", f"out_dir={out}", f"results_dir={out / 'results'}",
-                                        "eval.max_episode_steps=20", "validation.enabled=true", "validation.videos_per_combo=1",
-                                        "validation.runs_per_video=1", *extra])
-        OmegaConf.set_struct(cfg, False)
-        cfg.quick.train = ["max_steps=2", "model.hidden=32", "model.layers=1", "model.heads=2",
-                           "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
-                           "log.wandb=false", "log.progress=false"]
-        cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 2}
-        cfg.tables.pair = ["wldm"]
-        return cfg
+        return pair_table_cfg(tiny, out, *extra, rows=["wldm"])
 
     first = tmp_path / "first"
     reproduce("pair", table_cfg(first, "eval.bins=[argmax]"), quick=True)
