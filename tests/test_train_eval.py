@@ -1387,7 +1387,8 @@ def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_train
                                                           "novel": {"attempts": 6, "done": 4, "rate": 4 / 6}}
     assert novel_prefixes({}, ["BODW"])["novel"] == {"attempts": 0, "done": 0, "rate": None}
     # BDOW shown: done as demanded once, as the training order BODW once, as BWOD (no training order) once
-    episodes += [{"combo": "BDOW", "completed": c} for c in ("BODW", "BWOD")] + [{"combo": "BODW", "completed": "BODW"}]
+    # (a task outside the demanded ones, as Kitchen records them, is no part of the order done)
+    episodes += [{"combo": "BDOW", "completed": c} for c in ("BODW", "BWOD")] + [{"combo": "BODW", "completed": "BOKDW"}]
     assert whole_orders(episodes, ["BODW", "ODBW"]) == {
         "BDOW": {"episodes": 7, "complete": 3, "demanded": 1, "other_seen": 1},
         "BODW": {"episodes": 3, "complete": 1, "demanded": 1, "other_seen": 0}}

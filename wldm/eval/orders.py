@@ -139,7 +139,8 @@ def novel_prefixes(prefixes: dict[str, dict], seen_orders: list[str]) -> dict[st
 def whole_orders(episodes: list[dict], seen_orders: list[str]) -> dict[str, dict]:
     """Per demanded order, the episodes that completed every task of it (in any order, ``"complete"``), in
     the demanded order (``"demanded"``), and in one of ``seen_orders`` (e.g. the training orders) other than
-    the demanded one (``"other_seen"``), with ``"episodes"``; in order of appearance.
+    the demanded one (``"other_seen"``), with ``"episodes"``; in order of appearance. Tasks outside the
+    demanded ones (which Kitchen's ``completed`` records too) are left out of the order an episode did.
 
     A policy that recalls a whole training order when shown a new one shows here, where the ordered count
     only shows a chain that broke and the set count a policy that did everything."""
@@ -147,7 +148,8 @@ def whole_orders(episodes: list[dict], seen_orders: list[str]) -> dict[str, dict
     for e in episodes:
         if "completed" not in e or "combo" not in e:
             raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
-        demanded, done = e["combo"], e["completed"]
+        demanded = e["combo"]
+        done = "".join(task for task in e["completed"] if task in demanded)
         tally = counts.setdefault(demanded, {"episodes": 0, "complete": 0, "demanded": 0, "other_seen": 0})
         tally["episodes"] += 1
         tally["complete"] += sorted(done) == sorted(demanded)
