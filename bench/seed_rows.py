@@ -24,6 +24,7 @@ import argparse
 import json
 
 from wldm.eval.orders import (
+    begins_one_of,
     by_first_task,
     by_prefix,
     by_task_in_order,
@@ -58,8 +59,7 @@ def row(label: str, paths: list[str], first_position: bool = False, seen: list[s
     if seen is not None:
         prefixes = by_prefix(episodes)
         pooled = novel_prefixes(prefixes, seen)
-        novel = ", ".join(f"{p} {rate(t)}" for p, t in prefixes.items()
-                          if not any(order.startswith(p) for order in seen))
+        novel = ", ".join(f"{p} {rate(t)}" for p, t in prefixes.items() if not begins_one_of(p, seen))
         whole = whole_orders(episodes, seen)
         complete, demanded, other = (sum(v[k] for v in whole.values()) for k in ("complete", "demanded", "other_seen"))
         share = (lambda k: f"{k / complete:.2f}") if complete else (lambda k: "-")

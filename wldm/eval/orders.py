@@ -124,13 +124,18 @@ def by_prefix(episodes: list[dict]) -> dict[str, dict]:
     return {prefix: {"attempts": a, "done": d, "rate": d / a} for prefix, (a, d) in counts.items()}
 
 
+def begins_one_of(prefix: str, orders: list[str]) -> bool:
+    """Whether some order of ``orders`` begins with ``prefix`` (a *seen* prefix of :func:`novel_prefixes`)."""
+    return any(order.startswith(prefix) for order in orders)
+
+
 def novel_prefixes(prefixes: dict[str, dict], seen_orders: list[str]) -> dict[str, dict]:
     """:func:`by_prefix`'s counts pooled into ``"seen"`` (prefixes that begin one of ``seen_orders``, e.g. the
     training orders) and ``"novel"`` (prefixes that begin none of them): ``{"attempts", "done", "rate"}``
     each (``rate`` ``None`` without attempts)."""
     pooled = {"seen": [0, 0], "novel": [0, 0]}
     for prefix, tally in prefixes.items():
-        kind = "seen" if any(order.startswith(prefix) for order in seen_orders) else "novel"
+        kind = "seen" if begins_one_of(prefix, seen_orders) else "novel"
         pooled[kind][0] += tally["attempts"]
         pooled[kind][1] += tally["done"]
     return {kind: {"attempts": a, "done": d, "rate": d / a if a else None} for kind, (a, d) in pooled.items()}

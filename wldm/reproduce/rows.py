@@ -25,6 +25,7 @@ from wldm.provenance import evaluation_provenance
 from wldm.reproduce.pool import shared_threads, sharing_cores
 from wldm.reproduce.specs import BINS, episode_budget, equal_run, row_config, row_eval_protocol, run_name
 from wldm.reproduce.status import set_phase
+from wldm.reproduce.stored import StoredEvaluation, find_stored, load_stored
 
 
 @dataclass
@@ -83,13 +84,11 @@ def stored_evaluation(eval_dir: Path, key: dict, run, reuse: bool,
     return report, reused
 
 
-def stored_row(folders: tuple[str, ...], cfg: DictConfig, data, ev: dict, *, label: str, suite: str, seed: int,
-               bins: tuple[str, ...], validation: dict | None) -> RowResult | None:
-    """The row's result read from the evaluations stored in ``folders`` if every one it asks for (each bin,
-    held out and, with ``validation``, on the training combinations) is there, else ``None`` (it trains)."""
-    from wldm.reproduce.stored import find_stored, load_stored
-
-    stored = load_stored(list(folders))
+def stored_row(stored: list[StoredEvaluation], cfg: DictConfig, data, ev: dict, *, label: str, suite: str,
+               seed: int, bins: tuple[str, ...], validation: dict | None) -> RowResult | None:
+    """The row's result read from the ``stored`` evaluations (:func:`~wldm.reproduce.stored.load_stored`) if
+    every one it asks for (each bin, held out and, with ``validation``, on the training combinations) is
+    there, else ``None`` (it trains)."""
     held = ev | {"max_episode_steps": episode_budget(ev, data), "suite": suite, "seed": seed}
     named = {"test": list(data.test.combos), "train": list(data.train.combos)}
     reports, checks, heldout_file = {}, {}, ""
@@ -170,8 +169,8 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     run_cfg = config(run_dir)
     data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
     if stored_evals and reuse_evals:
-        found = stored_row(stored_evals, run_cfg, data, ev, label=label, suite=suite, seed=seed, bins=bins,
-                           validation=validation)
+        found = stored_row(load_stored(list(stored_evals)), run_cfg, data, ev, label=label, suite=suite, seed=seed,
+                           bins=bins, validation=validation)
         if found is not None:
             set_phase(own_dir, "done")
             return found

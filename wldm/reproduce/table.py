@@ -16,7 +16,7 @@ from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
 from wldm.reproduce.pool import run_rows
 from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
 from wldm.reproduce.rows import row_run_config, run_row, stored_row
-from wldm.reproduce.stored import check_folders
+from wldm.reproduce.stored import check_folders, load_stored
 from wldm.reproduce.specs import (
     EXPERIMENTS,
     check_rows,
@@ -66,9 +66,10 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
     not collected yet has none (its hash is unknown)."""
     from wldm.data import load_dataset
 
-    folders = tuple(str(f) for f in cfg.get("stored_evals") or [])  # (checked by stored_row)
+    folders = [str(f) for f in cfg.get("stored_evals") or []]
     if not folders:
         return {}
+    stored = load_stored(folders)  # read once for every row and seed
     _, runs, precision = table_dirs(table, cfg, quick)
     extra = table_train_overrides(cfg, quick, precision)
     ev, validation, bins = table_eval_protocol(cfg, quick), validation_protocol(cfg), table_bins(cfg)
@@ -82,7 +83,7 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
                 continue
             if (dataset, split) not in loaded:
                 loaded[dataset, split] = load_dataset(dataset, split=split)
-            row = stored_row(folders, run_cfg, loaded[dataset, split], ev, label=label, suite=cfg.suite, seed=seed,
+            row = stored_row(stored, run_cfg, loaded[dataset, split], ev, label=label, suite=cfg.suite, seed=seed,
                              bins=bins, validation=validation)
             if row is not None:
                 found[seed_label(label, seed)] = row.stored
