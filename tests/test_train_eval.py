@@ -1362,9 +1362,10 @@ def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
     from wldm.eval.orders import by_task_in_order
 
     episodes = [{"combo": "MBTH", "completed": c} for c in ("MBTH", "MBT", "MK", "", "KM")]
-    # M's turn comes in all 5 (done in 3), B's in 3 (done in 2), T's in 2 (2), H's in 2 (1); K is never demanded
-    assert by_task_in_order(episodes) == {"M": {"attempts": 5, "done": 3, "rate": 0.6},
-                                          "B": {"attempts": 3, "done": 2, "rate": 2 / 3},
+    # M's turn comes in all 5 (done in 4: "KM" passes over the kettle, never demanded), B's in 4 (done in 2),
+    # T's in 2 (2), H's in 2 (1); "MK" attempts B and never does it
+    assert by_task_in_order(episodes) == {"M": {"attempts": 5, "done": 4, "rate": 0.8},
+                                          "B": {"attempts": 4, "done": 2, "rate": 0.5},
                                           "T": {"attempts": 2, "done": 2, "rate": 1.0},
                                           "H": {"attempts": 2, "done": 1, "rate": 0.5}}
     with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
@@ -1377,7 +1378,8 @@ def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_train
     episodes = [{"combo": "BDOW", "completed": c} for c in ("BDOW", "BDW", "BO", "", "DB")]
     episodes += [{"combo": "BODW", "completed": c} for c in ("BOD", "B")]
     prefixes = by_prefix(episodes)
-    # an episode's step is attempted once the steps before it were done in order ("BO" attempts BD, fails it)
+    # an episode's step is attempted once the steps before it were done in order ("BO" attempts BD, fails it;
+    # "DB" did D before its turn: it fails B)
     assert prefixes == {"B": {"attempts": 7, "done": 5, "rate": 5 / 7}, "BD": {"attempts": 3, "done": 2, "rate": 2 / 3},
                         "BDO": {"attempts": 2, "done": 1, "rate": 0.5}, "BDOW": {"attempts": 1, "done": 1, "rate": 1.0},
                         "BO": {"attempts": 2, "done": 1, "rate": 0.5}, "BOD": {"attempts": 1, "done": 1, "rate": 1.0},
@@ -1394,6 +1396,40 @@ def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_train
         "BODW": {"episodes": 3, "complete": 1, "demanded": 1, "other_seen": 0}}
     with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
         by_prefix([{"combo": "MBTH", "ordered": 1}])
+
+
+@pytest.mark.parametrize("suite_name", ["metaworld", "kitchen"])
+def test_the_tasks_done_in_turn_are_the_ordered_success_count_when_the_demanded_ones_came_in_order(suite_name):
+    from wldm.envs.tasks import get_suite, ordered_success_count
+    from wldm.eval.evaluate import completion_order
+    from wldm.eval.orders import by_prefix, by_task_in_order, done_in_turn
+
+    suite = get_suite(suite_name)
+    rng = np.random.default_rng(0)
+    episodes, ordered, in_order = [], [], []
+    for _ in range(400):
+        demanded = rng.permutation(suite.n_tasks)[:4]
+        demanded = demanded if suite.ordered else np.sort(demanded)  # Kitchen's combinations: canonical order
+        # distinct completion steps (ties are ordered by task id, not by the demand), some tasks never done
+        steps = np.where(rng.random(suite.n_tasks) < 0.7, rng.permutation(suite.n_tasks), -1)
+        combo, completed = suite.format(demanded.tolist()), completion_order(torch.as_tensor(steps), suite)
+        episodes.append({"combo": combo, "completed": completed})
+        ordered.append(int(ordered_success_count(steps, demanded)))
+        came_in_order = combo.startswith("".join(t for t in completed if t in combo))
+        in_order.append(came_in_order)
+        n = done_in_turn(combo, completed)
+        assert n == ordered[-1] if came_in_order else n <= ordered[-1], (combo, completed, n, ordered[-1])
+    assert 0 < sum(ordered) < 4 * len(episodes) and len(set(ordered)) == 5
+    # both kinds occur, and on Kitchen some episodes in order did a task outside the demanded ones
+    assert 0 < sum(in_order) < len(episodes)
+    if suite_name == "kitchen":
+        assert any(ok and any(t not in e["combo"] for t in e["completed"]) and o > 0
+                   for e, ok, o in zip(episodes, in_order, ordered))
+    in_turn = [done_in_turn(e["combo"], e["completed"]) for e in episodes]
+    assert sum(t["done"] for t in by_task_in_order(episodes).values()) == sum(in_turn)
+    assert sum(t["done"] for t in by_prefix(episodes).values()) == sum(in_turn)
+    # a step is attempted by every episode that did the ones before it in turn, and by none that did not
+    assert sum(t["attempts"] for t in by_prefix(episodes).values()) == sum(min(n + 1, 4) for n in in_turn)
 
 
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():

@@ -57,24 +57,46 @@ def by_first_task(episodes: list[dict]) -> dict[str, dict]:
             for letter, g in groups.items()}
 
 
+def done_in_turn(demanded: str, completed: str) -> int:
+    """How many of the demanded tasks an episode did each in its turn: the longest prefix of ``demanded`` that
+    its completions of demanded tasks begin with. Tasks outside the demanded ones (Kitchen's ``completed``
+    records them) are passed over, as the ordered success count passes over them; a demanded task done
+    before its turn ends the chain there, where the ordered count may go on (``"DB"`` against ``"BDOW"``:
+    0 here, 1 ordered), so this is at most the episode's ordered count and equals it when the demanded tasks
+    it did came in the demanded order."""
+    count = 0
+    for task in completed:
+        if task not in demanded:
+            continue
+        if count == len(demanded) or task != demanded[count]:
+            break
+        count += 1
+    return count
+
+
+def _turns(e: dict) -> tuple[str, int]:
+    """An episode's demanded order and how many of its tasks it did in turn (:func:`done_in_turn`)."""
+    if "completed" not in e or "combo" not in e:
+        raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
+    return e["combo"], done_in_turn(e["combo"], e["completed"])
+
+
 def by_task_in_order(episodes: list[dict]) -> dict[str, dict]:
     """Per task letter, how often an episode that had done the demanded tasks before it in order then did
     it: ``{"attempts", "done", "rate"}`` over ``episodes`` (dicts with ``combo`` and ``completed``, as in
-    ``results.json``), in order of first appearance.
+    ``results.json``), in order of first appearance. A task's turn comes once the demanded ones before it
+    are done in order, and it is done if the next demanded task the episode completes is it
+    (:func:`done_in_turn`).
 
     A task that is never done once its turn comes (``done`` 0 of many ``attempts``) shows here, where the
     ordered count only shows where chains end."""
     counts: dict[str, list[int]] = {}
     for e in episodes:
-        if "completed" not in e or "combo" not in e:
-            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
-        demanded, done = e["combo"], e["completed"]
-        for k, letter in enumerate(demanded):
+        demanded, in_turn = _turns(e)
+        for k, letter in enumerate(demanded[: in_turn + 1]):
             tally = counts.setdefault(letter, [0, 0])
             tally[0] += 1
-            if len(done) <= k or done[k] != letter:
-                break
-            tally[1] += 1
+            tally[1] += k < in_turn
     return {letter: {"attempts": a, "done": d, "rate": d / a} for letter, (a, d) in counts.items()}
 
 
@@ -106,21 +128,17 @@ def by_prefix(episodes: list[dict]) -> dict[str, dict]:
     """Per demanded prefix (the tasks of an order up to the one whose turn it is: ``"B"``, ``"BD"``,
     ``"BDO"``, ...), how often an episode that had done the tasks before it in order then did its last:
     ``{"attempts", "done", "rate"}`` over ``episodes`` (dicts with ``combo`` and ``completed``), in order
-    of first appearance.
+    of first appearance; turns as in :func:`by_task_in_order`.
 
     A held-out order's prefixes that begin no training order are the steps where the video, not the
     training orders, must say what comes next; :func:`novel_prefixes` splits them from the others."""
     counts: dict[str, list[int]] = {}
     for e in episodes:
-        if "completed" not in e or "combo" not in e:
-            raise KeyError(f"an episode needs 'combo' and 'completed', got keys {sorted(e)}")
-        demanded, done = e["combo"], e["completed"]
-        for k in range(len(demanded)):
+        demanded, in_turn = _turns(e)
+        for k in range(min(in_turn + 1, len(demanded))):
             tally = counts.setdefault(demanded[: k + 1], [0, 0])
             tally[0] += 1
-            if len(done) <= k or done[k] != demanded[k]:
-                break
-            tally[1] += 1
+            tally[1] += k < in_turn
     return {prefix: {"attempts": a, "done": d, "rate": d / a} for prefix, (a, d) in counts.items()}
 
 
