@@ -11,6 +11,9 @@ the share of episodes per demanded first task that completed that task first
 (:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files. ``--first-position`` adds, per
 demanded first task, where in the demanded order the first completed task stands (1st, 2nd, ...; pooled:
 :func:`wldm.eval.orders.first_completion_position`): a policy that skips the video's first task shows as "2".
+``--missed`` adds, per task, its turns not done by what the episode completed next
+(:func:`wldm.eval.orders.missed_turns`): another demanded task (a wrong choice), a task outside the demanded ones
+(Kitchen), or nothing more (a failure at the task, or no task at all).
 ``--seen FILE`` (an evaluation on the training combinations, e.g. ``*-train-argmax.json``) adds each step of the
 demanded orders split by its prefix (:func:`wldm.eval.orders.novel_prefixes`): done once its turn came where the
 tasks so far begin a training order ("seen"), and where they begin none ("novel": the video alone says what
@@ -29,6 +32,7 @@ from wldm.eval.orders import (
     by_prefix,
     by_task_in_order,
     first_completion_position,
+    missed_turns,
     novel_prefixes,
     whole_orders,
 )
@@ -39,7 +43,8 @@ def rate(tally: dict) -> str:
     return f"{tally['done']}/{tally['attempts']}" + (f" ({tally['rate']:.2f})" if tally["attempts"] else "")
 
 
-def row(label: str, paths: list[str], first_position: bool = False, seen: list[str] | None = None) -> str:
+def row(label: str, paths: list[str], first_position: bool = False, seen: list[str] | None = None,
+        missed: bool = False) -> str:
     """One markdown row for the evaluations in ``paths`` (one per seed); ``seen``: the training orders."""
     ordered, sets, episodes = [], [], []
     for path in paths:
@@ -56,6 +61,9 @@ def row(label: str, paths: list[str], first_position: bool = False, seen: list[s
         places = first_completion_position(episodes)
         line += " " + "; ".join(f"{k}: " + " ".join(f"{p} {v[p]:.2f}" for p in v if p != "episodes" and v[p])
                                 for k, v in places.items()) + " |"
+    if missed:
+        line += " " + ", ".join(f"{k} {v['other_demanded']}/{v['outside']}/{v['nothing']}"
+                                for k, v in missed_turns(episodes).items()) + " |"
     if seen is not None:
         prefixes = by_prefix(episodes)
         pooled = novel_prefixes(prefixes, seen)
@@ -74,6 +82,9 @@ def main() -> None:
     parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
     parser.add_argument("--first-position", action="store_true",
                         help="add where in the demanded order each episode's first completed task stands")
+    parser.add_argument("--missed", action="store_true",
+                        help="add, per task, what its missed turns completed next: another demanded task / one "
+                             "outside the demanded ones / nothing")
     parser.add_argument("--seen", metavar="FILE", help="an evaluation on the training combinations: its combinations "
                                                         "are the training orders; adds the steps by seen/novel prefix")
     args = parser.parse_args()
@@ -82,6 +93,8 @@ def main() -> None:
         with open(args.seen) as f:
             seen = list(json.load(f)["combos"])
     extra = " place of the first completed task in the order, by demanded first task |" if args.first_position else ""
+    extra += (" missed turns, by what came next: another demanded task / outside / nothing |"
+              if args.missed else "")
     extra += (" steps after a prefix of a training order | steps after a novel prefix | each novel prefix "
               "| episodes that did every task: in the demanded order, in another training order (per order: "
               "demanded/other training/all) |" if seen is not None else "")
@@ -92,7 +105,7 @@ def main() -> None:
         label, sep, files = arg.rpartition("=")  # the last "=": labels such as "a1=0.01" keep theirs
         if not sep or not label or not files:
             parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
-        print(row(label, files.split(","), args.first_position, seen))
+        print(row(label, files.split(","), args.first_position, seen, args.missed))
 
 
 if __name__ == "__main__":

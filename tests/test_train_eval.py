@@ -1432,6 +1432,22 @@ def test_the_tasks_done_in_turn_are_the_ordered_success_count_when_the_demanded_
     assert sum(t["attempts"] for t in by_prefix(episodes).values()) == sum(min(n + 1, 4) for n in in_turn)
 
 
+def test_missed_turns_say_whether_the_policy_chose_another_task_or_completed_nothing_more():
+    from wldm.eval.orders import missed_turns
+
+    done = ("MBTH", "MK", "MT", "M", "", "KM", "MKB", "MBKT", "HM")
+    episodes = [{"combo": "MBTH", "completed": c} for c in done]
+    # B missed 4 times: "MK" went on with the kettle (never demanded), "MT" with T out of its turn, "M" and "KM"
+    # with nothing; M missed by "" (nothing) and "HM" (H before its turn); T by "MKB", H by "MBKT"
+    assert missed_turns(episodes) == {
+        "B": {"missed": 4, "other_demanded": 1, "outside": 1, "nothing": 2},
+        "M": {"missed": 2, "other_demanded": 1, "outside": 0, "nothing": 1},
+        "T": {"missed": 1, "other_demanded": 0, "outside": 0, "nothing": 1},
+        "H": {"missed": 1, "other_demanded": 0, "outside": 0, "nothing": 1}}
+    with pytest.raises(KeyError, match="an episode needs 'combo' and 'completed'"):
+        missed_turns([{"combo": "MBTH", "ordered": 1}])
+
+
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
     from wldm.eval.orders import second_task_choices
 

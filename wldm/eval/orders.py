@@ -100,6 +100,30 @@ def by_task_in_order(episodes: list[dict]) -> dict[str, dict]:
     return {letter: {"attempts": a, "done": d, "rate": d / a} for letter, (a, d) in counts.items()}
 
 
+def missed_turns(episodes: list[dict]) -> dict[str, dict]:
+    """Per task letter, the turns it was not done in (:func:`by_task_in_order`), by what the episode completed
+    next instead: ``{"missed", "other_demanded"`` (a demanded task out of its turn: the policy chose another
+    task of the video), ``"outside"`` (a task outside the demanded ones, Kitchen only), ``"nothing"`` (no
+    further completion: the policy did not finish what it was doing, or did nothing)``}``, over
+    ``episodes`` (dicts with ``combo`` and ``completed``), in order of first appearance.
+
+    It tells a policy that picks the wrong task apart from one that fails at the right one, where the
+    turn counts show only that the chain ended."""
+    counts: dict[str, Counter] = {}
+    for e in episodes:
+        demanded, in_turn = _turns(e)
+        if in_turn == len(demanded):
+            continue
+        done = e["completed"]
+        # the completions after the chain's last task done in turn (every one, if none was)
+        after = done[done.index(demanded[in_turn - 1]) + 1:] if in_turn else done
+        tally = counts.setdefault(demanded[in_turn], Counter())
+        tally["missed"] += 1
+        tally["nothing" if not after else "other_demanded" if after[0] in demanded else "outside"] += 1
+    return {letter: {k: c[k] for k in ("missed", "other_demanded", "outside", "nothing")}
+            for letter, c in counts.items()}
+
+
 def first_completion_position(episodes: list[dict]) -> dict[str, dict[str, float]]:
     """Per demanded first task, where in the demanded order the episode's *first completed* task stands:
     ``{letter: {"1": share, "2": share, ..., "none": share, "episodes": n}}`` over ``episodes`` (dicts with
