@@ -135,6 +135,14 @@ tables:
     - {label: "vbet standardise_obs=false", method: vbet, overrides: [model.standardise_obs=false], grid: {row: V-BET, col: raw}}
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: standardised}}
     - {label: "wldm standardise_obs=false", method: wldm, overrides: [model.standardise_obs=false], grid: {row: WL-DM, col: raw}}
+  kitchen_standardise:        # Kitchen (`--suite kitchen`): observations and state video frames raw (C-BeT's and Kitchen's
+                              # default: table1's rows, shared) against standardised by the training split's statistics
+                              # (model.standardise_obs, Meta-World's default since it lifted V-BET there); the state-only
+                              # floor standardises, and V-BET was last tried standardised on data v1, where nothing imitated
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: raw}}
+    - {label: "vbet standardise_obs=true", method: vbet, overrides: [model.standardise_obs=true], grid: {row: V-BET, col: standardised}}
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: raw}}
+    - {label: "wldm standardise_obs=true", method: wldm, overrides: [model.standardise_obs=true], grid: {row: WL-DM, col: standardised}}
   vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
                               # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale;
                               # at 1 it never sees an action (the control: the DT layout, V-BET's information)

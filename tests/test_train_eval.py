@@ -771,7 +771,8 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
                               ("kitchen_window", "kitchen", "windows.window"),
                               ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout"),
                               ("vdt_action_noise", "metaworld", "method.trunk.action_noise"),
-                              ("standardise", "metaworld", "model.standardise_obs")):
+                              ("standardise", "metaworld", "model.standardise_obs"),
+                              ("kitchen_standardise", "kitchen", "model.standardise_obs")):
         entries = table_entries(cfg.tables[table])
         check_rows(table, suite, entries, [])
         for label, row_method, overrides in entries:
