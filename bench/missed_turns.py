@@ -11,7 +11,8 @@ the step its turn came (the previous demanded task done) to the episode's end:
 - *progress*: the best share of the way from where the task's object stood when its turn came to the
   env's success test (Kitchen: object joints within 0.3, L2, of their goal; Meta-World: the task joint past
   its calibrated threshold): 0, never moved toward it;
-- *reach* (Meta-World): the hand's closest distance to the task's handle (the observation carries both);
+- *reach* (Meta-World): the hand's closest distance to the task's handle (the observation carries both),
+  against the expert's at the step the object first moves in the training demonstrations;
 - *still*: the arm moving less than a stall per step on average over the episode's last ``STILL_WINDOW``
   steps (Kitchen: the 7 joints' norm below the expert's ``STALL_RAD``; Meta-World: the hand below 1 mm).
 
@@ -62,6 +63,25 @@ def metaworld_progress(obs: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
 def metaworld_reach(obs: np.ndarray, task: int) -> np.ndarray:
     """``[T]`` the hand's distance to ``task``'s handle."""
     return np.linalg.norm(obs[:, 0:3] - obs[:, 4 + 4 * task:7 + 4 * task], axis=-1)
+
+
+def expert_engage_distance(data_dir: Path) -> np.ndarray:
+    """``[4]`` per Meta-World task, the median over the training demonstrations of the hand's distance to the
+    task's handle at the step its joint first moves (by more than 0.02 from its start): where the expert engages."""
+    from wldm.data import load_dataset
+
+    split = load_dataset(data_dir).train
+    out = []
+    for task in range(4):
+        at_start = []
+        for i in range(len(split)):
+            obs = split.episode(i)["observation"].numpy()  # [T, 20]
+            q = obs[:, 7 + 4 * task]
+            moved = np.nonzero(np.abs(q - q[0]) > 0.02)[0]
+            if len(moved):
+                at_start.append(metaworld_reach(obs[moved[:1]], task)[0])
+        out.append(float(np.median(at_start)) if at_start else float("nan"))
+    return np.array(out)
 
 
 def replay(checkpoint: Path, data_dir: Path, combos: str, videos: int, runs: int, seed: int) -> tuple[list[dict], str]:
@@ -148,6 +168,9 @@ def main() -> None:
         from wldm.envs.metaworld_multi import MetaWorldMultiEnv
 
         thresholds = MetaWorldMultiEnv().success_thresholds
+        engage = expert_engage_distance(args.data)
+        print("the expert's hand-to-handle distance as each task's object starts to move (median over the training "
+              "demonstrations): " + ", ".join(f"{letter} {v:.3f} m" for letter, v in zip("DOBW", engage)))
     if args.results:
         with open(args.results) as f:
             evaluated = {(e["combo"], e["video"], e["run"]): e["completed"] for e in json.load(f)["episodes"]}
