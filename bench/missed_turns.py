@@ -91,15 +91,12 @@ def replay(checkpoint: Path, data_dir: Path, combos: str, videos: int, runs: int
     from wldm.data import load_dataset
     from wldm.envs import make_env
     from wldm.envs.tasks import get_suite
-    from wldm.eval.evaluate import completion_order, episode_seed
+    from wldm.eval.evaluate import completion_order, episode_seed, split_combos
 
     data = load_dataset(data_dir)
     spec = get_suite(data.suite)
     split = data.test if combos == "test" else data.train
-    names = list(split.combos)
-    if combos == "test":  # the order `evaluate` numbers them in (the episode seeds depend on it)
-        listed = spec.split_test_combos(data.split_name) if data.split_name else spec.test_combos
-        names.sort(key=lambda c: listed.index(c) if c in listed else len(listed))
+    names = split_combos(data, combos)  # numbered as `evaluate` numbers them: the episode seeds depend on it
     budget = int(data.meta["config"]["max_episode_steps"])  # `wldm eval`'s default: the collection budget
     parts = parts_from_checkpoint(load_checkpoint(checkpoint))
     policy = parts.policy()

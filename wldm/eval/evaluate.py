@@ -136,6 +136,21 @@ DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/kitchen"}
 BACKENDS = ("batched", "serial", "parallel")
 
 
+def split_combos(dataset, side: str) -> list[str]:
+    """The combinations of ``dataset``'s ``side`` (``"test"`` or ``"train"``: the suite's split, or a named
+    re-split, ``load_dataset(split=)``) in the order :func:`evaluate` numbers them (episode seeds depend on it):
+    held out in the order the suite lists them (the columns of the paper's tables), training as stored."""
+    spec = get_suite(dataset.suite)
+    combos = list(getattr(dataset, side).combos)
+    if side == "test":
+        listed = spec.split_test_combos(dataset.split_name) if dataset.split_name else spec.test_combos
+        combos.sort(key=lambda c: listed.index(c) if c in listed else len(listed))
+    if not combos:
+        raise ValueError(f"{dataset.path} has no {side} combinations to evaluate; expected a dataset with "
+                         f"demonstrations of its {side} split (held out: {list(dataset.meta['split']['test'])})")
+    return combos
+
+
 def make_eval_env(slots: list[dict], shared: dict, backend: str = "batched"):
     """One env over ``slots`` (``make_env`` arguments per slot, ``shared`` by all): batch ``[len(slots)]``."""
     from torchrl.envs import ParallelEnv, SerialEnv
@@ -226,15 +241,8 @@ def evaluate(
         dataset = load_dataset(dataset or DEFAULT_DATASETS[suite])
     if dataset.suite != suite:
         raise ValueError(f"the dataset is of suite {dataset.suite!r}, not {suite!r}")
-    if combos in ("test", "train"):  # the dataset's split: the suite's, or a named re-split (``load_dataset(split=)``)
-        side = combos
-        combos = list(getattr(dataset, side).combos)
-        if side == "test":  # in the order the suite lists them (the columns of the paper's tables)
-            listed = spec.split_test_combos(dataset.split_name) if dataset.split_name else spec.test_combos
-            combos.sort(key=lambda c: listed.index(c) if c in listed else len(listed))
-        if not combos:
-            raise ValueError(f"{dataset.path} has no {side} combinations to evaluate; expected a dataset with "
-                             f"demonstrations of its {side} split (held out: {list(dataset.meta['split']['test'])})")
+    if combos in ("test", "train"):
+        combos = split_combos(dataset, combos)
     combos = [spec.format(spec.parse(c)) for c in combos]
     if videos_per_combo <= 0 or runs_per_video <= 0:
         raise ValueError("videos_per_combo and runs_per_video must be positive")
