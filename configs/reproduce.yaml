@@ -143,6 +143,14 @@ tables:
     - {label: "vbet standardise_obs=true", method: vbet, overrides: [model.standardise_obs=true], grid: {row: V-BET, col: standardised}}
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: raw}}
     - {label: "wldm standardise_obs=true", method: wldm, overrides: [model.standardise_obs=true], grid: {row: WL-DM, col: standardised}}
+  task_frames:                # the video told the order: each frame the one-hot of its step's task (frames=task, an oracle
+                              # video of the order and its segments, no states) against the demonstration's states (table1's
+                              # rows, shared). The state-only floor is told the order and gains from samples where V-BET does
+                              # not (Kitchen: 2.80 against 2.36 at 2.9 M samples); this separates the video from the trunk
+    - {label: vbet, method: vbet, grid: {row: V-BET, col: "state video"}}
+    - {label: "vbet frames=task", method: vbet, overrides: [frames=task], grid: {row: V-BET, col: "task frames"}}
+    - {label: wldm, method: wldm, grid: {row: WL-DM, col: "state video"}}
+    - {label: "wldm frames=task", method: wldm, overrides: [frames=task], grid: {row: WL-DM, col: "task frames"}}
   vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
                               # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale;
                               # at 1 it never sees an action (the control: the DT layout, V-BET's information)

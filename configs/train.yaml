@@ -20,7 +20,8 @@ imports: []              # the user's modules, imported first: trunks they regis
                          # (with --config-dir for their method YAML; README "Add a backbone")
 split: null              # null: the dataset's held-out combinations (the paper's); or another of the suite's
                          # (Meta-World: train15 = 9 held out, train20 = 4; the paper's Table 3)
-frames: state            # video frames: state | pixels (the dataset must have them)
+frames: state            # video frames: state | pixels (the dataset must have them) | task (the one-hot of each
+                         # step's task: an oracle video of the order and its segments, no states; a diagnosis)
 seed: 0
 device: cpu
 max_steps: null          # stop after this many optimizer steps (quick runs)

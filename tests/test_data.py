@@ -134,6 +134,31 @@ def test_demo_videos_for_evaluation(ds):
         ds.test.demo_videos(frames="pixels")
 
 
+def test_task_frames_are_the_one_hot_of_each_steps_task_in_every_video(ds):
+    """``frames="task"``: the demonstration video and the future segment hold, frame by frame, the one-hot of the
+    task of the step they show; read in order they spell the demonstration's task order."""
+    sampler = ds.train.sampler(16, seed=0, window=20, video_frames=12, future_min=20, future_max=40, frames="task")
+    b = next(iter(sampler))
+    video, v_mask = b["demo", "video"], b["demo", "mask"]  # [B, 12, 4], [B, 12]
+    assert video.shape == (16, 12, 4) and video.dtype == torch.float32
+    assert torch.equal(video.sum(-1), v_mask.float())  # one task per valid frame, zeros past the mask
+    steps, starts = ds.train.steps, ds.train.episodes["start"]
+    for i in range(16):
+        e, t = int(b["meta", "episode"][i]), int(b["meta", "t"][i])
+        demo = ds.train.episode(e)
+        idx = torch.as_tensor(subsample_indices(len(demo), 12))
+        assert torch.equal(video[i, : idx.numel()].argmax(-1), demo["current_task"][idx])
+        seen = torch.unique_consecutive(video[i, v_mask[i]].argmax(-1))
+        assert torch.equal(seen, b["demo", "tasks"][i])
+        # the future segment starts at the anchor's own step: f_t is the one-hot of the task at t
+        assert int(b["future", "video"][i, 0].argmax()) == int(steps["current_task"][int(starts[e]) + t])
+        assert int(b["future", "video"][i, 0].argmax()) == int(b["current_task"][i, -1])
+    frames, tasks = ds.test.demo_videos(frames="task", combo="ODWB")[0]
+    assert frames.shape[1:] == (4,) and torch.equal(torch.unique_consecutive(frames.argmax(-1)), tasks)
+    with pytest.raises(ValueError, match="frames must be one of"):
+        ds.train.sampler(4, frames="task_ids")
+
+
 def test_tampered_or_truncated_files_raise(dataset_dir, tmp_path):
     import shutil
 

@@ -394,6 +394,23 @@ def test_a_run_whose_decoders_read_the_state_trains_saves_and_evaluates(tiny, tm
     assert first_layer == {"true": (64, 32 + 32), "false": (64, 32)}
 
 
+def test_a_policy_told_the_task_order_by_task_frames_trains_saves_and_evaluates(tiny, tmp_path):
+    """``frames=task`` (WL-DM): the video tokenizers read one-hots of the suite's tasks (never standardised, while the
+    observations are), the checkpoint rebuilds it, and the policy acts on the task frames the evaluation
+    makes of its demonstration videos."""
+    from wldm.eval.run import evaluate_checkpoint
+
+    run = train(small_cfg(tiny, tmp_path / "task", "max_steps=2", "frames=task", "model.standardise_obs=true"))
+    parts = parts_from_checkpoint(load_checkpoint(Path(run) / "last.pt"))
+    assert parts.config.frames == "task"
+    for encoder in (parts.encoder.module, parts.prior.module):  # the prior reads the future segment's frames
+        assert encoder.frame_tokenizer.in_dim == 4 and not encoder.frame_tokenizer.standardise
+        assert encoder.obs_tokenizer.standardise
+    report = evaluate_checkpoint(load_config("eval", [f"checkpoint={run}/last.pt", "combos=[ODWB]", "videos_per_combo=1",
+                                                      "runs_per_video=1", "max_episode_steps=10", "progress=false"]))
+    assert len(report.episodes) == 1
+
+
 def test_eval_diagnostics_write_the_probes_the_video_dependence_and_the_bottleneck_noise(tmp_path):
     """``wldm eval diagnostics=true`` on a held-out split of two first tasks (ODWB, DOBW) writes every
     diagnostic, each over the held-out demonstrations."""
@@ -772,7 +789,8 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
                               ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout"),
                               ("vdt_action_noise", "metaworld", "method.trunk.action_noise"),
                               ("standardise", "metaworld", "model.standardise_obs"),
-                              ("kitchen_standardise", "kitchen", "model.standardise_obs")):
+                              ("kitchen_standardise", "kitchen", "model.standardise_obs"),
+                              ("task_frames", "kitchen", "frames")):
         entries = table_entries(cfg.tables[table])
         check_rows(table, suite, entries, [])
         for label, row_method, overrides in entries:

@@ -19,6 +19,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import LossModule
 
+from wldm.envs.tasks import get_suite
 from wldm.modules import PolicyParts, make_policy
 from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
 
@@ -133,6 +134,15 @@ class MethodSpec:
         return cls(**{k: raw[k] for k in own if k in raw}, loss_kwargs={n: raw[n] for n in names})
 
 
+def frame_dim(frames: str, dataset) -> int | None:
+    """The width of a vector video frame of kind ``frames`` on ``dataset`` (``None``: pixel frames)."""
+    if frames == "state":
+        return dataset.obs_dim
+    if frames == "task":
+        return get_suite(dataset.meta["suite"]).n_tasks
+    return None
+
+
 def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
     """The networks of ``cfg.method`` for ``dataset``, at ``cfg.model``'s size and ``cfg.windows``' lengths."""
     method, model, windows = MethodSpec.from_config(cfg.method), cfg.model, cfg.windows
@@ -142,7 +152,7 @@ def build_parts(cfg: DictConfig, dataset) -> PolicyParts:
         method.backbone,
         dataset,
         frames=frames,
-        frame_dim=dataset.obs_dim if frames == "state" else None,
+        frame_dim=frame_dim(frames, dataset),
         image_size=image_size,
         hidden=int(model.hidden),
         layers=int(model.layers),

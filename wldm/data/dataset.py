@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -10,15 +10,17 @@ from tensordict import TensorDict
 
 from wldm.data.kmeans import ActionKMeans
 from wldm.data.storage import DatasetIntegrityError, read_meta, verify_manifest
-from wldm.data.windows import WindowSampler, WindowSpec
+from wldm.data.windows import WindowSampler, WindowSpec, task_frames
 from wldm.envs.tasks import get_suite
 from wldm.video import video_from_frames
 
-FRAME_KEYS = {"state": "observation", "pixels": "pixels"}
+FRAME_KEYS = {"state": "observation", "pixels": "pixels", "task": "current_task"}
+DERIVED_FRAMES = ("task",)  # made from what every dataset stores (:func:`wldm.data.windows.task_frames`)
 
 
 def frame_key(frames: str) -> str:
-    """Storage key of the video frames of kind ``frames`` (``"state"`` or ``"pixels"``)."""
+    """Storage key of the video frames of kind ``frames`` (``"state"``, ``"pixels"``; ``"task"``: the step's
+    task id, of which the frame is the one-hot)."""
     try:
         return FRAME_KEYS[frames]
     except KeyError:
@@ -44,6 +46,7 @@ class DemoSplit:
     kmeans: ActionKMeans
     available_frames: tuple[str, ...]
     suite_name: str
+    _task_frames: torch.Tensor | None = field(default=None, init=False, repr=False)  # [N, n_tasks], made once
 
     def __len__(self) -> int:
         """Number of demonstrations."""
@@ -65,10 +68,20 @@ class DemoSplit:
         start, length = int(self.episodes["start"][i]), int(self.episodes["length"][i])
         return self.steps[start : start + length].clone()
 
+    def frame_steps(self, frames: str = "state") -> torch.Tensor:
+        """The video frames of kind ``frames`` of every step of the dataset ``[N, *frame]`` (both splits:
+        the steps are shared); ``"task"`` frames are made once and kept."""
+        key = self._check_frames(frames)
+        if frames not in DERIVED_FRAMES:
+            return self.steps[key]
+        if self._task_frames is None:
+            self._task_frames = task_frames(self.steps[key], get_suite(self.suite_name).n_tasks)
+        return self._task_frames
+
     def demo_videos(self, frames: str = "state", combo: str | None = None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """``[(frames [T, *frame], tasks [N])]`` of the split (or of one combination), for
         :class:`wldm.envs.transforms.DemoVideo` at evaluation."""
-        key = self._check_frames(frames)
+        source = self.frame_steps(frames)
         suite = get_suite(self.suite_name)
         out = []
         for i in range(len(self)):
@@ -76,14 +89,14 @@ class DemoSplit:
             if combo is not None and suite.format(tasks.tolist()) != combo:
                 continue
             start, length = int(self.episodes["start"][i]), int(self.episodes["length"][i])
-            out.append((self.steps[key][start : start + length].clone(), tasks.clone()))
+            out.append((source[start : start + length].clone(), tasks.clone()))
         return out
 
     def video(self, i: int, num_frames: int, frames: str = "state") -> tuple[torch.Tensor, torch.Tensor]:
         """The ``i``-th demonstration subsampled to ``num_frames`` frames, and its mask."""
-        key = self._check_frames(frames)
+        source = self.frame_steps(frames)
         start, length = int(self.episodes["start"][i]), int(self.episodes["length"][i])
-        return video_from_frames(self.steps[key][start : start + length], num_frames)
+        return video_from_frames(source[start : start + length], num_frames)
 
     def sampler(self, batch_size: int, spec: WindowSpec | None = None, seed: int = 0, **kwargs) -> WindowSampler:
         """Seeded window sampler over this split's steps (see :class:`WindowSampler`).
@@ -93,12 +106,12 @@ class DemoSplit:
         if len(self) == 0:
             raise ValueError(f"the {self.name} split has no demonstrations")
         spec = WindowSpec(**({**(spec.__dict__ if spec else {}), **kwargs}))
-        self._check_frames(spec.frames)
-        return WindowSampler(self.steps, self.episodes, batch_size=batch_size, spec=spec, seed=seed)
+        return WindowSampler(self.steps, self.episodes, batch_size=batch_size, spec=spec, seed=seed,
+                             frames=self.frame_steps(spec.frames))
 
     def _check_frames(self, frames: str) -> str:
         key = frame_key(frames)
-        if frames not in self.available_frames:
+        if frames not in self.available_frames and frames not in DERIVED_FRAMES:
             raise ValueError(
                 f"this dataset has {list(self.available_frames)} frames, not {frames!r}; "
                 "collect with --pixels for pixel videos"

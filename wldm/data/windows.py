@@ -17,7 +17,9 @@ For an anchor step ``t`` of a demonstration of length ``T`` a sample holds (batc
     ("skill", "target_mask") [B, M_max] bool
     ("meta", "episode"), ("meta", "t")  [B]  where the anchor is
 
-Frames are the state observations (``frames="state"``) or the rendered pixels.
+Frames are the state observations (``frames="state"``), the rendered pixels, or (``frames="task"``) the
+one-hot of the task each step belongs to: the demonstration's order and segmentation without its states,
+an oracle video that tells a policy what the state-only floor is told.
 Anchors run over every step of the split once per epoch, in a seeded random order.
 With ``WindowSpec.per_video = K > 1`` that order is made of groups of up to ``K``
 anchors of one demonstration (random within it; groups in random order), so a batch
@@ -37,6 +39,15 @@ from tensordict import TensorDict
 from wldm.video import subsample_indices
 
 IGNORE_INDEX = -100  # padding of class targets, as torch's cross-entropy ignores it
+FRAME_KINDS = ("state", "pixels", "task")  # what a video frame is (see the module docstring)
+
+
+def task_frames(current_task: torch.Tensor, n_tasks: int) -> torch.Tensor:
+    """``[N] long`` task ids -> ``[N, n_tasks]`` float32 one-hot frames (``frames="task"``)."""
+    if current_task.numel() and not 0 <= int(current_task.min()) <= int(current_task.max()) < n_tasks:
+        raise ValueError(f"task ids must lie in [0, {n_tasks}), got [{int(current_task.min())}, "
+                         f"{int(current_task.max())}]")
+    return torch.nn.functional.one_hot(current_task.to(torch.int64), n_tasks).to(torch.float32)
 
 
 @dataclass
@@ -61,8 +72,8 @@ class WindowSpec:
             raise ValueError(f"need 1 <= skill_min <= skill_max, got {self.skill_min}, {self.skill_max}")
         if self.per_video < 1:
             raise ValueError(f"per_video must be >= 1, got {self.per_video}")
-        if self.frames not in ("state", "pixels"):
-            raise ValueError(f"frames must be 'state' or 'pixels', got {self.frames!r}")
+        if self.frames not in FRAME_KINDS:
+            raise ValueError(f"frames must be one of {list(FRAME_KINDS)}, got {self.frames!r}")
 
 
 class WindowSampler:
@@ -75,6 +86,9 @@ class WindowSampler:
         spec: sample shapes.
         seed: seed of the anchor order and of the random lengths ``L`` and ``M``.
         drop_last: drop the last incomplete batch of an epoch.
+        frames: the video frames of every step ``[N, *frame]``; default the steps' ``observation``
+            (``spec.frames="state"``) or ``pixels``; ``spec.frames="task"`` needs them
+            (:func:`task_frames`, as :meth:`wldm.data.dataset.DemoSplit.sampler` passes them).
 
     ``iter(sampler)`` runs one epoch; ``sampler.epoch`` counts them, and each epoch
     reshuffles with a generator seeded by ``(seed, epoch)``, so a run is reproducible
@@ -89,13 +103,20 @@ class WindowSampler:
         spec: WindowSpec = WindowSpec(),
         seed: int = 0,
         drop_last: bool = False,
+        frames: torch.Tensor | None = None,
     ) -> None:
         if batch_size <= 0:
             raise ValueError(f"batch_size must be positive, got {batch_size}")
         self.steps, self.episodes, self.spec = steps, episodes, spec
         self.batch_size, self.seed, self.drop_last = int(batch_size), int(seed), drop_last
         self.epoch = 0
-        self.frame_key = "observation" if spec.frames == "state" else "pixels"
+        if frames is None:
+            if spec.frames == "task":
+                raise ValueError("frames='task' needs the task frames of every step (task_frames)")
+            frames = steps["observation" if spec.frames == "state" else "pixels"]
+        elif frames.shape[0] != steps.shape[0]:
+            raise ValueError(f"frames must have one row per step ({steps.shape[0]}), got {tuple(frames.shape)}")
+        self.frames = frames  # [N, *frame]
         starts = episodes["start"].to(torch.int64)
         lengths = episodes["length"].to(torch.int64)
         # one anchor per step of the split
@@ -192,7 +213,7 @@ class WindowSampler:
         # whole demonstration video
         v_idx = start[:, None] + self._video_idx[episode]  # [B, Lv]
         v_mask = self._video_mask[episode]
-        frames = steps[self.frame_key]
+        frames = self.frames
         video = _masked(frames[v_idx], v_mask)
 
         # future segment f_t .. f_{t+L}

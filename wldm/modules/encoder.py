@@ -17,7 +17,8 @@ class VideoStateEncoder(nn.Module):
     Args:
         backbone: a registered trunk (``"gpt"``, ``"dt"``, ``"vima"``, ``"vip"``).
         obs_dim, act_dim: observation and action sizes.
-        frames: video frames are ``"state"`` vectors (``frame_dim``) or ``"pixels"``.
+        frames: video frames are ``"state"`` vectors (``frame_dim``), ``"task"`` one-hots (``frame_dim``
+            tasks) or ``"pixels"``.
         sees_video: ``False`` for the ``state_only`` prior (no video tokens at all).
         hidden, layers, heads: trunk size; ``repr_dim`` the size of ``h_v``.
         deterministic: zero-scale representation (baselines).
@@ -62,7 +63,7 @@ class VideoStateEncoder(nn.Module):
         """Standardise observations (and state video frames) by ``mean``, ``std`` ``[obs_dim]``; needs
         ``standardise_obs=True``."""
         self.obs_tokenizer.set_statistics(mean, std)
-        if isinstance(self.frame_tokenizer, StateTokenizer):
+        if isinstance(self.frame_tokenizer, StateTokenizer) and self.frame_tokenizer.standardise:
             self.frame_tokenizer.set_statistics(mean, std)
 
     @property

@@ -1,4 +1,4 @@
-"""Frame tokenizers: state vectors or pixel frames -> ``hidden``-wide tokens."""
+"""Frame tokenizers: state vectors, task one-hots or pixel frames -> ``hidden``-wide tokens."""
 
 from __future__ import annotations
 
@@ -69,11 +69,11 @@ class PixelTokenizer(nn.Module):
 def make_frame_tokenizer(frames: str, frame_dim: int | None, hidden: int, image_size: int = 64,
                          standardise: bool = False) -> nn.Module:
     """The video-frame tokenizer for ``frames="state"`` (needs ``frame_dim``; ``standardise``: see
-    :class:`StateTokenizer`) or ``"pixels"``."""
-    if frames == "state":
+    :class:`StateTokenizer`), ``"task"`` (one-hots of ``frame_dim`` tasks, never standardised) or ``"pixels"``."""
+    if frames in ("state", "task"):
         if frame_dim is None:
-            raise ValueError("state frames need frame_dim")
-        return StateTokenizer(frame_dim, hidden, standardise)
+            raise ValueError(f"{frames} frames need frame_dim")
+        return StateTokenizer(frame_dim, hidden, standardise and frames == "state")
     if frames == "pixels":
         return PixelTokenizer(hidden, image_size)
-    raise ValueError(f"frames must be 'state' or 'pixels', got {frames!r}")
+    raise ValueError(f"frames must be 'state', 'task' or 'pixels', got {frames!r}")
