@@ -151,6 +151,12 @@ tables:
     - {label: "vbet frames=task", method: vbet, overrides: [frames=task], grid: {row: V-BET, col: "task frames"}}
     - {label: wldm, method: wldm, grid: {row: WL-DM, col: "state video"}}
     - {label: "wldm frames=task", method: wldm, overrides: [frames=task], grid: {row: WL-DM, col: "task frames"}}
+  told_order_budget:          # the sample budget on Kitchen (`--suite kitchen`) for V-BET told the order (task_frames' video):
+                              # 10 epochs (task_frames' run, shared) against 20, each on its own cosine. Told the order, the
+                              # state-only floor gains 0.75 from 2x the epochs; V-BET on its state video gains 0.02
+    - {label: "vbet frames=task", method: vbet, overrides: [frames=task], grid: {row: "V-BET told the order", col: "10 epochs"}}
+    - {label: "vbet frames=task epochs=20", method: vbet, overrides: [frames=task, epochs=20],
+       grid: {row: "V-BET told the order", col: "20 epochs"}}
   vdt_action_dropout:         # V-DT's past-action tokens hidden in training (method.trunk.action_dropout): at 0
                               # (table1's row, shared) it copies a_{t-1} and completes nothing at C-BeT's offset scale;
                               # at 1 it never sees an action (the control: the DT layout, V-BET's information)

@@ -777,6 +777,28 @@ def test_kitchen_budget_table_shares_table1s_runs_and_trains_each_longer_row_on_
         assert ({k: row.get(k) for k in LENGTH_KEYS} == {k: table1.get(k) for k in LENGTH_KEYS}) == ("=" not in label)
 
 
+def test_told_order_budget_table_shares_task_frames_run_and_trains_its_longer_row_on_its_own_curve():
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce.specs import LENGTH_KEYS, check_rows, row_config, table_entries
+    from wldm.train import config_differences
+
+    cfg = load_config("reproduce", [])
+    entries = table_entries(cfg.tables.told_order_budget)
+    check_rows("told_order_budget", "kitchen", entries, [])
+    told = [(m, o) for label, m, o in table_entries(cfg.tables.task_frames) if label == "vbet frames=task"]
+    assert [(m, o) for _, m, o in entries[:1]] == told  # the 10-epoch row is task_frames' run
+    ten = row_config("kitchen", *told[0], [])
+    for label, method, overrides in entries:
+        row = row_config("kitchen", method, overrides, [])
+        assert row.frames == "task" and row.lr_schedule == "cosine", label
+        assert not config_differences(OmegaConf.to_container(ten, resolve=True), row), label  # only its length
+        assert row.epochs == (20 if "epochs=20" in label else 10), label
+        assert ({k: row.get(k) for k in LENGTH_KEYS} == {k: ten.get(k) for k in LENGTH_KEYS}) == (row.epochs == 10)
+    with pytest.raises(ValueError, match="train the same run under the profile's overrides"):
+        check_rows("told_order_budget", "kitchen", entries, list(cfg.quick.train))
+
+
 def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
     from omegaconf import OmegaConf
 
