@@ -1,4 +1,5 @@
 import numpy as np
+import torch
 import pytest
 
 from wldm.envs.metaworld_expert import MetaWorldExpert, single_task_observation
@@ -53,3 +54,63 @@ def test_single_task_observation_feeds_metaworld_policy_layout():
     assert mw.shape == (39,)
     assert mw[:4].tolist() == [0, 1, 2, 3] and mw[4:7].tolist() == [12, 13, 14]
     assert not mw[7:].any()
+
+
+@pytest.fixture(scope="module")
+def clean_label_data(tmp_path_factory):
+    """One training order, one demonstration, labelled with the expert's action before its noise."""
+    from wldm.cli import main
+
+    out = tmp_path_factory.mktemp("data") / "mw_clean"
+    assert main(["collect", "--suite", "metaworld", "--out", str(out), "--combos", "DOWB", "--demos-per-combo", "1",
+                 "--workers", "1", "--no-progress", "expert.clean_labels=true"]) == 0
+    return out
+
+
+def test_clean_labels_are_the_actions_before_the_noise_and_the_executed_ones_replay(clean_label_data):
+    """``action`` is the expert's noiseless action of each recorded state, ``executed_action`` what the env ran:
+    a fresh expert of the episode's seed gives both again, and the executed actions replay the episode."""
+    from wldm.data import load_dataset
+    from wldm.envs import make_env
+    from wldm.envs.metaworld_expert import ExpertConfig
+
+    data = load_dataset(clean_label_data)
+    assert data.meta["expert"]["clean_labels"] is True
+    episode = data.train.episode(0)
+    seed = int(data.train.episodes["seed"][0])
+    expert = MetaWorldExpert("DOWB", seed=np.random.SeedSequence([0, seed]), config=ExpertConfig(clean_labels=True))
+    obs, done = episode["observation"].double().numpy(), episode["next", "task_completed"].numpy()
+    executed, labels = [], []
+    for t in range(len(obs)):
+        executed.append(expert.act(obs[t], done[t - 1] if t else np.zeros(4, dtype=bool)))
+        labels.append(expert.label)
+    np.testing.assert_array_equal(np.array(labels), episode["action"].numpy())
+    np.testing.assert_array_equal(np.array(executed), episode["executed_action"].numpy())
+    gap = (episode["executed_action"] - episode["action"]).abs()
+    assert 0.03 < gap[:, :3].mean() < 0.15  # the AR(1) noise of std 0.1, where the clip leaves it
+    assert gap[:, 3].max() == 0  # never on the gripper
+    # the noise is what the previous executed action predicts and the label does not carry
+    noise = (episode["executed_action"] - episode["action"])[:, :3]
+    corr = torch.corrcoef(torch.stack([noise[1:].flatten(), noise[:-1].flatten()]))[0, 1]
+    assert corr > 0.5
+
+    env = make_env(suite="metaworld", tasks="DOWB", episode_plan=[("DOWB", seed)])
+    td = env.reset()
+    for t in range(episode.shape[0]):
+        assert torch.equal(td["observation"], episode["observation"][t]), f"step {t} differs"
+        td["action"] = episode["executed_action"][t]
+        td = env.step(td)["next"]
+    assert int(td["success_count"]) == 4
+    env.close()
+
+
+def test_default_labels_are_the_executed_actions(env):
+    """Without clean labels the label is what ran (no ``executed_action`` beside it)."""
+    from wldm.envs import expert_policy
+
+    assert "expert_action" not in expert_policy("metaworld", seed=0).out_keys
+    assert "expert_action" in expert_policy("metaworld", seed=0, config={"clean_labels": True}).out_keys
+    obs, info = env.reset(seed=0, options={"tasks": "ODWB"})
+    expert = MetaWorldExpert("ODWB", seed=3)
+    a = expert.act(obs, info["task_completed"])
+    np.testing.assert_array_equal(a, expert.label)

@@ -47,12 +47,17 @@ class ExpertConfig:
         noise_std: std of the action noise (action units; 1 = 1 cm per step).
         noise_corr: AR(1) correlation of the noise from step to step.
         retreat_height_range: hand height (m) reached between tasks, drawn per episode.
+        clean_labels: label each step with the expert's action before its noise, and keep the
+            executed (noisy) one beside it as ``"executed_action"`` (``False``: the label is the
+            executed action). The noise is AR(1), so the previous executed action predicts most
+            of an executed label's noise: a signal that no observation carries.
     """
 
     gain_range: tuple[float, float] = (0.8, 1.2)
     noise_std: float = 0.1
     noise_corr: float = 0.8
     retreat_height_range: tuple[float, float] = (0.28, 0.36)
+    clean_labels: bool = False
 
 
 def single_task_observation(obs: np.ndarray, task: int) -> np.ndarray:
@@ -88,6 +93,7 @@ class MetaWorldExpert:
         self._noise = np.zeros(3)
         self._pointer = 0  # index into tasks of the task being worked on
         self._retreating = False
+        self.label: np.ndarray | None = None  # [4] the label of the last step (see ExpertConfig.clean_labels)
 
     @property
     def current_task(self) -> int:
@@ -119,8 +125,10 @@ class MetaWorldExpert:
         self._noise = cfg.noise_corr * self._noise + np.sqrt(1 - cfg.noise_corr**2) * self._rng.normal(
             0.0, cfg.noise_std, size=3
         )
-        delta = np.clip(self.gain * (target - hand), -1.0, 1.0) + self._noise
-        return np.concatenate([np.clip(delta, -1.0, 1.0), [1.0]]).astype(np.float32)
+        clean = np.clip(self.gain * (target - hand), -1.0, 1.0)
+        executed = np.concatenate([np.clip(clean + self._noise, -1.0, 1.0), [1.0]]).astype(np.float32)
+        self.label = np.concatenate([clean, [1.0]]).astype(np.float32) if cfg.clean_labels else executed
+        return executed
 
 
 class MetaWorldExpertPolicy(ScriptedExpertPolicy):
@@ -136,6 +144,10 @@ class MetaWorldExpertPolicy(ScriptedExpertPolicy):
 
     def __init__(self, seed: int | None = None, config: ExpertConfig | None = None) -> None:
         super().__init__(seed=seed, config=ExpertConfig() if config is None else config)
+
+    @property
+    def separate_labels(self) -> bool:
+        return self.config.clean_labels
 
     def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence) -> MetaWorldExpert:
         return MetaWorldExpert(order, seed=seed, config=self.config)
