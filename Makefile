@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 
 .PHONY: setup run test check check-kitchen
 
-$(VENV)/.installed: pyproject.toml scripts/setup.sh
+$(VENV)/.installed: pyproject.toml scripts/setup.sh requirements/constraints.txt
 	scripts/setup.sh
 
 setup: $(VENV)/.installed

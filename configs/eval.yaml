@@ -1,6 +1,8 @@
 # `wldm eval checkpoint=runs/wldm-seed0/last.pt [key=value ...]`
 checkpoint: ???
-imports: []              # modules imported first (a checkpoint imports its own training `imports` itself)
+imports: []              # modules imported first; a checkpoint trained with `imports` needs the same ones named here
+trust_imports: false     # true: import whatever modules the checkpoint names (only for checkpoints you trust)
+overwrite: false         # true: replace an earlier evaluation in out_dir (refused otherwise)
 dataset: null            # default: the checkpoint's training dataset
 allow_other_dataset: false  # true: evaluate on another dataset of the checkpoint's suite (its hash differs)
 combos: test             # test (held-out) | train | [ODWB, ...]

@@ -4,10 +4,14 @@ dataset: null               # null: data/mw (Meta-World) or data/kitchen; collec
 out_dir: outputs/reproduce
 seed: 0
 imports: []                 # the user's modules (their registered trunks), imported by every row (README "Add a backbone")
+paired_data: false          # true: seed s also collects its own data (wldm collect --seed s, into <dataset>-seed<s>;
+                            # seed 0 trains on dataset): each seed is a (data, training) pair, so the spread over
+                            # seeds is the one a user meets, the data's draw as well as the training's
 seeds: null                 # training seeds of every row, e.g. [0, 1, 2] (or --seeds 3); null: [seed]. The table
                             # gives each row's Avg as mean ± std over them, and the values per seed
-results_dir: results        # the table's results JSON also goes to <results_dir>/<table>-<suite>-<profile>.json
-                            # (null: only <table dir>/results.json)
+results_dir: null           # the table's results JSON goes to <out_dir>/<table dir>/results.json; set (e.g.
+                            # results_dir=results) to also merge it into <results_dir>/<table>-<suite>-<profile>.json:
+                            # rows and seeds are added, none dropped, and a seed whose values differ is refused
 checkpoint_every: null     # optimizer steps between each row's checkpoints (null: every epoch end); a killed run
                            # resumes from its rows' last checkpoints when the same command runs again
 status_every: 300          # seconds between status lines (each row's step or phase) with --jobs > 1; 0: none

@@ -44,7 +44,9 @@ windows:                 # paper: window 20, future L in [20, 40]
   skill_max: 10
   per_video: 4           # windows of one demonstration per group in a batch: its video is encoded once (exact); 1: plain shuffle
 out_dir: runs/${method.name}-seed${seed}
-resume: false
+resume: false            # true: continue out_dir's last.pt (same config and dataset; refused otherwise)
+overwrite: false         # true: remove out_dir's earlier run (its last.pt, config.yaml, logs) and start afresh;
+                         # without resume or overwrite, an out_dir that holds a run is refused
 checkpoint_every: null   # optimizer steps between checkpoints (besides every epoch end)
 log:
   every: 20              # optimizer steps between scalar logs

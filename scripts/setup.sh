@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Everything a fresh machine needs: headless OpenGL system libraries (EGL, OSMesa as
 # fallback) if missing, a virtual environment in .venv, torch pinned first (CPU build
-# from the local disk, never a CUDA download), then the package with its test and TensorBoard extras.
+# from the local disk, never a CUDA download), then the package with its test and TensorBoard extras,
+# every package at the version of the lock, requirements/constraints.txt (scripts/lock.sh writes it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,8 +28,9 @@ fi
 if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q "torch==2.13.0"
-.venv/bin/python -m pip install -q -e ".[test,tensorboard]"
+LOCK=requirements/constraints.txt
+.venv/bin/python -m pip install -q -c "$LOCK" pip
+.venv/bin/python -m pip install -q -c "$LOCK" "torch==2.13.0"
+.venv/bin/python -m pip install -q -c "$LOCK" -e ".[test,tensorboard]"
 touch .venv/.installed
 echo "environment ready: .venv"

@@ -27,11 +27,12 @@ def readme_section(title: str) -> list[tuple[str, str]]:
 @pytest.fixture
 def user_folder(tmp_path, monkeypatch):
     """A working directory with the section's files at the paths their first lines name."""
-    commands = []
+    commands, exports = [], []
     for language, code in readme_section("Add a backbone"):
         if language == "bash":
-            commands += [line.split("#")[0].strip() for line in code.splitlines()
-                         if line.strip() and not line.startswith("#")]
+            lines = [line.split("#")[0].strip() for line in code.splitlines() if line.strip() and not line.startswith("#")]
+            exports += [line.removeprefix("export ") for line in lines if line.startswith("export ")]
+            commands += [line for line in lines if not line.startswith("export ")]
             continue
         path = tmp_path / code.splitlines()[0].lstrip("# ").strip()
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -40,6 +41,9 @@ def user_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)
     monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
+    assert exports == ["PYTHONPATH=."]  # what a new interpreter puts first on sys.path
+    monkeypatch.setenv("PYTHONPATH", ".")
+    sys.path.insert(0, str(tmp_path))
     yield tmp_path, commands
     sys.modules.pop("my_pkg.my_trunk", None)
     sys.modules.pop("my_pkg", None)
@@ -63,12 +67,13 @@ def test_the_readmes_backbone_trains_and_evaluates_from_outside_wldm(user_folder
 
     ckpt = load_checkpoint(folder / "runs" / "meanpool" / "last.pt")
     assert ckpt["policy_config"]["backbone"] == "meanpool" and ckpt["config"]["imports"] == ["my_pkg.my_trunk"]
-    # evaluation in a fresh state: the trunk unregistered, its module not imported; the checkpoint imports it
+    # evaluation in a fresh state: the trunk unregistered, its module not imported; the user names it again
     sys.modules.pop("my_pkg.my_trunk")
     from wldm.modules.trunks import TRUNKS
 
     TRUNKS.pop("meanpool")
     eval_args = shlex.split(commands[1])[1:]
+    assert "imports=[my_pkg.my_trunk]" in eval_args  # (without, the checkpoint's own imports are refused)
     assert main([*eval_args, "combos=[ODWB]", "videos_per_combo=1", "runs_per_video=1", "max_episode_steps=15",
                  "progress=false"]) == 0
     results = json.loads((folder / "runs" / "meanpool" / "eval" / "results.json").read_text())

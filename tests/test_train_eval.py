@@ -338,7 +338,7 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
             "max_episode_steps=40", "progress=false"]
     cfg = load_config("eval", base)
     report = evaluate_checkpoint(cfg)
-    again = evaluate_checkpoint(cfg)
+    again = evaluate_checkpoint(load_config("eval", [*base, "overwrite=true"]))  # (refused without: it is there)
     assert report.episodes == again.episodes and len(report.episodes) == 2
     assert all(e["steps"] == 40 for e in report.episodes)
     # each collector batch's arrival time, in order, within the whole evaluation's time
@@ -371,7 +371,8 @@ def test_evaluating_a_checkpoint_writes_table_csv_and_json(tiny, tmp_path):
     short = evaluate_checkpoint(load_config("eval", [*base, "history=2", f"out_dir={tmp_path / 'h2'}"]))
     assert short.provenance["protocol"]["history"] == 2 and len(short.episodes) == 2
     with pytest.raises(ValueError, match=f"history must be a number of observations from 1 to the training window {window}"):
-        evaluate_checkpoint(load_config("eval", [*base, f"history={window + 1}"]))
+        evaluate_checkpoint(load_config("eval", [*base, f"history={window + 1}", f"out_dir={tmp_path / 'h9'}"]))
+    assert not (tmp_path / "h9").exists()
 
 
 def test_a_run_whose_decoders_read_the_state_trains_saves_and_evaluates(tiny, tmp_path):
@@ -1252,7 +1253,11 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     assert "| vbet seed1 (ordered) |" in text and "Action bins: argmax (also evaluated: sampled" in text
     assert re.search(r"^\| vbet \| sampled \| 0, 1 \| \d\.\d\d ± \d\.\d\d \| \d\.\d\d / \d\.\d\d \|", text, re.M)
     saved = json.loads((tmp_path / "results" / "seeded-mw-quick.json").read_text())
-    assert saved == json.loads((tmp_path / "seeded-mw-quick" / "results.json").read_text())
+    own = json.loads((tmp_path / "seeded-mw-quick" / "results.json").read_text())
+    # merged into the (empty) results_dir: the table as it is, with where its seeds came from
+    assert saved.pop("sources") == [{"commit": own["commit"], "machine": own["machine"], "date": own["date"],
+                                     "rows": {label: row["seeds"] for label, row in own["rows"].items()}}]
+    assert saved == own
     assert {k: saved[k] for k in ("table", "suite", "profile")} == {"table": "seeded", "suite": "metaworld",
                                                                     "profile": "quick"}
     assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", saved["commit"])

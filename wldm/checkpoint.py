@@ -49,27 +49,58 @@ def save_checkpoint(path: Path, *, cfg: DictConfig, parts: PolicyParts, loss, op
         torch.save(state, tmp)
 
 
+WHAT_A_CHECKPOINT_IS = (f"a wldm checkpoint is a torch.save file of tensors and plain Python (format "
+                        f"{CHECKPOINT_FORMAT}), as `wldm train` writes its last.pt")
+
+
+class UntrustedImportsError(PermissionError):
+    """A checkpoint names modules to import that the user did not name."""
+
+
 def load_checkpoint(path: str | Path) -> dict:
     """A checkpoint written by :func:`save_checkpoint` (tensors and plain Python only).
 
-    Loaded with ``weights_only=True``: a file that needs more (pickled classes, code) is refused
-    with a ``ValueError``, and nothing in it runs."""
+    Loaded with ``weights_only=True``: a file that needs more (pickled classes, code), an empty, truncated
+    or foreign file, is refused with a ``ValueError`` that names it, and nothing in it runs."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
+        # (torch's own message goes on to suggest weights_only=False, which would run the file's code)
         raise ValueError(f"{path} is not a wldm checkpoint: it holds more than tensors and plain Python "
-                         f"(refused unread, weights_only=True): {str(e).splitlines()[0]}") from None
+                         f"(refused unread): {str(e).splitlines()[0]}; {WHAT_A_CHECKPOINT_IS}") from None
+    except Exception as e:  # empty (EOFError), random bytes or a truncated archive (RuntimeError), ...
+        raise ValueError(f"{path} is not a wldm checkpoint: torch cannot read it ({type(e).__name__}"
+                         f"{': ' + str(e).splitlines()[0] if str(e) else ''}); {WHAT_A_CHECKPOINT_IS}") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a wldm checkpoint (format {CHECKPOINT_FORMAT})")
+        raise ValueError(f"{path} is not a wldm checkpoint; {WHAT_A_CHECKPOINT_IS}")
     return state
 
 
-def parts_from_checkpoint(state: dict) -> PolicyParts:
-    """Rebuild the networks of a checkpoint and load their weights."""
-    import_modules(state["config"].get("imports"))  # a trunk registered from outside wldm
+def checkpoint_imports(state: dict, named=(), trust: bool = False) -> list[str]:
+    """The modules a checkpoint's policy needs imported (its training ``imports``), once allowed.
+
+    Nothing a checkpoint names runs unless the user named the same modules (``named``, their own
+    ``imports=``) or passed ``trust`` (``trust_imports=true``); otherwise :class:`UntrustedImportsError`
+    lists them."""
+    wanted = [str(m) for m in (state.get("config") or {}).get("imports") or []]
+    unnamed = [m for m in wanted if m not in {str(n) for n in named or ()}]
+    if unnamed and not trust:
+        raise UntrustedImportsError(
+            f"the checkpoint asks to import {unnamed}, which you did not name: a checkpoint you were given "
+            f"runs no code of its choosing. If you trust these modules, pass imports=[{','.join(unnamed)}] "
+            f"(or trust_imports=true)")
+    return wanted
+
+
+def parts_from_checkpoint(state: dict, imports=(), trust_imports: bool = False) -> PolicyParts:
+    """Rebuild the networks of a checkpoint and load their weights.
+
+    A trunk registered from outside wldm is imported only if the user names its module in ``imports``
+    (or passes ``trust_imports``): :func:`checkpoint_imports`."""
+    import_modules(checkpoint_imports(state, imports, trust_imports))
     cfg = dict(state["policy_config"])
     parts = make_policy(cfg.pop("backbone"), kmeans=ActionKMeans(state["kmeans_centers"]), **cfg)
     parts.modules().load_state_dict(state["model"])

@@ -3,15 +3,36 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 from wldm.interrupt import sigterm_unwinds
 
 
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """What bad input raises: shown as one line from the command line (``WLDM_TRACEBACK=1``: in full)."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from wldm.rundir import OutputLockedError
+
+    return (ValueError, FileNotFoundError, FileExistsError, PermissionError, ModuleNotFoundError, OutputLockedError,
+            HydraException, OmegaConfBaseException)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """``wldm ARGS`` (``argv``: the arguments; ``None``: the command line's, and bad input is then reported
+    as ``wldm: error: ...`` with exit status 2 instead of raised)."""
     # `kill` unwinds: collectors stop their worker processes, partial outputs stay partial
     with sigterm_unwinds():
-        return _main(argv)
+        if argv is not None or os.environ.get("WLDM_TRACEBACK"):
+            return _main(argv)
+        try:
+            return _main(argv)
+        except _user_errors() as e:
+            print(f"wldm: error: {e}", file=sys.stderr)
+            return 2
 
 
 def _main(argv: list[str] | None = None) -> int:
@@ -71,6 +92,23 @@ def _main(argv: list[str] | None = None) -> int:
     info.add_argument("path")
     info.add_argument("--no-verify", action="store_true", help="skip the file hash check")
     info.add_argument("--split", default=None, help="one of the suite's other held-out sets (e.g. train15)")
+    verify = data_sub.add_parser("verify", help="check every file of a dataset against its manifest, and its hash "
+                                               "against one published beside results (--expect)")
+    verify.add_argument("path")
+    verify.add_argument("--expect", metavar="HASH", default=None,
+                        help="the dataset hash the results were made on (a prefix of 8 or more hex digits)")
+    res = sub.add_parser("results", help="table results JSONs")
+    res_sub = res.add_subparsers(dest="results_command", required=True)
+    merge = res_sub.add_parser("merge", help="merge the rows and seeds of tables' results.json into one JSON "
+                                             "(e.g. results/table1-mw-quick.json); never drops a row or seed")
+    merge.add_argument("sources", nargs="+", help="results JSONs of one table (e.g. <out_dir>/table1-mw-quick/results.json)")
+    merge.add_argument("--into", required=True, help="the JSON to merge them into (created if missing)")
+    digest = data_sub.add_parser("digest", help="per-demonstration digests: where two collections of the same "
+                                               "settings part (which demonstration, from which step)")
+    digest.add_argument("path")
+    digest.add_argument("--write", metavar="JSON", default=None, help="write the digests to this file")
+    digest.add_argument("--compare", metavar="JSON", default=None,
+                        help="compare with digests written before (e.g. on another machine); exit 1 if they differ")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
     fl = sub.add_parser("floor", help="the imitation floor of a dataset: state-only BC told the task order, run on "
@@ -121,9 +159,45 @@ def _main(argv: list[str] | None = None) -> int:
     if args.command == "collect":
         return _collect(args)
     if args.command == "data":
+        import json
+
         from wldm.data.dataset import load_dataset
 
+        if args.data_command == "digest":
+            from wldm.data.digest import demonstration_digests, differences
+
+            digests = demonstration_digests(args.path)
+            if args.write:
+                from wldm.atomic import write_json_atomic
+
+                write_json_atomic(args.write, digests)
+            if args.compare:
+                lines = differences(json.loads(Path(args.compare).read_text()), digests)
+                print("\n".join(lines) if lines else f"{args.path}: all {len(digests)} demonstrations as in {args.compare}")
+                return 1 if lines else 0
+            print(f"{args.path}: {len(digests)} demonstrations" + (f" -> {args.write}" if args.write else ""))
+            return 0
+        if args.data_command == "verify":
+            from wldm.data.storage import check_expected_hash
+
+            data = load_dataset(args.path, verify=True)
+            check_expected_hash(data.hash, args.expect, args.path)
+            print(f"{args.path}: every file matches its manifest; hash {data.hash}"
+                  + (" (as expected)" if args.expect else ""))
+            return 0
         print(load_dataset(args.path, verify=not args.no_verify, split=args.split).summary())
+        return 0
+    if args.command == "results":
+        import json
+
+        from wldm.reproduce.merge import merge_into, merge_tables
+
+        new = None  # the sources merged in memory first: a conflict leaves --into as it was
+        for source in args.sources:
+            summary = json.loads(Path(source).read_text())
+            new = summary if new is None else merge_tables(new, summary, ", ".join(args.sources[:1]), source)
+        merged = merge_into(new, args.into, new_name=", ".join(args.sources))
+        print(f"{args.into}: " + "; ".join(f"{label} seeds {row['seeds']}" for label, row in merged["rows"].items()))
         return 0
     if args.command == "check":
         from wldm.envs.check import main as check_main

@@ -87,7 +87,7 @@ def run(cfg: DictConfig) -> dict:
         print(f"[2/4] training {method} briefly")
         run_dir = train(load_config("train", [
             "experiment=mw", f"method={method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
-            f"seed={cfg.seed}", *cfg.train,
+            f"seed={cfg.seed}", "overwrite=true", *cfg.train,  # the quickstart's own brief runs, retrained each time
         ]))
         parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
         print(f"      evaluating {method} on the held-out orders")

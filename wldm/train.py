@@ -16,9 +16,10 @@ from __future__ import annotations
 import os
 import random
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import torch
@@ -35,6 +36,7 @@ from wldm.data.windows import shard_rows
 from wldm.lr_schedule import check_lr_schedule, set_lr
 from wldm.methods import build
 from wldm.modules import PolicyParts
+from wldm.rundir import check_output, locked, remove_artefacts
 
 
 def seed_everything(seed: int) -> None:
@@ -175,8 +177,19 @@ class RunPosition:
     seconds_before: float = 0.0  # training time of the run's earlier (resumed) parts
 
 
-def _runtime(cfg: DictConfig, threads: Callable[[], int] | None) -> tuple[torch.device, torch.dtype | None, int, int, bool]:
-    """``(device, autocast dtype, rank, world size, process group started here)``, threads set."""
+class Runtime(NamedTuple):
+    """Where a run trains: its device, autocast dtype (``None``: fp32), rank and world size, and whether
+    this process started the process group (and so ends it)."""
+
+    device: torch.device
+    autocast_dtype: torch.dtype | None
+    rank: int
+    world: int
+    started: bool
+
+
+def _runtime(cfg: DictConfig, threads: Callable[[], int] | None) -> Runtime:
+    """The run's :class:`Runtime`, threads set."""
     if threads is not None:
         torch.set_num_threads(threads())
     elif cfg.threads:
@@ -188,13 +201,11 @@ def _runtime(cfg: DictConfig, threads: Callable[[], int] | None) -> tuple[torch.
     rank, world, started = 0, 1, False
     if _distributed(cfg):
         rank, world, device, started = init_distributed(device)
-    return device, PRECISIONS[precision], rank, world, started
+    return Runtime(device, PRECISIONS[precision], rank, world, started)
 
 
-def _resume(state: dict, ckpt_path: Path, data, parts: PolicyParts, loss, optim) -> RunPosition:
+def _resume(state: dict, data, parts: PolicyParts, loss, optim) -> RunPosition:
     """Load a checkpoint's weights, optimizer, loss buffers and RNG states; the position it was saved at."""
-    if state["dataset_hash"] != data.hash:
-        raise ValueError(f"{ckpt_path} was trained on dataset {state['dataset_hash'][:12]}, not {data.hash[:12]}")
     parts.modules().load_state_dict(state["model"])
     loss.load_state_dict(loss.state_dict() | state["loss_buffers"])
     optim.load_state_dict(state["optimizer"])
@@ -286,33 +297,88 @@ def _finish(loggers: list, loss, world: int, started: bool) -> None:
             dist.destroy_process_group()
 
 
+# what a training run writes in its out_dir: a directory holding any of them belongs to another run
+TRAIN_ARTEFACTS = ("last.pt", "config.yaml", "progress.json", "logs", "wandb", "tb")
+
+
+def _positive(cfg: DictConfig, key: str, optional: bool = False) -> None:
+    value = cfg.get(key)
+    if optional and value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        allowed = "null or an integer >= 1" if optional else "an integer >= 1"
+        raise ValueError(f"{key} must be {allowed}, got {value!r}")
+
+
+def check_train_config(cfg: DictConfig) -> None:
+    """Refuse, before anything is written, a config that cannot train: counts below 1, a dataset path that
+    holds no dataset, both ``resume`` and ``overwrite``."""
+    for key in ("epochs", "batch_size"):
+        _positive(cfg, key)
+    for key in ("max_steps", "checkpoint_every"):
+        _positive(cfg, key, optional=True)
+    if cfg.get("resume") and cfg.get("overwrite"):
+        raise ValueError("resume=true and overwrite=true contradict each other: choose one")
+    dataset = Path(str(cfg.dataset))
+    if not (dataset / "meta.json").is_file():
+        what = "does not exist" if not dataset.exists() else "holds no wldm dataset (no meta.json)"
+        raise FileNotFoundError(f"dataset={dataset} {what}; collect one with `wldm collect --suite "
+                                f"{cfg.env.suite} --out {dataset}` or pass dataset=PATH")
+
+
 def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     """Train ``cfg.method`` on ``cfg.dataset``; returns the run directory (``last.pt`` inside).
+
+    The run directory belongs to this run: one that holds another run's files (:data:`TRAIN_ARTEFACTS`)
+    is refused unless ``resume=true`` (continue its checkpoint, under the same config and dataset) or
+    ``overwrite=true`` (remove them and start afresh), and it is locked while the run works there.
+    Everything is checked before anything is written: a refused run creates and changes nothing.
 
     ``threads``: asked for the torch threads at the start and at every log step, for runs that
     take over cores other jobs leave idle (``wldm reproduce ... share_idle_cores=true``);
     else ``cfg.threads`` (``None``: torch's default) holds for the whole run.
     """
+    check_train_config(cfg)
     import_modules(cfg.get("imports"))  # the user's trunks, registered before anything is built
     schedule = check_lr_schedule(str(cfg.get("lr_schedule", ADDED_KEYS["lr_schedule"])))
-    device, autocast_dtype, rank, world, started = _runtime(cfg, threads)
-    main = rank == 0
+    runtime = _runtime(cfg, threads)
+    main = runtime.rank == 0
     run_dir = Path(cfg.out_dir)
     ckpt_path = run_dir / "last.pt"
-    state = load_checkpoint(ckpt_path) if cfg.resume and ckpt_path.exists() else None
-    if state is not None:  # before anything in run_dir is touched
-        check_resumable(state["config"], cfg, ckpt_path)
+    resume, overwrite = bool(cfg.resume), bool(cfg.get("overwrite", False))
     if main:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(cfg, run_dir / "config.yaml")
+        check_output(run_dir, TRAIN_ARTEFACTS, resume=resume, overwrite=overwrite, what="a training run")
+    state = load_checkpoint(ckpt_path) if resume and ckpt_path.exists() else None
+    if state is not None:
+        check_resumable(state["config"], cfg, ckpt_path)
     seed_everything(int(cfg.seed))
-
     data = load_dataset(cfg.dataset, split=cfg.get("split"))
+    if state is not None and state["dataset_hash"] != data.hash:
+        raise ValueError(f"cannot resume {ckpt_path}: it was trained on dataset {state['dataset_hash'][:12]}, "
+                         f"not {data.hash[:12]} ({data.path}); use its dataset, another out_dir or overwrite=true")
     parts, loss = build(cfg, data)
+    with locked(run_dir) if main else nullcontext():
+        if main:
+            # another process may have written here between the check and the lock: check again under it
+            check_output(run_dir, TRAIN_ARTEFACTS, resume=resume, overwrite=overwrite, what="a training run")
+            if overwrite:
+                remove_artefacts(run_dir, TRAIN_ARTEFACTS)
+            OmegaConf.save(cfg, run_dir / "config.yaml")
+        _fit(cfg, run_dir, data, parts, loss, state, schedule, runtime, threads)
+    return run_dir
+
+
+def _fit(cfg: DictConfig, run_dir: Path, data, parts: PolicyParts, loss, state: dict | None, schedule: str,
+         runtime: Runtime, threads: Callable[[], int] | None) -> None:
+    """The training loop of :func:`train`, once its inputs are checked and (on rank 0) its directory is locked:
+    from ``state``'s position (a checkpoint being resumed) or the start, to the end of ``cfg``'s epochs or steps."""
+    device, autocast_dtype, rank, world, started = runtime
+    main = rank == 0
+    ckpt_path = run_dir / "last.pt"
     loss = loss.to(device)
     optim, step_fn = _optimiser(cfg, loss, device, world)
     sampler = window_sampler(cfg, data)
-    at = _resume(state, ckpt_path, data, parts, loss, optim) if state is not None else RunPosition()
+    at = _resume(state, data, parts, loss, optim) if state is not None else RunPosition()
 
     def checkpoint() -> None:
         if main:
@@ -361,4 +427,3 @@ def train(cfg: DictConfig, threads: Callable[[], int] | None = None) -> Path:
     progress.write("trained")
     bar.close()
     _finish(loggers, loss, world, started)
-    return run_dir

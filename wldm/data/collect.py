@@ -40,6 +40,7 @@ from wldm.data.storage import (
     write_meta,
 )
 from wldm.envs.tasks import get_suite
+from wldm.rundir import locked
 
 STEP_KEYS = ("observation", "action", "current_task", ("next", "task_completed"), ("next", "success_count"))
 
@@ -207,12 +208,51 @@ def _write_shard(shards: Path, combo: str, episodes: list[TensorDict], metas: li
     os.replace(tmp, shards / combo)
 
 
+def check_output_dataset(out: Path, overwrite: bool) -> bool:
+    """Whether collecting into ``out`` replaces what is there (``False``: nothing is there).
+
+    Only what wldm wrote is ever replaced: a wldm dataset (its ``meta.json`` and the files of its
+    manifest), with ``overwrite``, or an empty folder. Anything else is refused, before any work."""
+    if not out.exists():
+        return False
+    if not out.is_dir():
+        raise FileExistsError(f"{out} is a file, not a dataset folder; choose another output path")
+    contents = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() or p.is_symlink())
+    if not contents and not any(out.iterdir()):
+        return True
+    if not (out / META_FILE).is_file():
+        raise FileExistsError(f"{out} is not a wldm dataset (no {META_FILE}) and is not empty ({contents[:3]}"
+                              f"{' ...' if len(contents) > 3 else ''}); refusing to replace it, with or without "
+                              f"--overwrite: choose another output path")
+    if not overwrite:
+        raise FileExistsError(f"{out} already holds a dataset; pass --overwrite (overwrite=True) to replace it")
+    try:
+        manifest = json.loads((out / META_FILE).read_text())["manifest"]
+    except (ValueError, KeyError, TypeError):
+        raise FileExistsError(f"{out}/{META_FILE} is no wldm dataset's (unreadable or without its manifest); "
+                              f"refusing to replace the folder: remove it yourself") from None
+    foreign = [c for c in contents if c != META_FILE and c not in manifest]
+    if foreign:
+        raise FileExistsError(f"{out} holds files that are not its dataset's ({foreign[:3]}"
+                              f"{' ...' if len(foreign) > 3 else ''}); refusing to replace it: move them first")
+    return True
+
+
 def collect(cfg: CollectConfig, out: str | Path, overwrite: bool = False, progress: bool = True) -> Path:
-    """Collect the demonstrations of ``cfg`` and write the dataset to ``out``.  Returns ``out``."""
+    """Collect the demonstrations of ``cfg`` and write the dataset to ``out``.  Returns ``out``.
+
+    ``out`` must be new, an empty folder, or (with ``overwrite``) a wldm dataset and nothing else
+    (:func:`check_output_dataset`); that is checked before any work. While it collects, the process holds
+    a lock beside ``out`` (``.<name>.lock``): a second collection into ``out`` is refused with its PID."""
     cfg.validate()
     out = Path(out)
-    if (out / META_FILE).exists() and not overwrite:
-        raise FileExistsError(f"{out} already holds a dataset; pass overwrite=True (--overwrite)")
+    check_output_dataset(out, overwrite)
+    with locked(out, lock_file=out.parent / f".{out.name}.lock"):
+        replace = check_output_dataset(out, overwrite)  # again, under the lock
+        return _collect(cfg, out, replace, progress)
+
+
+def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Path:
     combos = cfg.resolved_combos()
     suite = get_suite(cfg.suite)
     partial_dir = _partial_dir(out)
@@ -271,7 +311,7 @@ def collect(cfg: CollectConfig, out: str | Path, overwrite: bool = False, progre
             f"in {cfg.max_passes} passes ({rejected} rejected); the partial data stays in {partial_dir}"
         )
     stats = {"kept": len(combos) * cfg.demos_per_combo, "rejected": rejected, "seconds": time.perf_counter() - t0}
-    _consolidate(cfg, combos, shards, out, overwrite, stats)
+    _consolidate(cfg, combos, shards, out, replace, stats)
     shutil.rmtree(partial_dir, ignore_errors=True)
     return out
 
@@ -279,7 +319,7 @@ def collect(cfg: CollectConfig, out: str | Path, overwrite: bool = False, progre
 def _consolidate(cfg: CollectConfig, combos: list[str], shards: Path, out: Path, overwrite: bool, stats: dict) -> None:
     """Merge the per-combination shards into one memory-mapped dataset, fit k-means, write meta."""
     suite = get_suite(cfg.suite)
-    parts = [TensorDict.load_memmap(shards / c) for c in combos]
+    parts = [TensorDict.load_memmap(shards / c, allow_pickle=False) for c in combos]
     metas = [json.loads((shards / c / "episodes.json").read_text())["episodes"] for c in combos]
     lengths = [m["length"] for ms in metas for m in ms]
     n_steps, n_eps = sum(lengths), len(lengths)

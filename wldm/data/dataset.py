@@ -202,9 +202,9 @@ def load_dataset(path: str | Path, verify: bool | str = True, split: str | None 
     if verify:
         verify_manifest(path, meta["manifest"], check_hashes=verify != "size")
     try:
-        steps = TensorDict.load_memmap(path / "steps")
-        episodes = TensorDict.load_memmap(path / "episodes")
-        centers = TensorDict.load_memmap(path / "kmeans")["centers"]
+        steps = TensorDict.load_memmap(path / "steps", allow_pickle=False)
+        episodes = TensorDict.load_memmap(path / "episodes", allow_pickle=False)
+        centers = TensorDict.load_memmap(path / "kmeans", allow_pickle=False)["centers"]
     except Exception as e:  # a broken memmap layout that no manifest check saw
         raise DatasetIntegrityError(f"{path}: could not open the memory-mapped data: {e}") from e
     if steps.shape[0] != meta["n_steps"] or episodes.shape[0] != meta["n_episodes"]:

@@ -46,6 +46,25 @@ def content_hash(obj: dict) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
 
 
+class DatasetHashMismatch(ValueError):
+    """A dataset's hash is not the one expected (other demonstrations, or another collection's)."""
+
+
+def check_expected_hash(actual: str, expected: str | None, path: str | Path = "the dataset") -> None:
+    """Refuse ``actual`` unless it starts with ``expected`` (8 or more hex digits; ``None``: no check).
+
+    A matching hash shows the files are those the hash was published for; it proves nothing about who
+    made them, since anyone can recompute a manifest's hash (docs/security.md)."""
+    if expected is None:
+        return
+    expected = str(expected).strip().lower()
+    if len(expected) < 8 or any(c not in "0123456789abcdef" for c in expected):
+        raise ValueError(f"--expect {expected!r}: expected a dataset hash of 8 or more hex digits")
+    if not actual.startswith(expected):
+        raise DatasetHashMismatch(f"{path}: hash {actual[:16]}..., expected {expected[:16]}...: not the dataset "
+                                  f"the results were made on")
+
+
 def meta_digest(meta: dict) -> str:
     """The SHA-256 of a dataset's ``meta.json`` content, its own ``meta_sha256`` field left out."""
     return content_hash({k: v for k, v in meta.items() if k != "meta_sha256"})

@@ -13,16 +13,22 @@ from wldm.data import load_dataset
 from wldm.data.storage import file_sha256
 from wldm.eval.evaluate import EvalReport, evaluate
 from wldm.provenance import evaluation_provenance
+from wldm.rundir import check_output, locked
+
+EVAL_ARTEFACTS = ("results.json", "episodes.csv", "table.md")  # what an evaluation writes in its out_dir
 
 
 def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
 
+    out = Path(cfg.out_dir) if cfg.out_dir else Path(cfg.checkpoint).parent / "eval"
+    check_output(out, EVAL_ARTEFACTS, overwrite=bool(cfg.get("overwrite", False)), what="an evaluation",
+                 resumable=False)
+    state = load_checkpoint(cfg.checkpoint)
     import_modules(cfg.get("imports"))
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
-    state = load_checkpoint(cfg.checkpoint)
-    parts = parts_from_checkpoint(state)
+    parts = parts_from_checkpoint(state, cfg.get("imports"), bool(cfg.get("trust_imports", False)))
     # the held-out set the checkpoint was trained against, unless the eval names another
     split = cfg.get("split") or state["config"].get("split")
     dataset = load_dataset(cfg.dataset or state["config"]["dataset"], split=split)
@@ -40,70 +46,72 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
     policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=cfg.get("history"))
-    history = policy.window  # observations it keeps (null: the training window)
-    # the keys a table row's evaluation records, so that `stored_evals` reads this one back for that row; a
-    # history shorter than the training window is a protocol no row runs, and is recorded only then
-    protocol = {"suite": dataset.suite, "videos_per_combo": int(cfg.videos_per_combo),
-                "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
-                "frames": parts.config.frames, "video_frames": parts.config.video_frames, "seed": int(cfg.seed),
-                "label": state["method"], "workers": int(cfg.get("workers") or 1),
-                "envs_per_combo": cfg.get("envs_per_combo"), "bins": "sampled" if cfg.sample else "argmax"}
-    if history != parts.config.window:
-        protocol["history"] = history
-    report = evaluate(
-        policy,
-        dataset,
-        suite=dataset.suite,
-        combos=combos,
-        videos_per_combo=int(cfg.videos_per_combo),
-        runs_per_video=int(cfg.runs_per_video),
-        frames=parts.config.frames,
-        video_frames=parts.config.video_frames,
-        max_episode_steps=budget,
-        seed=int(cfg.seed),
-        parallel=bool(cfg.parallel),
-        backend=cfg.get("backend") or None,
-        workers=int(cfg.get("workers") or 1),
-        envs_per_combo=cfg.get("envs_per_combo"),
-        progress=bool(cfg.progress),
-        label=state["method"],
-    )
-    out = Path(cfg.out_dir) if cfg.out_dir else Path(cfg.checkpoint).parent / "eval"
-    report.provenance = evaluation_provenance(
-        checkpoint=cfg.checkpoint, checkpoint_sha256=file_sha256(Path(cfg.checkpoint)), dataset=dataset.path,
-        dataset_hash=dataset.hash, trained_dataset_hash=state["dataset_hash"], train_config=state["config"],
-        seed=int(cfg.seed), protocol=protocol | {"combos": report.combos})
-    report.save(out)
-    if cfg.get("record_videos"):
-        from wldm.eval.video import demo_frames, record_rollout, side_by_side
+    with locked(out):  # one evaluation at a time writes here
+        check_output(out, EVAL_ARTEFACTS, overwrite=bool(cfg.get("overwrite", False)), what="an evaluation",
+                     resumable=False)
+        history = policy.window  # observations it keeps (null: the training window)
+        # the keys a table row's evaluation records, so that `stored_evals` reads this one back for that row; a
+        # history shorter than the training window is a protocol no row runs, and is recorded only then
+        protocol = {"suite": dataset.suite, "videos_per_combo": int(cfg.videos_per_combo),
+                    "runs_per_video": int(cfg.runs_per_video), "max_episode_steps": budget,
+                    "frames": parts.config.frames, "video_frames": parts.config.video_frames, "seed": int(cfg.seed),
+                    "label": state["method"], "workers": int(cfg.get("workers") or 1),
+                    "envs_per_combo": cfg.get("envs_per_combo"), "bins": "sampled" if cfg.sample else "argmax"}
+        if history != parts.config.window:
+            protocol["history"] = history
+        report = evaluate(
+            policy,
+            dataset,
+            suite=dataset.suite,
+            combos=combos,
+            videos_per_combo=int(cfg.videos_per_combo),
+            runs_per_video=int(cfg.runs_per_video),
+            frames=parts.config.frames,
+            video_frames=parts.config.video_frames,
+            max_episode_steps=budget,
+            seed=int(cfg.seed),
+            parallel=bool(cfg.parallel),
+            backend=cfg.get("backend") or None,
+            workers=int(cfg.get("workers") or 1),
+            envs_per_combo=cfg.get("envs_per_combo"),
+            progress=bool(cfg.progress),
+            label=state["method"],
+        )
+        report.provenance = evaluation_provenance(
+            checkpoint=cfg.checkpoint, checkpoint_sha256=file_sha256(Path(cfg.checkpoint)), dataset=dataset.path,
+            dataset_hash=dataset.hash, trained_dataset_hash=state["dataset_hash"], train_config=state["config"],
+            seed=int(cfg.seed), protocol=protocol | {"combos": report.combos})
+        report.save(out)
+        if cfg.get("record_videos"):
+            from wldm.eval.video import demo_frames, record_rollout, side_by_side
 
-        for combo in report.combos[: int(cfg.record_videos)]:
-            split, index = first_demo(dataset, combo)
-            policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history)
-            ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
-                                size=int(cfg.video_size), video_frames=parts.config.video_frames,
-                                frames=parts.config.frames)
-            demo = demo_frames(split, index, size=int(cfg.video_size))
-            side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
-    probes = None
-    if cfg.get("diagnostics"):
-        from wldm.eval.diagnostics import bottleneck_noise, hv_diagnostics, video_dependence
+            for combo in report.combos[: int(cfg.record_videos)]:
+                split, index = first_demo(dataset, combo)
+                policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history)
+                ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
+                                    size=int(cfg.video_size), video_frames=parts.config.video_frames,
+                                    frames=parts.config.frames)
+                demo = demo_frames(split, index, size=int(cfg.video_size))
+                side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
+        probes = None
+        if cfg.get("diagnostics"):
+            from wldm.eval.diagnostics import bottleneck_noise, hv_diagnostics, video_dependence
 
-        probes = hv_diagnostics(parts, dataset, out)
-        print("h_v linear probes (held-out demos): " + ", ".join(
-            f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f};"
-            f" fitted on the training orders {v['fit_on_train_accuracy']:.2f}, state {v['state_fit_on_train_accuracy']:.2f})"
-            for k, v in probes.items()))
-        dependence = video_dependence(parts, dataset.test)
-        write_json_atomic(out / "video_dependence.json", dependence)
-        print("first action's change under another first task's video (held-out demos): " + ", ".join(
-            f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
-        if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
-            noise = bottleneck_noise(parts, dataset.test)
-            write_json_atomic(out / "bottleneck_noise.json", noise)
-            print(f"h_v at step 0 (held-out demos): posterior std {noise[0]['scale']:.3f}, first tasks apart by "
-                  f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
-    log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
+            probes = hv_diagnostics(parts, dataset, out)
+            print("h_v linear probes (held-out demos): " + ", ".join(
+                f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f};"
+                f" fitted on the training orders {v['fit_on_train_accuracy']:.2f}, state {v['state_fit_on_train_accuracy']:.2f})"
+                for k, v in probes.items()))
+            dependence = video_dependence(parts, dataset.test)
+            write_json_atomic(out / "video_dependence.json", dependence)
+            print("first action's change under another first task's video (held-out demos): " + ", ".join(
+                f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
+            if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
+                noise = bottleneck_noise(parts, dataset.test)
+                write_json_atomic(out / "bottleneck_noise.json", noise)
+                print(f"h_v at step 0 (held-out demos): posterior std {noise[0]['scale']:.3f}, first tasks apart by "
+                      f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
+        log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
 
 

@@ -125,7 +125,7 @@ def measure_row(label: str, method: str, overrides: list[str], *, suite: str, da
     state = load_checkpoint(ckpt)
     step_seconds = (float(state["train_seconds"]) - warm_seconds) / measured
 
-    parts = parts_from_checkpoint(state)
+    parts = parts_from_checkpoint(state, cfg.get("imports"))  # the run just trained here
     runs = int(ev["runs_per_video"])
     ran = max(1, min(int(eval_runs), runs))
     row_ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)

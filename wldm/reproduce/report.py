@@ -102,7 +102,9 @@ def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[R
 
     rows = {label: {"seeds": [r.seed for r in results], **values(results, bins[0]), "bins": bins[0],
                     "by_bins": {mode: values(results, mode) for mode in bins},
-                    "runs": [r.run for r in results]}
+                    "runs": [r.run for r in results],
+                    "dataset_hashes": [(r.report.provenance or {}).get("dataset_hash") for r in results],
+                    "commits": [(r.report.provenance or {}).get("commit") for r in results]}
             for label, results in by_row.items()}
     stamp = code_stamp()
     return {"table": table, "suite": suite, "profile": profile, "commit": stamp["commit"], "machine": stamp["machine"],

@@ -23,7 +23,15 @@ from wldm.eval.evaluate import EvalReport
 from wldm.interrupt import SIGTERM_EXIT
 from wldm.provenance import evaluation_provenance
 from wldm.reproduce.pool import shared_threads, sharing_cores
-from wldm.reproduce.specs import BINS, episode_budget, equal_run, row_config, row_eval_protocol, run_name
+from wldm.reproduce.specs import (
+    BINS,
+    episode_budget,
+    equal_run,
+    paired_dataset,
+    row_config,
+    row_eval_protocol,
+    run_name,
+)
 from wldm.reproduce.status import set_phase
 from wldm.reproduce.stored import StoredEvaluation, find_stored, load_stored
 
@@ -108,12 +116,17 @@ def stored_row(stored: list[StoredEvaluation], cfg: DictConfig, data, ev: dict, 
 
 
 def row_run_config(suite: str, method: str, overrides: list[str], *, data_dir: Path, out: Path, seed: int,
-                   extra_train: list[str], threads: int | Callable[[], int] | None = None) -> DictConfig:
+                   extra_train: list[str], threads: int | Callable[[], int] | None = None,
+                   paired_data: bool = False) -> DictConfig:
     """The training config of one table row and seed, run in ``out`` on the table's data ``data_dir`` (unless
-    the row names its own); a fixed number of ``threads`` is part of it, a function asked as it goes is not."""
+    the row names its own); a fixed number of ``threads`` is part of it, a function asked as it goes is not.
+    ``paired_data``: the seed's own collection of that data (:func:`paired_dataset`)."""
     fixed = [f"threads={threads}"] if isinstance(threads, int) else []
-    return row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
-                                      *overrides, *fixed], extra_train)
+    cfg = row_config(suite, method, [f"dataset={data_dir}", f"out_dir={out}", f"seed={seed}", "resume=true",
+                                     *overrides, *fixed], extra_train)
+    if paired_data:
+        cfg.dataset = str(paired_dataset(cfg.dataset, seed))
+    return cfg
 
 
 def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) -> RowResult:
@@ -147,7 +160,8 @@ def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) 
 def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
              seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
              validation: dict | None = None, reuse_evals: bool = True,
-             bins: tuple[str, ...] = ("argmax",), stored_evals: tuple[str, ...] = ()) -> RowResult:
+             bins: tuple[str, ...] = ("argmax",), stored_evals: tuple[str, ...] = (),
+             paired_data: bool = False) -> RowResult:
     """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
     bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
     (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
@@ -164,7 +178,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
 
     def config(out: Path) -> DictConfig:
         return row_run_config(suite, method, overrides, data_dir=data_dir, out=out, seed=seed,
-                              extra_train=extra_train, threads=threads)
+                              extra_train=extra_train, threads=threads, paired_data=paired_data)
 
     run_cfg = config(run_dir)
     data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
@@ -183,7 +197,7 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
     train(run_cfg, threads=threads if callable(threads) else None)
     trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
     state = load_checkpoint(ckpt)
-    parts = parts_from_checkpoint(state)
+    parts = parts_from_checkpoint(state, run_cfg.get("imports"))  # the run this process trained
     if threads:
         torch.set_num_threads(threads() if callable(threads) else int(threads))
     set_phase(own_dir, "evaluating")

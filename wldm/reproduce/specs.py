@@ -250,6 +250,13 @@ def profile_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> lis
     return (list(cfg.quick.train) if quick else []) + ([] if precision == "fp32" else [f"precision={precision}"])
 
 
+def paired_dataset(path: str | Path, seed: int) -> Path:
+    """The dataset that seed ``seed`` trains on under ``paired_data``: ``path`` itself for seed 0 (the
+    default collection), else ``<path>-seed<seed>``, collected with ``wldm collect --seed <seed>``."""
+    path = Path(str(path))
+    return path if seed == 0 else path.with_name(f"{path.name}-seed{seed}")
+
+
 def table_data_dir(cfg: DictConfig) -> Path:
     """The dataset of a table's rows that name none of their own: ``cfg.dataset``, or the suite's default."""
     return Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")

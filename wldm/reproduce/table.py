@@ -11,6 +11,8 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from wldm.atomic import write_json_atomic, write_text_atomic
+from wldm.reproduce.merge import merge_into
+from wldm.rundir import locked
 from wldm.config import import_modules, load_config
 from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
 from wldm.reproduce.pool import run_rows
@@ -21,6 +23,7 @@ from wldm.reproduce.specs import (
     EXPERIMENTS,
     check_rows,
     check_table,
+    paired_dataset,
     profile_name,
     profile_train_overrides,
     row_datasets,
@@ -60,6 +63,19 @@ def validation_protocol(cfg: DictConfig) -> dict | None:
             if val.get("enabled") else None)
 
 
+def paired_data(cfg: DictConfig) -> bool:
+    """``cfg.paired_data``: each seed trains on its own collection (seed 0 on ``dataset``, seed s on
+    ``<dataset>-seed<s>``, collected with ``--seed s``), so the spread over seeds is the data's and the
+    training's together. Only where the rows' data is collected with seed 0 otherwise."""
+    paired = cfg.get("paired_data", False)
+    if not isinstance(paired, bool):
+        raise ValueError(f"paired_data must be true or false, got {paired!r}")
+    if paired and int(cfg.seed) != 0:
+        raise ValueError(f"paired_data=true collects seed s's data with --seed s; seed={cfg.seed} would collect "
+                         f"seed 0's with another seed: leave seed at 0")
+    return paired
+
+
 def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, str]:
     """Each row and seed of ``table`` (its :func:`seed_label`) whose every evaluation is among ``stored_evals``,
     with the held-out file it would be read back from instead of trained; runs nothing. A row whose data is
@@ -77,7 +93,7 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
     for seed in table_seeds(cfg):
         for label, method, overrides in table_entries(cfg.tables[table]):
             run_cfg = row_run_config(cfg.suite, method, overrides, data_dir=data_dir, out=runs / run_name(label),
-                                     seed=seed, extra_train=extra)
+                                     seed=seed, extra_train=extra, paired_data=paired_data(cfg))
             dataset, split = str(run_cfg.dataset), run_cfg.get("split")
             if not (Path(dataset) / "meta.json").exists():
                 continue
@@ -117,83 +133,91 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     started = time.time()
     data_dir = table_data_dir(cfg)
     datasets = row_datasets(cfg.tables[table], data_dir)
+    paired = paired_data(cfg)
+    if paired:  # each seed trains on its own collection: (data, training) pairs
+        datasets = {paired_dataset(path, s): settings | {"seed": s} for path, settings in datasets.items()
+                    for s in seeds}
     for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
         try:
-            CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings).validate()
+            CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)).validate()
         except (TypeError, ValueError) as e:
             raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
-    clock = CommandClock(out)  # the table's inputs are checked: from here on, this command's time counts for it
-    for path, settings in datasets.items():
-        if not (path / "meta.json").exists():
-            print(f"collecting the {cfg.suite} dataset with the paper's defaults"
-                  + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
-            collect(CollectConfig(suite=cfg.suite, seed=int(cfg.seed), **settings), path)
-        held = read_meta(path)["suite"]  # (each row loads and verifies its dataset itself)
-        if held != cfg.suite:
-            raise ValueError(f"{path} holds a {held!r} dataset; expected suite {cfg.suite!r}")
-    ev = table_eval_protocol(cfg, quick)
-    # seed by seed: a table stopped half-way has whole seeds of every row to report
-    runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
-    jobs = min(jobs, len(runs_of))
-    if jobs > 1:
-        threads = threads or max(1, (os.cpu_count() or 1) // jobs)
-        extra.append("log.progress=false")  # parallel bars would interleave
-    validation = validation_protocol(cfg)
-    row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
-                  ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
-                  stored_evals=tuple(str(f) for f in stored_evals))
-    try:
-        results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
-                            share_cores=jobs * threads if share and jobs > 1 else 0)
-        floor_entry = (floor_results(floor, data_dir, read_meta(data_dir)["hash"], runs, seeds, reuse=reuse_evals)
-                       if floor else None)
-    finally:
-        clock.tick()
-    rows = [r.report for r in results]
-    by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
-              for label, method, overrides in entries}
-    timings = {}
-    for (label, _, _, _), r in zip(runs_of, results):
-        shared = "" if r.run == run_name(label) else f" of {r.run}"
-        reused = "eval reused" if r.eval_reused else "eval only"
-        timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
-        if r.stored:
-            timings[label] = f"read from {r.stored}"
-        if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
-            timings[label] += f", {r.train_seconds:.0f} s of training in all"
-    lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
-             + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
-    lines += per_combo_lines(rows) + [""]
-    if len(seeds) > 1 or len(bins) > 1:
-        lines += seed_lines(by_row, bins) + [""]
-    grid = grid_lines(cfg.tables[table], [[r.report for r in rs] for rs in by_row.values()])
-    if grid:
-        lines += grid + [""]
-    if validation:
-        lines += validation_lines(results, validation) + [""]
-    if floor_entry:
-        lines += floor_lines(floor_entry) + [""]
-    resumed = len(clock.commands) > 1
-    lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
-                 f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
-                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
-                 + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
-                    if resumed else ""))
-    summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
-        "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
-    if floor_entry:
-        summary["floor"] = floor_entry
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "results.json", summary)
-    if cfg.get("results_dir"):
-        results_file = Path(cfg.results_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}-{summary['profile']}.json"
-        results_file.parent.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(results_file, summary)
-        lines.append(f"Results: {results_file}")
-    write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
-    clock.tick(finished=True)
-    print("\n".join(lines))
-    return out / "table.md"
+    with locked(out):  # one command at a time works on a table's rows and files
+        clock = CommandClock(out)  # the table's inputs are checked: from here on, this command's time counts for it
+        for path, settings in datasets.items():
+            if not (path / "meta.json").exists():
+                print(f"collecting the {cfg.suite} dataset with the paper's defaults"
+                      + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
+                collect(CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)), path)
+            meta = read_meta(path)  # (each row loads and verifies its dataset itself)
+            if meta["suite"] != cfg.suite:
+                raise ValueError(f"{path} holds a {meta['suite']!r} dataset; expected suite {cfg.suite!r}")
+            if paired and meta["seed"] != settings["seed"]:
+                raise ValueError(f"paired_data: {path} holds data collected with seed {meta['seed']}, not "
+                                 f"{settings['seed']}; collect it with `wldm collect --seed {settings['seed']}`")
+        ev = table_eval_protocol(cfg, quick)
+        # seed by seed: a table stopped half-way has whole seeds of every row to report
+        runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
+        jobs = min(jobs, len(runs_of))
+        if jobs > 1:
+            threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+            extra.append("log.progress=false")  # parallel bars would interleave
+        validation = validation_protocol(cfg)
+        row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
+                      ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
+                      stored_evals=tuple(str(f) for f in stored_evals), paired_data=paired)
+        try:
+            results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
+                                share_cores=jobs * threads if share and jobs > 1 else 0)
+            floor_entry = (floor_results(floor, data_dir, read_meta(data_dir)["hash"], runs, seeds, reuse=reuse_evals)
+                           if floor else None)
+        finally:
+            clock.tick()
+        rows = [r.report for r in results]
+        by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
+                  for label, method, overrides in entries}
+        timings = {}
+        for (label, _, _, _), r in zip(runs_of, results):
+            shared = "" if r.run == run_name(label) else f" of {r.run}"
+            reused = "eval reused" if r.eval_reused else "eval only"
+            timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
+            if r.stored:
+                timings[label] = f"read from {r.stored}"
+            if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
+                timings[label] += f", {r.train_seconds:.0f} s of training in all"
+        lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
+                 + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
+        lines += per_combo_lines(rows) + [""]
+        if len(seeds) > 1 or len(bins) > 1:
+            lines += seed_lines(by_row, bins) + [""]
+        grid = grid_lines(cfg.tables[table], [[r.report for r in rs] for rs in by_row.values()])
+        if grid:
+            lines += grid + [""]
+        if validation:
+            lines += validation_lines(results, validation) + [""]
+        if floor_entry:
+            lines += floor_lines(floor_entry) + [""]
+        resumed = len(clock.commands) > 1
+        lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
+                     f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
+                     + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
+                     + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
+                        if resumed else ""))
+        summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
+            "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
+        if floor_entry:
+            summary["floor"] = floor_entry
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / "results.json", summary)
+        lines.append(f"Results: {out / 'results.json'}")
+        if cfg.get("results_dir"):  # the explicit step: merged with what is there, never replacing a row or seed
+            results_file = Path(cfg.results_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}-{summary['profile']}.json"
+            merge_into(summary, results_file, new_name=str(out / "results.json"))
+            lines.append(f"Merged into: {results_file}")
+        write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
+        clock.tick(finished=True)
+        print("\n".join(lines))
+        return out / "table.md"
 
 
 def main(table: str, suite: str, quick: bool, overrides: list[str], threads: int | None = None, jobs: int = 1,
