@@ -114,3 +114,42 @@ def test_default_labels_are_the_executed_actions(env):
     expert = MetaWorldExpert("ODWB", seed=3)
     a = expert.act(obs, info["task_completed"])
     np.testing.assert_array_equal(a, expert.label)
+
+
+def test_a_trunk_reads_the_executed_actions_as_its_history_when_the_method_says_so(clean_label_data):
+    """``past_actions: executed``: V-DT's action history is what the expert executed, its targets the clean
+    labels; the default reads the labels, and data without executed actions is refused by name."""
+    from wldm.config import load_config
+    from wldm.data import WindowSpec, load_dataset
+    from wldm.methods import build
+
+    data = load_dataset(clean_label_data)
+    small = ["model.hidden=16", "model.layers=1", "model.heads=2", "windows.video_frames=16"]
+    spec = WindowSpec(window=8, video_frames=16, future_min=6, future_max=12, skill_max=4)
+    batch = next(iter(data.train.sampler(8, spec=spec, seed=0)))
+    assert not torch.equal(batch["executed_action"], batch["action"])
+    losses = {}
+    for past in ("label", "executed"):
+        cfg = load_config("train", ["experiment=mw", "method=vdt", f"dataset={clean_label_data}", *small,
+                                    "windows.window=8", "windows.future_min=6", "windows.future_max=12",
+                                    "windows.skill_max=4",
+                                    f"+method.past_actions={past}"])
+        torch.manual_seed(0)
+        _, loss = build(cfg, data)
+        loss.eval()
+        other = batch.clone()
+        other["executed_action"] = torch.zeros_like(other["executed_action"])
+        losses[past] = (loss(batch)["loss_bc"].item(), loss(other)["loss_bc"].item())
+    assert losses["label"][0] == losses["label"][1]  # the labels are its history: the executed ones unread
+    assert losses["executed"][0] != losses["executed"][1]  # the executed ones are
+    from wldm.data.collect import CollectConfig, collect
+
+    # data whose labels are the executed actions has no executed_action
+
+    plain = collect(CollectConfig(combos=["DOWB"], demos_per_combo=1, workers=1, n_clusters=8),
+                    clean_label_data.parent / "plain", progress=False)
+    cfg = load_config("train", ["experiment=mw", "method=vdt", f"dataset={plain}", *small,
+                                "+method.past_actions=executed"])
+    with pytest.raises(ValueError, match=r"reads the executed actions \(past_actions: executed\), and .*plain has "
+                                         r"none"):
+        build(cfg, load_dataset(plain))

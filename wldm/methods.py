@@ -70,6 +70,7 @@ def loss_modules(loss_class: type[LossModule]) -> list[str]:
 
 
 PRIORS = ("video", "state_only")
+PAST_ACTIONS = {"label": "action", "executed": "executed_action"}  # MethodSpec.past_actions -> the batch's key
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,9 @@ class MethodSpec:
         mi_plus: build the skill head (the loss's ``mi_plus``).
         deterministic: ``h_v`` without noise (the baselines).
         trunk: the trunk's own keyword arguments (e.g. ``dt``'s ``action_dropout``).
+        past_actions: the action history a trunk that reads one is given in training: ``"label"`` (the
+            window's labels) or ``"executed"`` (what the expert executed, on data with clean labels: the
+            actions that led to the window's states, as the policy's own actions do when it acts).
         loss_kwargs: every hyper-parameter of ``loss``, by its keyword name.
     """
 
@@ -96,6 +100,7 @@ class MethodSpec:
     mi_plus: bool = False
     deterministic: bool = False
     trunk: dict[str, Any] = field(default_factory=dict)
+    past_actions: str = "label"
     loss_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -118,6 +123,9 @@ class MethodSpec:
             raise ValueError(f"method {name!r}: prior must be one of {list(PRIORS)} or null, got {raw['prior']!r}")
         if not isinstance(raw.get("trunk", {}), dict):
             raise ValueError(f"method {name!r}: 'trunk' must be a mapping of the trunk's arguments, got {raw['trunk']!r}")
+        if raw.get("past_actions", "label") not in PAST_ACTIONS:
+            raise ValueError(f"method {name!r}: past_actions must be one of {list(PAST_ACTIONS)}, "
+                             f"got {raw['past_actions']!r}")
         for key in ("mi_minus", "mi_plus", "deterministic"):
             if not isinstance(raw.get(key, False), bool):
                 raise ValueError(f"method {name!r}: {key!r} must be true or false, got {raw[key]!r}")
@@ -176,10 +184,18 @@ def build_loss(method: DictConfig | MethodSpec, parts: PolicyParts) -> LossModul
     in the configs); a method config that lacks one, or sets a key its loss does not have, is an error that names it."""
     spec = method if isinstance(method, MethodSpec) else MethodSpec.from_config(method)
     loss_class = LOSSES[spec.loss]
-    return loss_class(*(getattr(parts, name) for name in loss_modules(loss_class)), **spec.loss_kwargs)
+    loss = loss_class(*(getattr(parts, name) for name in loss_modules(loss_class)), **spec.loss_kwargs)
+    if spec.past_actions != "label":
+        loss.set_keys(past_action=PAST_ACTIONS[spec.past_actions])
+    return loss
 
 
 def build(cfg: DictConfig, dataset) -> tuple[PolicyParts, LossModule]:
     """``(parts, loss)`` of the training config ``cfg`` (its ``method``, ``model``, ``windows``, ``frames``)."""
+    spec = MethodSpec.from_config(cfg.method)
+    if spec.past_actions == "executed" and "executed_action" not in dataset.steps.keys():
+        raise ValueError(f"method {spec.name!r} reads the executed actions (past_actions: executed), and "
+                         f"{dataset.path} has none: its labels are what was executed (collect with "
+                         f"expert.clean_labels=true)")
     parts = build_parts(cfg, dataset)
-    return parts, build_loss(cfg.method, parts)
+    return parts, build_loss(spec, parts)

@@ -4,6 +4,7 @@ For an anchor step ``t`` of a demonstration of length ``T`` a sample holds (batc
 
     "observation"          [B, W, obs_dim]   o_{t-W+1} .. o_t  (left-padded with zeros)
     "action"               [B, W, act_dim]   a_{t-W+1} .. a_t
+    "executed_action"      [B, W, act_dim]   what the expert executed, where its labels are clean (else absent)
     "mask"                 [B, W]  bool      valid window steps
     ("skill", "cluster")   [B, W]  long      k-means id of each window action (-100 padding)
     "current_task"         [B, W]  long      ground-truth task (diagnostics only)
@@ -207,6 +208,9 @@ class WindowSampler:
         win_idx = start[:, None] + rel.clamp(min=0)
         obs = steps["observation"][win_idx] * win_mask[..., None]
         act = steps["action"][win_idx] * win_mask[..., None]
+        executed = steps.get("executed_action", None)  # beside clean labels: the actions that were run
+        if executed is not None:
+            executed = executed[win_idx] * win_mask[..., None]
         clusters = steps["skill", "cluster"][win_idx].masked_fill(~win_mask, IGNORE_INDEX)
         current = steps["current_task"][win_idx].masked_fill(~win_mask, IGNORE_INDEX)
 
@@ -234,6 +238,7 @@ class WindowSampler:
             {
                 "observation": obs,
                 "action": act,
+                **({"executed_action": executed} if executed is not None else {}),
                 "mask": win_mask,
                 "current_task": current,
                 "skill": {"cluster": clusters, "target": targets, "target_mask": s_mask},

@@ -70,7 +70,11 @@ class VideoBCLoss(LossModule):
 
         Attributes:
             observation: window of observations ``[B, W, obs_dim]``.
-            action: window of expert actions ``[B, W, act_dim]``.
+            action: window of expert actions ``[B, W, act_dim]`` (the targets).
+            past_action: the window's action history, for trunks that read one (``dt``, ``vima``):
+                ``"action"`` (the labels) by default; ``"executed_action"``: what the expert executed,
+                the actions that led to the window's states, where the labels are clean
+                (``expert.clean_labels=true``).
             mask: valid window steps ``[B, W]``.
             video: the conditioning demonstration video ``[B, L, *frame]``.
             video_mask: its valid frames ``[B, L]``.
@@ -80,6 +84,7 @@ class VideoBCLoss(LossModule):
 
         observation: NestedKey = "observation"
         action: NestedKey = "action"
+        past_action: NestedKey = "action"
         mask: NestedKey = "mask"
         video: NestedKey = ("demo", "video")
         video_mask: NestedKey = ("demo", "mask")
@@ -116,7 +121,8 @@ class VideoBCLoss(LossModule):
     @property
     def in_keys(self) -> list[NestedKey]:
         k = self.tensor_keys
-        return [k.observation, k.action, k.mask, k.video, k.video_mask]
+        keys = [k.observation, k.action, k.mask, k.video, k.video_mask]
+        return keys + ([k.past_action] if k.past_action != k.action else [])
 
     @property
     def out_keys(self) -> list[str]:
@@ -141,7 +147,7 @@ class VideoBCLoss(LossModule):
         keys = module.input_keys  # the encoder's argument -> the module's key
         inputs = {keys["observation"]: td.get(k.observation), keys["mask"]: td.get(k.mask)}
         if "action" in keys:
-            inputs[keys["action"]] = td.get(k.action)
+            inputs[keys["action"]] = td.get(k.past_action)
         if "video" in keys:
             video, video_mask = td.get(video_key), td.get(mask_key)
             ids = td.get(k.video_id, None) if video_key == k.video else None
