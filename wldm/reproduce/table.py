@@ -63,6 +63,19 @@ def validation_protocol(cfg: DictConfig) -> dict | None:
             if val.get("enabled") else None)
 
 
+def collection_settings(path: Path, settings: dict) -> dict:
+    """How the dataset at ``path`` was collected (its ``meta.json``), but its seed and workers, over ``settings``
+    (the row's own; the paper's defaults where the dataset is not collected yet)."""
+    from wldm.data.storage import read_meta
+
+    if not (Path(path) / "meta.json").exists():
+        return dict(settings)
+    made = read_meta(path)["config"]
+    keep = ("combos", "demos_per_combo", "pixels", "image_size", "camera", "max_episode_steps", "n_clusters",
+            "max_passes", "expert")
+    return {k: made[k] for k in keep if k in made} | dict(settings)
+
+
 def paired_data(cfg: DictConfig) -> bool:
     """``cfg.paired_data``: each seed trains on its own collection (seed 0 on ``dataset``, seed s on
     ``<dataset>-seed<s>``, collected with ``--seed s``), so the spread over seeds is the data's and the
@@ -134,9 +147,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     data_dir = table_data_dir(cfg)
     datasets = row_datasets(cfg.tables[table], data_dir)
     paired = paired_data(cfg)
-    if paired:  # each seed trains on its own collection: (data, training) pairs
-        datasets = {paired_dataset(path, s): settings | {"seed": s} for path, settings in datasets.items()
-                    for s in seeds}
+    if paired:  # each seed trains on its own collection: (data, training) pairs, collected as seed 0's was
+        datasets = {paired_dataset(path, s): collection_settings(path, settings) | {"seed": s}
+                    for path, settings in datasets.items() for s in seeds}
     for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
         try:
             CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)).validate()
