@@ -1,0 +1,61 @@
+"""The one-node SLURM of ``scripts/local-slurm.sh``: a real scheduler (Debian's slurm-wlm and munge) that the
+project's own script installs, starts and stops by the PIDs it recorded."""
+
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "local-slurm.sh"
+
+pytestmark = pytest.mark.skipif(
+    os.geteuid() != 0 and shutil.which("sudo") is None, reason="installing and starting SLURM needs root or sudo")
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_the_local_cluster_runs_submitted_jobs_and_stops_only_its_own_daemons(tmp_path):
+    folder = tmp_path / "slurm"
+    env = os.environ | {"WLDM_SLURM_DIR": str(folder)}
+    bystander = subprocess.Popen(["sleep", "300"])  # a process the script did not start
+    started = subprocess.run([str(SCRIPT), "start"], env=env, capture_output=True, text=True, timeout=600)
+    try:
+        assert started.returncode == 0, started.stderr
+        assert f"SLURM_CONF={folder / 'slurm.conf'}" in started.stdout
+        pids = [int(p) for p in (folder / "pids").read_text().split()]
+        assert len(pids) == 3 and all(alive(p) for p in pids)  # munged, slurmctld, slurmd
+        client = env | {"SLURM_CONF": str(folder / "slurm.conf")}
+        jobs = []
+        for name in ("a", "b"):
+            out = tmp_path / f"{name}.txt"
+            done = subprocess.run(["sbatch", "--parsable", "-J", name, "-o", str(tmp_path / f"{name}.log"),
+                                   "--wrap", f"echo $SLURM_JOB_ID > {out}"], env=client, capture_output=True,
+                                  text=True, timeout=60, check=True)
+            jobs.append((int(done.stdout.strip().split(";")[0]), out))
+        deadline = time.time() + 120
+        while not all(out.exists() and out.read_text().strip() for _, out in jobs):
+            assert time.time() < deadline, (folder / "slurmctld.log").read_text()[-2000:]
+            time.sleep(0.5)
+        assert [int(out.read_text()) for _, out in jobs] == [job for job, _ in jobs]  # ran as those SLURM jobs
+        deadline = time.time() + 60
+        while sum(f"JobId={job} " in (folder / "jobs.txt").read_text() for job, _ in jobs) < 2:
+            assert time.time() < deadline
+            time.sleep(0.5)
+        record = (folder / "jobs.txt").read_text()
+        assert all(f"JobId={job} " in record and "JobState=COMPLETED" in record for job, _ in jobs)
+    finally:
+        stopped = subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
+    assert stopped.returncode == 0 and "stopped PIDs" in stopped.stdout
+    assert not any(alive(p) for p in pids)
+    assert alive(bystander.pid)
+    bystander.kill()
+    bystander.wait()
