@@ -158,8 +158,24 @@ def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_no
     assert set(config_differences(saved, noisy)) == {"method"}
 
 
-def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_own_hyperparameters(monkeypatch):
-    monkeypatch.setattr(methods, "LOSSES", dict(LOSSES))  # the registry as it was, after the test
+@pytest.fixture
+def loss_registry():
+    """The loss registry as it was, after the test."""
+    saved = dict(LOSSES)
+    yield LOSSES
+    LOSSES.clear()
+    LOSSES.update(saved)
+
+
+def test_wldms_own_losses_are_registered_as_a_users_are():
+    from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
+    from wldm.objectives.registry import LOSSES as REGISTRY
+
+    assert REGISTRY is LOSSES and {k: LOSSES[k] for k in ("wldm", "bc", "vip")} == {
+        "wldm": WLDMLoss, "bc": VideoBCLoss, "vip": ViPLoss}
+
+
+def test_a_loss_registered_from_outside_is_built_from_a_method_config_with_its_own_hyperparameters(loss_registry):
 
     @register_loss("smoothed_bc")
     class SmoothedBC(VideoBCLoss):

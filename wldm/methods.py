@@ -1,7 +1,7 @@
 """A method, from its config to its networks and loss: ``build(cfg, dataset) -> (parts, loss)``.
 
 A method is one YAML of ``configs/method/``: its ``backbone`` (a registered trunk), its ``loss``
-(registered with :func:`register_loss`; wldm's are :data:`LOSSES`) and that loss's hyper-parameters,
+(registered with :func:`register_loss`, as wldm's own are: :data:`LOSSES`) and that loss's hyper-parameters,
 by the names of the loss's keyword arguments (:func:`loss_hyperparameters`). The suite's paper settings come from
 ``configs/experiment/<mw|kitchen>.yaml``, composed with any method. :meth:`MethodSpec.from_config`
 reads it into a typed record and refuses what the method cannot mean: an unknown loss or
@@ -12,41 +12,19 @@ backbone, a field of the wrong type, a key that is no field and no hyper-paramet
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import LossModule
 
+import wldm.objectives  # noqa: F401  (registers wldm's own losses)
 from wldm.envs.tasks import get_suite
 from wldm.modules import PolicyParts, make_policy
-from wldm.objectives import VideoBCLoss, ViPLoss, WLDMLoss
+from wldm.modules.policy import PRIORS
+from wldm.objectives.registry import LOSSES, loss_modules, register_loss
 
-LOSSES: dict[str, type[LossModule]] = {"wldm": WLDMLoss, "bc": VideoBCLoss, "vip": ViPLoss}
 NOT_HYPERPARAMETERS = frozenset({"reduction"})  # how a loss is reported, not what it learns
-
-
-def register_loss(name: str) -> Callable[[type[LossModule]], type[LossModule]]:
-    """Class decorator: make a ``LossModule`` available to method configs as ``loss: name``.
-
-    Its networks are the ``__init__`` arguments named after ``PolicyParts`` fields (``encoder``,
-    ``action_head``, ...); its keyword-only arguments are the hyper-parameters the method config sets."""
-
-    def deco(cls: type[LossModule]) -> type[LossModule]:
-        if not (isinstance(cls, type) and issubclass(cls, LossModule)):
-            raise TypeError(f"loss {name!r}: expected a torchrl LossModule subclass, got {cls!r}")
-        if name in LOSSES and LOSSES[name] is not cls:
-            raise ValueError(f"loss {name!r} is already registered ({LOSSES[name].__name__})")
-        parts = {f.name for f in fields(PolicyParts)}
-        unknown = [n for n in loss_modules(cls) if n not in parts]
-        if unknown:
-            raise ValueError(f"loss {name!r}: {unknown} are no PolicyParts fields ({sorted(parts)}); "
-                             f"make hyper-parameters keyword-only (after `*`)")
-        LOSSES[name] = cls
-        return cls
-
-    return deco
 
 
 def loss_hyperparameters(loss_class: type[LossModule]) -> list[str]:
@@ -63,13 +41,6 @@ def loss_hyperparameters(loss_class: type[LossModule]) -> list[str]:
     return names
 
 
-def loss_modules(loss_class: type[LossModule]) -> list[str]:
-    """The ``PolicyParts`` fields ``loss_class`` takes positionally (its networks)."""
-    params = list(inspect.signature(loss_class.__init__).parameters.values())[1:]
-    return [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD]
-
-
-PRIORS = ("video", "state_only")
 PAST_ACTIONS = {"label": "action", "executed": "executed_action"}  # MethodSpec.past_actions -> the batch's key
 
 

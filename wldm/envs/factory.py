@@ -119,7 +119,7 @@ def make_env(
     (``[3, image_size, image_size]`` uint8) and ``("demo", ...)``.
 
     Args:
-        suite: ``"metaworld"`` or ``"kitchen"`` (Franka Kitchen; its expert is still to come).
+        suite: ``"metaworld"`` or ``"kitchen"`` (Franka Kitchen).
         tasks: the combination, e.g. ``"DOBW"``.
         pixels: render a frame into ``"pixels"`` at every step.
         image_size: side of the rendered frame.

@@ -20,6 +20,7 @@ from torchrl.objectives import LossModule
 
 from wldm.data.windows import IGNORE_INDEX
 from wldm.modules.heads import BeTHead, SkillHead, decoder_state
+from wldm.objectives.registry import register_loss
 from wldm.objectives.schedules import ScheduleLike, as_schedule
 
 Reduction = Literal["mean", "sum", "none"]
@@ -48,6 +49,7 @@ def _distinct(ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return first.scatter_reduce(0, inverse, rows, "amin"), inverse
 
 
+@register_loss("bc")
 class VideoBCLoss(LossModule):
     """Behaviour cloning of a video-conditioned policy with the BeT action head (V-BET, V-DT, VIMA).
 
@@ -223,6 +225,7 @@ class VideoBCLoss(LossModule):
         return TensorDict({"loss_bc": loss_bc, "bin_accuracy": acc, "offset_mse": offset_mse}, batch_size=[])
 
 
+@register_loss("wldm")
 class WLDMLoss(VideoBCLoss):
     """Watch-Less-Do-More: BC plus an information bottleneck on the video representation.
 
@@ -392,6 +395,7 @@ class WLDMLoss(VideoBCLoss):
         return TensorDict(out, batch_size=[])
 
 
+@register_loss("vip")
 class ViPLoss(VideoBCLoss):
     """ViP baseline: BC plus an unsupervised contrastive (InfoNCE) loss on the video embedding.
 
