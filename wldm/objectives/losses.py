@@ -74,7 +74,7 @@ class VideoBCLoss(LossModule):
             observation: window of observations ``[B, W, obs_dim]``.
             action: window of expert actions ``[B, W, act_dim]`` (the targets).
             past_action: the window's action history, for trunks that read one (``dt``, ``vima``):
-                ``"action"`` (the labels) by default; ``"executed_action"``: what the expert executed,
+                ``None`` (the default): the ``action`` key, the labels; ``"executed_action"``: what the expert executed,
                 the actions that led to the window's states, where the labels are clean
                 (``expert.clean_labels=true``).
             mask: valid window steps ``[B, W]``.
@@ -86,7 +86,7 @@ class VideoBCLoss(LossModule):
 
         observation: NestedKey = "observation"
         action: NestedKey = "action"
-        past_action: NestedKey = "action"
+        past_action: NestedKey | None = None
         mask: NestedKey = "mask"
         video: NestedKey = ("demo", "video")
         video_mask: NestedKey = ("demo", "mask")
@@ -124,7 +124,7 @@ class VideoBCLoss(LossModule):
     def in_keys(self) -> list[NestedKey]:
         k = self.tensor_keys
         keys = [k.observation, k.action, k.mask, k.video, k.video_mask]
-        return keys + ([k.past_action] if k.past_action != k.action else [])
+        return keys + ([k.past_action] if k.past_action not in (None, k.action) else [])
 
     @property
     def out_keys(self) -> list[str]:
@@ -149,7 +149,7 @@ class VideoBCLoss(LossModule):
         keys = module.input_keys  # the encoder's argument -> the module's key
         inputs = {keys["observation"]: td.get(k.observation), keys["mask"]: td.get(k.mask)}
         if "action" in keys:
-            inputs[keys["action"]] = td.get(k.past_action)
+            inputs[keys["action"]] = td.get(k.action if k.past_action is None else k.past_action)
         if "video" in keys:
             video, video_mask = td.get(video_key), td.get(mask_key)
             ids = td.get(k.video_id, None) if video_key == k.video else None
