@@ -36,6 +36,7 @@ from wldm.data.windows import shard_rows
 from wldm.lr_schedule import check_lr_schedule, set_lr
 from wldm.methods import build
 from wldm.modules import PolicyParts
+from wldm.resume import ADDED_KEYS, check_resumable, config_differences  # noqa: F401  (wldm.train's API)
 from wldm.rundir import check_output, locked, remove_artefacts
 
 
@@ -72,50 +73,7 @@ def _loggers(cfg: DictConfig, run_dir: Path, exp_name: str) -> list:
     return loggers
 
 
-# keys a resumed run may change: how long and where it runs, not what it learns
-RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
-                            "log", "checkpoint_every", "dataset"})
-# read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
-# say what is trained, so a run whose method overrides them trains the same under another suite default
-ALIAS_KEYS = frozenset({"ib_alphas"})
-ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
-ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
-ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
 PRECISIONS = {"fp32": None, "bf16": torch.bfloat16}  # train.precision -> torch.autocast dtype (None: off)
-
-
-def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
-    """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
-    else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the
-    :data:`ALIAS_KEYS` whose values reach training only through the compared ``method``, are left out)."""
-    now = OmegaConf.to_container(cfg, resolve=True)
-    saved = ADDED_KEYS | saved
-    method = saved.get("method")
-    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
-        method = ADDED_METHOD_KEYS[method["loss"]] | method
-    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
-        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
-    if method is not None:
-        saved = saved | {"method": method}
-    return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
-            if k not in RESUMABLE_KEYS | ALIAS_KEYS and saved.get(k) != now.get(k)}
-
-
-def check_resumable(saved: dict, cfg: DictConfig, path: Path) -> None:
-    """Refuse to resume ``path`` under a config that trains something else (dataset identity is the hash's job).
-
-    ``epochs`` may change on resume, but not under a schedule other than ``constant``: a cosine's
-    curve spans the planned epochs, so another length would continue on another curve.
-    ``max_steps`` stops a run early on the curve of its epochs, and may change."""
-    differ = config_differences(saved, cfg)
-    schedule = (ADDED_KEYS | saved).get("lr_schedule")
-    if schedule != "constant" and saved.get("epochs") != cfg.get("epochs"):
-        # the curve's length is the planned steps: at another length the resumed steps jump to another rate
-        differ["epochs"] = (saved.get("epochs"), cfg.get("epochs"))
-    if differ:
-        detail = "; ".join(f"{k}: checkpoint {a!r}, now {b!r}" for k, (a, b) in differ.items())
-        raise ValueError(f"cannot resume {path}: it was trained with a different config ({detail}); "
-                         f"use another out_dir or resume=false")
 
 
 def _distributed(cfg: DictConfig) -> bool:
