@@ -101,7 +101,8 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
                                 "model.dropout=0.0"])
     parts, _ = build(cfg, shapes())
     encoder = parts.encoder.module
-    assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0, "action_noise": 0.0}
+    assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0, "action_noise": 0.0,
+                                                                                   "history_dropout": 0.0}
     torch.manual_seed(1)
     obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
     video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
@@ -112,6 +113,36 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
     assert not torch.allclose(encoder(obs, mask, video, video_mask, a1)[0], encoder(obs, mask, video, video_mask, a2)[0])
     with pytest.raises(ValueError, match="action_dropout must be in"):
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())
+
+
+def test_dt_hides_whole_action_histories_of_a_share_of_windows_in_training():
+    """``method.trunk.history_dropout``: a window's features depend on all of its past actions or on none;
+    at 0.5 some windows keep their history and some lose all of it; in evaluation every window keeps it."""
+    cfg = load_config("train", ["experiment=mw", "method=vdt", *SMALL, "method.trunk.history_dropout=0.5",
+                                "model.dropout=0.0"])
+    parts, _ = build(cfg, shapes())
+    encoder = parts.encoder.module
+    torch.manual_seed(1)
+    B, W = 64, 5
+    obs, mask = torch.randn(B, W, 20), torch.ones(B, W, dtype=torch.bool)
+    video, video_mask = torch.randn(B, 16, 20), torch.ones(B, 16, dtype=torch.bool)
+    a1, a2 = torch.randn(B, W, 4), torch.randn(B, W, 4)
+    encoder.train()
+    torch.manual_seed(2)
+    seen = encoder(obs, mask, video, video_mask, a1)[0]
+    torch.manual_seed(2)  # the same windows hidden
+    hidden = encoder(obs, mask, video, video_mask, torch.zeros_like(a1))[0]
+    torch.manual_seed(2)
+    other = encoder(obs, mask, video, video_mask, a2)[0]
+    same = (seen - other).abs().amax(dim=(1, 2)) == 0  # [B]: windows whose history was hidden
+    assert 0.25 < same.float().mean() < 0.75  # about half of the windows
+    torch.testing.assert_close(seen[same], hidden[same])  # hidden as a whole: as if every action were zero
+    assert ((seen[~same] - hidden[~same]).abs().amax(dim=(1, 2)) > 0).all()  # the others see theirs
+    encoder.eval()
+    assert ((encoder(obs, mask, video, video_mask, a1)[0] - encoder(obs, mask, video, video_mask, torch.zeros_like(a1))[0])
+            .abs().amax(dim=(1, 2)) > 0).all()
+    with pytest.raises(ValueError, match="history_dropout must be in"):
+        build(load_config("train", ["method=vdt", *SMALL, "method.trunk.history_dropout=-0.1"]), shapes())
 
 
 def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_noise_existed_still_match():

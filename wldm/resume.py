@@ -15,7 +15,7 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
 ALIAS_KEYS = frozenset({"ib_alphas"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
-ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
+ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
 
 
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:

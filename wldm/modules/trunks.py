@@ -248,18 +248,24 @@ class DTTrunk(Trunk):
     the action tokenizer, which would learn to outscale noise on its tokens). Unlike hiding, the tokens
     always carry the action, as in a rollout, but only to within the noise: the precision a copy would
     give has to come from the observations.
+    ``history_dropout``: in training, the share of windows whose whole action history is hidden
+    (past-motion dropout). Hiding tokens one by one leaves others to copy; a window without any history
+    must be acted on from the observations and the video alone.
     """
 
     uses_actions = True
 
-    def __init__(self, action_dropout: float = 0.0, action_noise: float = 0.0, **kwargs) -> None:
+    def __init__(self, action_dropout: float = 0.0, action_noise: float = 0.0, history_dropout: float = 0.0,
+                 **kwargs) -> None:
         super().__init__(**kwargs)
-        if not 0.0 <= action_dropout <= 1.0:
-            raise ValueError(f"action_dropout must be in [0, 1], got {action_dropout}")
+        for name, share in (("action_dropout", action_dropout), ("history_dropout", history_dropout)):
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {share}")
         if not action_noise >= 0.0:
             raise ValueError(f"action_noise must be a standard deviation >= 0, got {action_noise}")
         self.action_dropout = float(action_dropout)
         self.action_noise = float(action_noise)
+        self.history_dropout = float(history_dropout)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
@@ -268,6 +274,9 @@ class DTTrunk(Trunk):
         B, W, H = obs.shape
         if self.training and self.action_dropout > 0:
             keep = torch.rand(B, W, 1, device=actions.device) >= self.action_dropout  # [B, W, 1]
+            actions = actions * keep.to(actions.dtype)
+        if self.training and self.history_dropout > 0:
+            keep = torch.rand(B, 1, 1, device=actions.device) >= self.history_dropout  # [B, 1, 1]: whole windows
             actions = actions * keep.to(actions.dtype)
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
         traj_mask = obs_mask.repeat_interleave(2, dim=1)
