@@ -305,10 +305,15 @@ def test_policy_window_resets_on_is_init(kmeans):
     assert policy._act[:, -1].abs().sum() > 0, "dt keeps the actions it took"
 
 
-@pytest.mark.parametrize("backbone", sorted(TRUNKS))
-def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmeans):
+# every registered trunk, and VIMA with actions in its trajectory (the paper's Appendix A)
+TRUNK_VARIANTS = [(name, {}) for name in sorted(TRUNKS)] + [("vima", {"actions": True})]
+TRUNK_IDS = [name + ("-actions" if kwargs else "") for name, kwargs in TRUNK_VARIANTS]
+
+
+@pytest.mark.parametrize("backbone, trunk_kwargs", TRUNK_VARIANTS, ids=TRUNK_IDS)
+def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, trunk_kwargs, kmeans):
     """``encode_video`` once + ``step`` = the full forward at the last window position (padded windows and videos)."""
-    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    parts = make_policy(backbone, kmeans=kmeans, trunk_kwargs=trunk_kwargs, **SMALL)
     enc = parts.encoder.module.eval()
     batch = synthetic_batch(B=4)
     obs, mask, act = batch["observation"], batch["mask"].clone(), batch["action"]
@@ -328,12 +333,12 @@ def test_newest_step_from_the_video_cache_equals_the_full_forward(backbone, kmea
     torch.testing.assert_close(scale, full_scale[:, -1], rtol=1e-5, atol=1e-5)
 
 
-@pytest.mark.parametrize("backbone", sorted(TRUNKS))
-def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans):
+@pytest.mark.parametrize("backbone, trunk_kwargs", TRUNK_VARIANTS, ids=TRUNK_IDS)
+def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, trunk_kwargs, kmeans):
     """The per-episode video cache follows ``is_init`` row by row, as the windows do."""
     from tensordict import TensorDict
 
-    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    parts = make_policy(backbone, kmeans=kmeans, trunk_kwargs=trunk_kwargs, **SMALL)
     cached, full = parts.policy(), parts.policy(cache_video=False)
     g = torch.Generator().manual_seed(0)
     videos = torch.randn(3, 16, 20, generator=g)
@@ -348,13 +353,13 @@ def test_cached_policy_acts_like_the_full_forward_across_resets(backbone, kmeans
     assert torch.equal(cached._mask, full._mask)
 
 
-@pytest.mark.parametrize("backbone", sorted(TRUNKS))
-def test_a_shorter_history_acts_as_the_trunk_at_that_window_position(backbone, kmeans):
+@pytest.mark.parametrize("backbone, trunk_kwargs", TRUNK_VARIANTS, ids=TRUNK_IDS)
+def test_a_shorter_history_acts_as_the_trunk_at_that_window_position(backbone, trunk_kwargs, kmeans):
     """``policy(history=3)`` after 10 steps: the full forward over only the last 3 observations, read at
     their last position (as training reads position 2 of a window); the training window's policy acts otherwise."""
     from tensordict import TensorDict
 
-    parts = make_policy(backbone, kmeans=kmeans, **SMALL)
+    parts = make_policy(backbone, kmeans=kmeans, trunk_kwargs=trunk_kwargs, **SMALL)
     short, whole, uncached = parts.policy(history=3), parts.policy(), parts.policy(history=3, cache_video=False)
     g = torch.Generator().manual_seed(1)
     video, video_mask = torch.randn(2, 16, 20, generator=g), torch.ones(2, 16, dtype=torch.bool)

@@ -255,3 +255,25 @@ def test_standardising_without_a_training_split_is_refused_by_name():
                                          r"SimpleNamespace"):
         make_policy("gpt", no_split, standardise_obs=True, hidden=16, layers=1, heads=2)
     make_policy("gpt", no_split, standardise_obs=False, hidden=16, layers=1, heads=2)
+
+
+def test_vima_reads_actions_in_its_trajectory_when_its_method_says_so():
+    """``method.trunk.actions=true``: VIMA's trajectory interleaves the actions (its features depend on them);
+    by default it reads the observations only."""
+    torch.manual_seed(0)
+    obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
+    video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
+    a1, a2 = torch.randn(3, 5, 4), torch.randn(3, 5, 4)
+    for extra, reads in (([], False), (["+method.trunk.actions=true"], True)):
+        cfg = load_config("train", ["experiment=mw", "method=vima", *SMALL, *extra])
+        parts, _ = build(cfg, shapes())
+        encoder = parts.encoder.module.eval()
+        assert encoder.uses_actions is reads
+        if reads:
+            assert not torch.allclose(encoder(obs, mask, video, video_mask, a1)[0],
+                                      encoder(obs, mask, video, video_mask, a2)[0])
+            with pytest.raises(ValueError, match="needs the window's actions"):
+                encoder(obs, mask, video, video_mask)
+        else:
+            torch.testing.assert_close(encoder(obs, mask, video, video_mask)[0],
+                                       encoder(obs, mask, video, video_mask, a1)[0])

@@ -310,16 +310,36 @@ class DTTrunk(Trunk):
 
 @register_trunk("vima")
 class VIMATrunk(Trunk):
-    """VIMA: alternating cross-attention (queries: trajectory; keys/values: video) and causal self-attention."""
+    """VIMA: alternating cross-attention (queries: trajectory; keys/values: video) and causal self-attention.
 
-    def __init__(self, **kwargs) -> None:
+    ``actions``: the trajectory is ``[o_1, a_1, o_2, a_2, ...]``, as the paper's Appendix A has it
+    ("both observations and actions in the trajectory"), with the features read at the ``o_t``;
+    ``False`` (the default): observations only.
+    """
+
+    def __init__(self, actions: bool = False, **kwargs) -> None:
         super().__init__(**kwargs)
+        if not isinstance(actions, bool):
+            raise ValueError(f"actions must be true or false, got {actions!r}")
+        self.uses_actions = actions
         self.cross = nn.ModuleList(Block(self.hidden, self.heads, self.dropout, cross=True) for _ in range(self.layers))
         self.selfs = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
+    def _trajectory(self, obs: torch.Tensor, obs_mask: torch.Tensor,
+                    actions: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Window tokens ``[B, W or 2W, H]`` and their mask: the observations, or them interleaved with the actions."""
+        if not self.uses_actions:
+            return self._embed_window(obs, 1), obs_mask
+        if actions is None:
+            raise ValueError("this vima trunk reads actions (actions=true) and got no action tokens")
+        B, W, H = obs.shape
+        traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
+        return traj, obs_mask.repeat_interleave(2, dim=1)
+
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
-        x = self.drop(self._embed_window(obs, 1))
-        self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
+        x, traj_mask = self._trajectory(obs, obs_mask, actions)
+        x = self.drop(x)
+        self_mask = attention_bias(causal_mask(traj_mask), x.dtype)
         if video is not None:
             video, video_mask = _prefix(video, video_mask, obs)
             ctx = self._embed_video(video)  # [U, Lv, H]: each distinct video once
@@ -331,7 +351,8 @@ class VIMATrunk(Trunk):
                 kv = self.cross[i].context_kv(ctx)  # [U, Lv, 2H]: the video's keys/values do not depend on the window
                 x = self.cross[i].forward_kv(x, kv if video_index is None else kv.index_select(0, video_index), cross_mask)
             x = self.selfs[i](x, self_mask)
-        return self.norm(x)
+        x = self.norm(x)
+        return x[:, 0::2] if self.uses_actions else x  # [B, W, H]: at the o_t
 
     def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
@@ -344,13 +365,14 @@ class VIMATrunk(Trunk):
     def step(self, cache, obs, obs_mask, actions=None):
         if "kv" not in cache.keys():
             return Trunk.step(self, cache, obs, obs_mask, actions)
-        x = self._embed_window(obs, 1)
+        x, traj_mask = self._trajectory(obs, obs_mask, actions)
         W, last = x.shape[1], self.layers - 1
-        self_mask = attention_bias(causal_mask(obs_mask), x.dtype)
+        self_mask = attention_bias(causal_mask(traj_mask), x.dtype)
         cross_mask = attention_bias(key_mask(cache["valid"], W), x.dtype)
+        newest = slice(-2, -1) if self.uses_actions else slice(-1, None)  # o_t (its a_t is not seen by it)
         for i, kv in enumerate(cache["kv"].unbind(1)):
             x = self.cross[i].forward_kv(x, kv, cross_mask)
-            x = self.selfs[i](x, self_mask, queries=slice(-1, None) if i == last else None)
+            x = self.selfs[i](x, self_mask, queries=newest if i == last else None)
         return self.norm(x[:, 0])
 
 
