@@ -37,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["train"] and ("-m" in argv or "--multirun" in argv):  # a sweep: Hydra parses its command line
+        return _multirun_train(argv[1:])
     if argv[:1] == ["floor"] and argv[1:2] not in (["-h"], ["--help"]):  # its own options, all passed on
         from wldm.floor import main as floor_main
 
@@ -48,7 +50,8 @@ def _main(argv: list[str] | None = None) -> int:
     q.add_argument("--export", metavar="RUNS", default=None,
                    help="instead: export RUNS/{wldm,vbet}/last.pt (a quick reproduce runs folder) as the committed "
                         "policies of wldm/assets/quickstart")
-    tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw method=vbet epochs=2)")
+    tr = sub.add_parser("train", help="train a method (Hydra overrides, e.g. experiment=mw method=vbet epochs=2); "
+                                      "-m key=a,b sweeps through Hydra's launcher (hydra/launcher=...)")
     tr.add_argument("overrides", nargs="*")
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
     ev.add_argument("overrides", nargs="*")
@@ -209,6 +212,28 @@ def _main(argv: list[str] | None = None) -> int:
         return floor_main([*args.rest, "--help"])
     parser.error(f"unknown command {args.command!r}")
     return 2
+
+
+def _multirun_train(args: list[str]) -> int:
+    """``wldm train -m [--config-dir DIR] key=a,b ...``: :func:`wldm.sweep.multirun_train`."""
+    from wldm.config import add_config_dir
+    from wldm.sweep import multirun_train
+
+    overrides, folders, rest = [], [], iter(args)
+    for arg in rest:
+        if arg in ("-m", "--multirun"):
+            continue
+        if arg == "--config-dir":
+            folders.append(next(rest, None) or "")
+        elif arg.startswith("--config-dir="):
+            folders.append(arg.split("=", 1)[1])
+        elif arg.startswith("-"):
+            raise ValueError(f"wldm train -m: unknown option {arg!r}; expected overrides key=a,b and --config-dir DIR")
+        else:
+            overrides.append(arg)
+    for folder in reversed(folders):
+        add_config_dir(folder)
+    return multirun_train(overrides)
 
 
 def _collect(args: argparse.Namespace) -> int:
