@@ -59,3 +59,42 @@ def test_the_local_cluster_runs_submitted_jobs_and_stops_only_its_own_daemons(tm
     assert alive(bystander.pid)
     bystander.kill()
     bystander.wait()
+
+
+def test_a_sweep_runs_as_slurm_jobs_through_the_submitit_launcher(tmp_path):
+    """``wldm train -m hydra/launcher=submitit_slurm ...`` on the local cluster: each job of the sweep is a SLURM
+    job (its id in the run's progress.json, and in the cluster's record of completed jobs)."""
+    import json
+    import sys
+
+    from wldm.checkpoint import load_checkpoint
+    from wldm.data.collect import CollectConfig, collect
+
+    data = collect(CollectConfig(combos=["DOWB", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8),
+                   tmp_path / "mw", progress=False)
+    folder = tmp_path / "slurm"
+    env = os.environ | {"WLDM_SLURM_DIR": str(folder)}
+    started = subprocess.run([str(SCRIPT), "start"], env=env, capture_output=True, text=True, timeout=600)
+    assert started.returncode == 0, started.stderr
+    sweep = tmp_path / "sweep"
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "wldm", "train", "-m", "experiment=mw", "method=vbet", "seed=0,1",
+             f"dataset={data}", "max_steps=2", "model.hidden=16", "model.layers=1", "model.heads=2",
+             "windows.video_frames=16", "log.wandb=false", "log.progress=false", f"hydra.sweep.dir={sweep}",
+             "hydra/launcher=submitit_slurm", "hydra.launcher.partition=local", "hydra.launcher.timeout_min=10",
+             "hydra.launcher.cpus_per_task=1"],
+            env=env | {"SLURM_CONF": str(folder / "slurm.conf")}, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-3000:]
+        record = (folder / "jobs.txt").read_text()
+    finally:
+        subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
+    ids = []
+    for seed in (0, 1):
+        run = sweep / f"seed={seed}"
+        assert load_checkpoint(run / "last.pt")["seed"] == seed
+        job = json.loads((run / "progress.json").read_text())["scheduler"]
+        assert job["slurm_array_task_id"] == str(seed)
+        ids.append(job["slurm_job_id"])
+        assert f"JobId={job['slurm_job_id']} " in record
+    assert len(set(ids)) == 2 and "JobState=COMPLETED" in record

@@ -240,7 +240,16 @@ class _ProgressFile:
             write_json_atomic(self.path, {
                 "phase": phase, "step": at.step, "steps": self.total_steps, "epoch": at.epoch,
                 "steps_per_s": (at.step - self.first_step) / elapsed if elapsed > 0 else 0.0,
-                "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads()})
+                "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads(),
+                "scheduler": scheduler_job()})
+
+
+def scheduler_job() -> dict | None:
+    """The cluster job this process runs in (SLURM's job id, and its array's), or ``None`` outside one."""
+    if "SLURM_JOB_ID" not in os.environ:
+        return None
+    return {"slurm_job_id": os.environ["SLURM_JOB_ID"], "slurm_array_job_id": os.environ.get("SLURM_ARRAY_JOB_ID"),
+            "slurm_array_task_id": os.environ.get("SLURM_ARRAY_TASK_ID")}
 
 
 def _finish(loggers: list, loss, world: int, started: bool) -> None:
