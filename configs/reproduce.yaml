@@ -173,6 +173,7 @@ tables:
                               # labels or what the expert executed (the actions that led to the window's states)
     - {label: vdt, method: vdt, grid: {row: V-DT, col: labels}}
     - {label: "vdt past_actions=executed", method: vdt, overrides: [+method.past_actions=executed], grid: {row: V-DT, col: executed}}
+    - {label: "vdt past_actions=executed history_dropout=0.5", method: vdt, overrides: [+method.past_actions=executed, method.trunk.history_dropout=0.5], grid: {row: "V-DT, half the windows without history", col: executed}}
   vdt_action_noise:           # V-DT's visible past actions blurred in training by Gaussian noise of this std
                               # (method.trunk.action_noise; Meta-World's actions spread 0.5-0.8 per dimension, 0.15 from
                               # one step to the next): the tokens always carry the action, as in a rollout, only coarsely
