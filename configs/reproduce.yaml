@@ -174,6 +174,10 @@ tables:
     - {label: vdt, method: vdt, grid: {row: V-DT, col: labels}}
     - {label: "vdt past_actions=executed", method: vdt, overrides: [+method.past_actions=executed], grid: {row: V-DT, col: executed}}
     - {label: "vdt past_actions=executed history_dropout=0.5", method: vdt, overrides: [+method.past_actions=executed, method.trunk.history_dropout=0.5], grid: {row: "V-DT, half the windows without history", col: executed}}
+  vdt_offset_scale:           # V-DT under a lighter weight of C-BeT's offset loss (method.offset_loss_scale, 1000 for every
+                              # method): the weight that rewards copying the previous action's offset
+    - {label: vdt, method: vdt, grid: {row: V-DT, col: "1000"}}
+    - {label: "vdt offset_loss_scale=100", method: vdt, overrides: [method.offset_loss_scale=100.0], grid: {row: V-DT, col: "100"}}
   vdt_action_noise:           # V-DT's visible past actions blurred in training by Gaussian noise of this std
                               # (method.trunk.action_noise; Meta-World's actions spread 0.5-0.8 per dimension, 0.15 from
                               # one step to the next): the tokens always carry the action, as in a rollout, only coarsely
