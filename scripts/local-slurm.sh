@@ -4,6 +4,7 @@
 #   scripts/local-slurm.sh start   install slurm-wlm and munge (Debian) if missing, write a config for this
 #                                  host under $WLDM_SLURM_DIR (default /tmp/wldm-slurm), start munged,
 #                                  slurmctld and slurmd, wait until the node takes jobs, print their PIDs
+#   scripts/local-slurm.sh install install slurm-wlm and munge only (what .ci/run does before the tests)
 #   scripts/local-slurm.sh env     the environment a client needs (SLURM_CONF=...), for `eval "$(...)"`
 #   scripts/local-slurm.sh stop    stop the daemons this script started, by the PIDs it recorded, and nothing else
 set -euo pipefail
@@ -117,7 +118,8 @@ stop() {
 
 case "${1:-start}" in
   start) start ;;
+  install) install ;;
   stop) stop ;;
   env) echo "export SLURM_CONF=$CONF" ;;
-  *) echo "usage: $0 start|stop|env" >&2; exit 2 ;;
+  *) echo "usage: $0 start|stop|install|env" >&2; exit 2 ;;
 esac

@@ -12,7 +12,8 @@ import pytest
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "local-slurm.sh"
 
 pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0 and shutil.which("sudo") is None, reason="installing and starting SLURM needs root or sudo")
+    shutil.which("slurmctld") is None or shutil.which("munged") is None or (os.geteuid() != 0 and shutil.which("sudo") is None),
+    reason="needs slurm-wlm and munge (scripts/local-slurm.sh install; .ci/run does it) and root or sudo to start them")
 
 
 def alive(pid: int) -> bool:
