@@ -279,13 +279,11 @@ def _positive(cfg: DictConfig, key: str, optional: bool = False) -> None:
 
 def check_train_config(cfg: DictConfig) -> None:
     """Refuse, before anything is written, a config that cannot train: counts below 1, a dataset path that
-    holds no dataset, both ``resume`` and ``overwrite``."""
+    holds no dataset (``resume`` with ``overwrite`` is :func:`wldm.rundir.check_output`'s)."""
     for key in ("epochs", "batch_size"):
         _positive(cfg, key)
     for key in ("max_steps", "checkpoint_every"):
         _positive(cfg, key, optional=True)
-    if cfg.get("resume") and cfg.get("overwrite"):
-        raise ValueError("resume=true and overwrite=true contradict each other: choose one")
     dataset = Path(str(cfg.dataset))
     if not (dataset / "meta.json").is_file():
         what = "does not exist" if not dataset.exists() else "holds no wldm dataset (no meta.json)"

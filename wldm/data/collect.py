@@ -217,9 +217,9 @@ def check_output_dataset(out: Path, overwrite: bool) -> bool:
         return False
     if not out.is_dir():
         raise FileExistsError(f"{out} is a file, not a dataset folder; choose another output path")
-    contents = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() or p.is_symlink())
-    if not contents and not any(out.iterdir()):
+    if not any(out.iterdir()):
         return True
+    contents = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() or p.is_symlink())
     if not (out / META_FILE).is_file():
         raise FileExistsError(f"{out} is not a wldm dataset (no {META_FILE}) and is not empty ({contents[:3]}"
                               f"{' ...' if len(contents) > 3 else ''}); refusing to replace it, with or without "

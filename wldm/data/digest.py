@@ -59,18 +59,4 @@ def differences(reference: dict[str, dict], digests: dict[str, dict]) -> list[st
     return lines
 
 
-def write_digests(path: str | Path, out: str | Path) -> dict[str, dict]:
-    """Write :func:`demonstration_digests` of ``path`` to the JSON ``out``; returns them."""
-    from wldm.atomic import write_json_atomic
-
-    digests = demonstration_digests(path)
-    write_json_atomic(out, digests)
-    return digests
-
-
-def compare_digests(path: str | Path, reference: str | Path) -> list[str]:
-    """:func:`differences` between the JSON ``reference`` and the dataset at ``path``."""
-    return differences(json.loads(Path(reference).read_text()), demonstration_digests(path))
-
-
-__all__ = ["compare_digests", "demonstration_digests", "differences", "write_digests"]
+__all__ = ["demonstration_digests", "differences"]
