@@ -174,6 +174,10 @@ tables:
     - {label: vdt, method: vdt, grid: {row: V-DT, col: labels}}
     - {label: "vdt past_actions=executed", method: vdt, overrides: [+method.past_actions=executed], grid: {row: V-DT, col: executed}}
     - {label: "vdt past_actions=executed history_dropout=0.5", method: vdt, overrides: [+method.past_actions=executed, method.trunk.history_dropout=0.5], grid: {row: "V-DT, half the windows without history", col: executed}}
+  vdt_history_dropout:        # V-DT on the default (executed) labels with its whole action history hidden in a share of
+                              # the training windows (method.trunk.history_dropout, past-motion dropout)
+    - {label: vdt, method: vdt, grid: {row: V-DT, col: "0"}}
+    - {label: "vdt history_dropout=0.5", method: vdt, overrides: [method.trunk.history_dropout=0.5], grid: {row: V-DT, col: "0.5"}}
   vdt_offset_scale:           # V-DT under a lighter weight of C-BeT's offset loss (method.offset_loss_scale, 1000 for every
                               # method): the weight that rewards copying the previous action's offset
     - {label: vdt, method: vdt, grid: {row: V-DT, col: "1000"}}
