@@ -281,7 +281,7 @@ def test_a_partial_rerun_never_replaces_a_more_complete_table(tiny, tmp_path):
     results = tmp_path / "results"
     results.mkdir()
     committed = results / "table1-mw-quick.json"
-    shutil.copy(ROOT / "results" / "table1-mw-quick.json", committed)  # four rows, three seeds
+    shutil.copy(ROOT / "results" / "runs" / "table1-mw-quick.json", committed)  # four rows, three seeds
     before = committed.read_bytes()
     cfg = tiny_reproduce_config(tiny, tmp_path / "out", "seeds=[0]")
     cfg.tables.table1 = ["vbet"]  # as `--row vbet` leaves it
@@ -317,7 +317,7 @@ def test_merging_a_committed_table_split_in_two_gives_it_back():
     """Rows and seeds of the committed Table 1, split into two partial tables and merged, are the table again."""
     from wldm.reproduce.merge import merge_tables
 
-    full = json.loads((ROOT / "results" / "table1-mw-quick.json").read_text())
+    full = json.loads((ROOT / "results" / "runs" / "table1-mw-quick.json").read_text())
 
     def part(seeds: list[int]) -> dict:
         out = json.loads(json.dumps(full))

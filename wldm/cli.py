@@ -35,6 +35,22 @@ def main(argv: list[str] | None = None) -> int:
             return 2
 
 
+def _publish_or_report(args) -> int:
+    """``wldm results publish`` and ``wldm report``."""
+    from wldm.reproduce.frontpage import report
+
+    results = Path(args.results)
+    if args.command == "report":
+        page = report(results, figures=not args.no_figures)
+        print(f"{results / 'README.md'}: {len(page.splitlines())} lines")
+        return 0
+    from wldm.reproduce.publish import publish
+
+    into = publish(Path(args.source), [Path(d) for d in args.evals], results, command=args.reproduce_command)
+    print(f"{into}: published; run `wldm report` to regenerate the front page")
+    return 0
+
+
 def _main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["train"] and ("-m" in argv or "--multirun" in argv):  # a sweep: Hydra parses its command line
@@ -103,9 +119,20 @@ def _main(argv: list[str] | None = None) -> int:
     res = sub.add_parser("results", help="table results JSONs")
     res_sub = res.add_subparsers(dest="results_command", required=True)
     merge = res_sub.add_parser("merge", help="merge the rows and seeds of tables' results.json into one JSON "
-                                             "(e.g. results/table1-mw-quick.json); never drops a row or seed")
+                                             "(e.g. results/runs/table1-mw-quick.json); never drops a row or seed")
     merge.add_argument("sources", nargs="+", help="results JSONs of one table (e.g. <out_dir>/table1-mw-quick/results.json)")
     merge.add_argument("--into", required=True, help="the JSON to merge them into (created if missing)")
+    pub = res_sub.add_parser("publish", help="put a table into results/: its JSON at results/<suite>/<table>.json "
+                                             "(merged: rows and seeds added) and its evaluations under results/runs/")
+    pub.add_argument("source", help="a table's results JSON (e.g. <out_dir>/table1-mw-quick/results.json)")
+    pub.add_argument("--evals", nargs="+", required=True, metavar="DIR",
+                     help="folders holding its evaluations (e.g. <out_dir>/runs), searched recursively")
+    pub.add_argument("--results", default="results", help="the results folder (default: results)")
+    pub.add_argument("--command", default=None, dest="reproduce_command",
+                     help="the command that makes the table, as the front page shows it")
+    rep = sub.add_parser("report", help="regenerate results/README.md and its figures from the published tables")
+    rep.add_argument("--results", default="results", help="the results folder (default: results)")
+    rep.add_argument("--no-figures", action="store_true", help="write the page only")
     digest = data_sub.add_parser("digest", help="per-demonstration digests: where two collections of the same "
                                                "settings part (which demonstration, from which step)")
     digest.add_argument("path")
@@ -190,6 +217,8 @@ def _main(argv: list[str] | None = None) -> int:
             return 0
         print(load_dataset(args.path, verify=not args.no_verify, split=args.split).summary())
         return 0
+    if args.command == "report" or (args.command == "results" and args.results_command == "publish"):
+        return _publish_or_report(args)
     if args.command == "results":
         import json
 

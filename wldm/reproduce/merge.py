@@ -15,7 +15,8 @@ from wldm.atomic import write_json_atomic
 
 IDENTITY_KEYS = ("table", "suite", "profile")  # what makes two JSONs the same table
 PER_SEED_KEYS = ("heldout_ordered", "heldout_set", "train_ordered", "train_set", "runs", "commits",
-                 "dataset_hashes")  # per-seed lists of a row (the first four also under by_bins[mode])
+                 "dataset_hashes", "evals")  # per-seed lists of a row (the first four also under by_bins[mode])
+PROVENANCE_KEYS = ("runs", "commits", "evals")  # where a seed's values came from: not compared when merging
 VALUE_KEYS = ("heldout_ordered", "heldout_set", "train_ordered", "train_set")
 
 
@@ -23,8 +24,16 @@ class MergeConflict(ValueError):
     """Two table JSONs that cannot be merged: another table or protocol, or a seed with other values."""
 
 
+# training overrides that change how a run is logged and saved, not what it learns
+NEUTRAL_OVERRIDES = ("checkpoint_every", "log")
+
+
 def _protocol(summary: dict) -> dict:
-    return {k: v for k, v in (summary.get("protocol") or {}).items() if k != "seeds"}
+    protocol = {k: v for k, v in (summary.get("protocol") or {}).items() if k != "seeds"}
+    if "train_overrides" in protocol:
+        protocol["train_overrides"] = [o for o in protocol["train_overrides"]
+                                       if o.split("=", 1)[0].lstrip("+").split(".")[0] not in NEUTRAL_OVERRIDES]
+    return protocol
 
 
 def _per_seed(row: dict, seed_index: int, label: str, source: str) -> dict:
@@ -83,23 +92,25 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
             for i, seed in enumerate(row["seeds"]):
                 values = _per_seed(row, i, label, name)
                 if seed in seeds:
-                    mine = {k: v for k, v in seeds[seed].items() if k not in ("runs", "commits")}
-                    theirs = {k: v for k, v in values.items() if k not in ("runs", "commits")}
+                    mine = {k: v for k, v in seeds[seed].items() if k not in PROVENANCE_KEYS}
+                    theirs = {k: v for k, v in values.items() if k not in PROVENANCE_KEYS}
                     if mine != theirs:
                         differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
                         raise MergeConflict(f"row {label!r} seed {seed}: {new_name} and {old_name} differ in "
                                             f"{differ}; keep one (remove the row's seed from the other) and merge again")
+                    if values.get("evals") and not seeds[seed].get("evals"):  # published since
+                        seeds[seed]["evals"] = values["evals"]
                     continue
                 seeds[seed] = values
         rows[label] = _row_from_seeds(seeds, bins)
-    sources = [*(old.get("sources") or [_source(old)]), *(new.get("sources") or [_source(new)])]
+    sources = [*(old.get("sources") or [table_source(old)]), *(new.get("sources") or [table_source(new)])]
     merged = {k: v for k, v in new.items() if k not in ("rows", "sources")}
     merged["protocol"] = dict(new.get("protocol") or {}, seeds=sorted({s for r in rows.values() for s in r["seeds"]}))
     merged["rows"], merged["sources"] = rows, sources
     return merged
 
 
-def _source(summary: dict) -> dict:
+def table_source(summary: dict) -> dict:
     """Where a table JSON's values were made: its commit, machine, date, and the rows and seeds it held."""
     return {"commit": summary.get("commit"), "machine": summary.get("machine"), "date": summary.get("date"),
             "rows": {label: list(row["seeds"]) for label, row in summary["rows"].items()}}
@@ -111,7 +122,7 @@ def merge_into(new: dict, path: str | Path, new_name: str = "the new table") -> 
     if path.exists():
         merged = merge_tables(json.loads(path.read_text()), new, str(path), new_name)
     else:
-        merged = dict(new, sources=new.get("sources") or [_source(new)])
+        merged = dict(new, sources=new.get("sources") or [table_source(new)])
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, merged)
     return merged

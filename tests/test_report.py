@@ -1,0 +1,121 @@
+"""The front page (`wldm report`), its intervals, and publishing a table into results/."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wldm.reproduce.frontpage import load_tables, report
+from wldm.reproduce.intervals import cell_interval, paired_difference
+from wldm.reproduce.publish import publish
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+COMBOS = ("ODWB", "DOBW", "DBWO")
+
+
+def _scores(rng, shift: float = 0.0) -> dict[str, list[float]]:
+    return {c: list(np.clip(rng.integers(0, 5, 30) + shift, 0, 4)) for c in COMBOS}
+
+
+def test_front_page_is_what_the_committed_tables_give():
+    """results/README.md is generated: regenerating it from the committed JSONs and evaluations gives it
+    byte for byte (a hand edit, or a table changed without `wldm report`, fails here)."""
+    assert report(RESULTS, figures=False, write=False) == (RESULTS / "README.md").read_text()
+
+
+def test_front_page_shows_every_table1_on_its_first_screen():
+    page = (RESULTS / "README.md").read_text().splitlines()
+    first_screen = "\n".join(page[:25])
+    assert "| Table 1, held out | Meta-World | paper | Franka Kitchen | paper |" in first_screen
+    assert "| WL-DM |" in first_screen and "2.57" in first_screen and "2.33" in first_screen  # the paper's
+    assert len(page) <= 150
+
+
+def test_results_folder_keeps_one_layout():
+    assert len(list(RESULTS.iterdir())) <= 15
+    for table in load_tables(RESULTS):  # every published seed reads its episodes back
+        assert table.rows and all(r.scores["heldout"] for r in table.rows.values())
+
+
+def test_one_seed_interval_resamples_episodes_and_covers_its_mean():
+    rng = np.random.default_rng(3)
+    scores = _scores(rng)
+    interval = cell_interval([scores])
+    assert interval.mean == pytest.approx(np.mean([np.mean(v) for v in scores.values()]))
+    assert interval.low < interval.mean < interval.high
+    assert interval.high - interval.low < 1.0  # 90 episodes of 0-4: about +-0.3
+    assert cell_interval([scores]) == interval  # a fixed generator: the page regenerates byte for byte
+
+
+def test_seed_interval_spans_the_seeds_and_a_shift_moves_it():
+    rng = np.random.default_rng(4)
+    seeds = [_scores(rng) for _ in range(3)]
+    avgs = [np.mean([np.mean(s[c]) for c in COMBOS]) for s in seeds]
+    interval = cell_interval(seeds)
+    assert min(avgs) <= interval.low < interval.high <= max(avgs)
+    shifted = cell_interval([{c: [x + 0.5 for x in s[c]] for c in COMBOS} for s in seeds])
+    assert shifted.low == pytest.approx(interval.low + 0.5) and shifted.high == pytest.approx(interval.high + 0.5)
+
+
+def test_paired_difference_pairs_seeds_and_says_beyond_the_noise():
+    rng = np.random.default_rng(5)
+    reference = {s: _scores(rng) for s in range(3)}
+    better = {s: {c: [x + 1.0 for x in v] for c, v in per.items()} for s, per in reference.items()}
+    same = paired_difference(reference, reference)
+    assert (same.mean, same.low, same.high) == (0.0, 0.0, 0.0) and not same.excludes_zero
+    up = paired_difference(better, reference)  # +1 on every seed: the pairing removes the seeds' spread
+    assert up.mean == pytest.approx(1.0) and up.low == pytest.approx(1.0) and up.excludes_zero
+    other = {s: _scores(rng) for s in range(3)}  # another draw of the same scores: inside the noise
+    assert not paired_difference(other, reference).excludes_zero
+    with pytest.raises(ValueError, match="no seed in common"):
+        paired_difference({7: reference[0]}, reference)
+
+
+def _table_with_evals(tmp_path: Path) -> tuple[Path, Path]:
+    """A committed table's JSON and the folder of its evaluations, copied out of results/."""
+    source = RESULTS / "metaworld" / "table2.json"
+    table = json.loads(source.read_text())
+    keep = {"wldm": table["rows"]["wldm"], "wldm_no_mi_plus": table["rows"]["wldm_no_mi_plus"]}
+    table["rows"] = keep
+    evals = tmp_path / "evals"
+    evals.mkdir()
+    for row in keep.values():
+        for per_split in row.pop("evals"):
+            for rel in per_split.values():
+                shutil.copy(RESULTS / rel, evals / Path(rel).name)
+    path = tmp_path / "table2.json"
+    path.write_text(json.dumps(table))
+    return path, evals
+
+
+def test_publish_copies_the_evaluations_and_the_page_reads_them(tmp_path):
+    path, evals = _table_with_evals(tmp_path)
+    results = tmp_path / "results"
+    into = publish(path, [evals], results, command="wldm reproduce table2 --quick")
+    saved = json.loads(into.read_text())
+    assert into == results / "metaworld" / "table2.json"
+    for row in saved["rows"].values():
+        assert len(row["evals"]) == len(row["seeds"]) == 3
+        assert all((results / rel).is_file() for e in row["evals"] for rel in e.values())
+        assert all(e["heldout"].startswith("runs/metaworld/table2/") for e in row["evals"])
+    page = report(results)
+    assert "WL-DM w/o MI+ held out (-0.65)" in page and "wldm reproduce table2 --quick" in page
+    assert (results / "metaworld" / "tables.png").stat().st_size > 10_000
+    assert publish(path, [evals], results) == into  # again: the same seeds merge, nothing changes
+    assert json.loads(into.read_text())["rows"] == saved["rows"]
+
+
+def test_publish_refuses_a_seed_without_its_evaluation_and_writes_nothing(tmp_path):
+    path, evals = _table_with_evals(tmp_path)
+    missing = sorted(evals.glob("*no_mi_plus_seed1-heldout*"))
+    assert missing
+    missing[0].unlink()
+    results = tmp_path / "results"
+    with pytest.raises(ValueError, match=r"row 'wldm_no_mi_plus', seed 1: no evaluation .* held"):
+        publish(path, [evals], results)
+    assert not results.exists()
