@@ -72,7 +72,7 @@ def _main(argv: list[str] | None = None) -> int:
     ev = sub.add_parser("eval", help="evaluate a checkpoint on held-out combinations (checkpoint=PATH ...)")
     ev.add_argument("overrides", nargs="*")
     rp = sub.add_parser("reproduce", help="collect, train and evaluate the methods of a paper table")
-    rp.add_argument("table", help="a table of configs/reproduce.yaml (table1 ... table8), or one given as +tables.NAME=[...]")
+    rp.add_argument("table", help="a paper table of configs/reproduce.yaml (table1 ... table8), a study of configs/studies/, or one given as +tables.NAME=[...]")
     rp.add_argument("--suite", default="metaworld")
     rp.add_argument("--quick", action="store_true", help="fewer epochs and runs, same protocol shape")
     rp.add_argument("--threads", type=int, default=None, help="torch threads per job")

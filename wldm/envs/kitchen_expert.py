@@ -98,26 +98,26 @@ class KitchenExpertConfig:
             the hand's pose does not move (to first order) while the elbow wanders off the expert's
             posture; the clean label carries the controller's pull back towards the rest posture. It
             covers postures a learner's imprecise fit drifts into (its joints leave the demonstrations
-            while its hand stays within centimetres of them, ``bench/floor_on_policy.py``). At 0.02 the
-            expert completes 86% of its chains and the state-only floor does not gain, hence off.
+            while its hand stays within centimetres of them). 0: off (results/notes/kitchen.md gives what
+            other values did).
         posture_dart_corr: AR(1) correlation of that perturbation from step to step.
         clean_labels: label each step with the expert's action without noise (``False``: the
-            executed, noisy action, as before DART).
+            executed, noisy action).
         microwave_pregrasp: range (m) of the microwave's pre-grasp distance from its handle, drawn
-            per episode. Farther out (8-11 cm) the arm meets its shoulder and wrist limits and stops
-            about 3 cm short, and the expert pushes on with a still arm until its no-progress count
-            runs out: a wait the state does not show, which a learner copies as a stall.
+            per episode. Beyond about 8 cm the arm meets its shoulder and wrist limits and stops short,
+            and the expert pushes on with a still arm: a wait the state does not show, which a learner
+            copies as a stall.
         hinge_grasp_tol: how close (m) the hand comes to the hinge cabinet's handle before it closes
-            the fingers. At 6 mm the hand crept the last millimetre at a fraction of a millimetre per
-            step, the same hidden wait.
+            the fingers. Too tight a tolerance makes the hand creep the last millimetre at a fraction of
+            a millimetre per step, the same hidden wait.
         door_settle: at the doors' pre-grasp, slow down and settle within 6 mm before turning in to
             the handle (``False``: turn in once within 3 cm, without slowing; when to turn in then
             no longer hangs on millimetres of a per-episode point).
         light_aim: the light switch lever's aim (rad, from 0), pushed at full lead. The task is done
             past about -0.39; the articulation stops within 0.02 rad of the aim (jittered by ``aim_jitter``),
-            so an aim nearer than -0.45 could stop short of it. (Pushed to -0.7 with a lead that shrank near
-            the aim, the lever crept about 0.003 rad per step for some 40 steps after the task was done,
-            the arm nearly still: a push that a learner copies where it moves nothing.)
+            so an aim nearer than -0.45 could stop short of it. A far aim with a lead that shrinks near it
+            makes the lever creep after the task is done, the arm nearly still: a push that a learner
+            copies where it moves nothing.
     """
 
     speed_range: tuple[float, float] = (0.85, 1.1)
