@@ -1394,7 +1394,7 @@ def test_standardised_observations_come_from_the_training_split_and_travel_with_
 
 
 def test_by_first_task_groups_the_episodes_by_the_demanded_first_task():
-    from wldm.eval.orders import by_first_task
+    from wldm.analyze.orders import by_first_task
 
     episodes = [{"combo": "MBTH", "completed": "MB", "ordered": 2}, {"combo": "MKBS", "completed": "K", "ordered": 0},
                 {"combo": "MKBS", "completed": "", "ordered": 0}, {"combo": "KBTH", "completed": "KBT", "ordered": 3}]
@@ -1405,7 +1405,7 @@ def test_by_first_task_groups_the_episodes_by_the_demanded_first_task():
 
 
 def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
-    from wldm.eval.orders import by_task_in_order
+    from wldm.analyze.orders import by_task_in_order
 
     episodes = [{"combo": "MBTH", "completed": c} for c in ("MBTH", "MBT", "MK", "", "KM")]
     # M's turn comes in all 5 (done in 4: "KM" passes over the kettle, never demanded), B's in 4 (done in 2),
@@ -1419,7 +1419,7 @@ def test_by_task_in_order_counts_each_task_once_its_turn_has_come():
 
 
 def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_training_order_begins_with():
-    from wldm.eval.orders import by_prefix, novel_prefixes, whole_orders
+    from wldm.analyze.orders import by_prefix, novel_prefixes, whole_orders
 
     episodes = [{"combo": "BDOW", "completed": c} for c in ("BDOW", "BDW", "BO", "", "DB")]
     episodes += [{"combo": "BODW", "completed": c} for c in ("BOD", "B")]
@@ -1448,7 +1448,7 @@ def test_by_prefix_counts_each_step_of_an_order_and_splits_the_prefixes_no_train
 def test_the_tasks_done_in_turn_are_the_ordered_success_count_when_the_demanded_ones_came_in_order(suite_name):
     from wldm.envs.tasks import get_suite, ordered_success_count
     from wldm.eval.evaluate import completion_order
-    from wldm.eval.orders import by_prefix, by_task_in_order, done_in_turn
+    from wldm.analyze.orders import by_prefix, by_task_in_order, done_in_turn
 
     suite = get_suite(suite_name)
     rng = np.random.default_rng(0)
@@ -1479,7 +1479,7 @@ def test_the_tasks_done_in_turn_are_the_ordered_success_count_when_the_demanded_
 
 
 def test_missed_turns_say_whether_the_policy_chose_another_task_or_completed_nothing_more():
-    from wldm.eval.orders import missed_turns
+    from wldm.analyze.orders import missed_turns
 
     done = ("MBTH", "MK", "MT", "M", "", "KM", "MKB", "MBKT", "HM")
     episodes = [{"combo": "MBTH", "completed": c} for c in done]
@@ -1495,7 +1495,7 @@ def test_missed_turns_say_whether_the_policy_chose_another_task_or_completed_not
 
 
 def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what_came_next():
-    from wldm.eval.orders import second_task_choices
+    from wldm.analyze.orders import second_task_choices
 
     episodes = [{"combo": "MBTH", "completed": c} for c in ("MK", "MKB", "MB", "M", "", "KM", "MS")]
     choices = second_task_choices(episodes)
@@ -1506,7 +1506,7 @@ def test_second_task_choices_splits_the_episodes_that_did_the_first_task_by_what
 
 
 def test_first_completion_position_says_which_of_the_demanded_tasks_an_episode_did_first():
-    from wldm.eval.orders import first_completion_position
+    from wldm.analyze.orders import first_completion_position
 
     episodes = [{"combo": "BDOW", "completed": c} for c in ("DOW", "D", "BD", "", "WB")]
     episodes += [{"combo": "ODWB", "completed": c} for c in ("ODWB", "O")]

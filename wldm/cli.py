@@ -139,6 +139,9 @@ def _main(argv: list[str] | None = None) -> int:
     digest.add_argument("--write", metavar="JSON", default=None, help="write the digests to this file")
     digest.add_argument("--compare", metavar="JSON", default=None,
                         help="compare with digests written before (e.g. on another machine); exit 1 if they differ")
+    an = sub.add_parser("analyze", help="what an evaluation or checkpoint says beyond its score: turns (per-task turn "
+                                        "counts of results.json files), kl (WL-DM's KL per dimension), probes (h_v probes)")
+    an.add_argument("rest", nargs=argparse.REMAINDER, help="NAME and its arguments (`wldm analyze NAME --help`)")
     c = sub.add_parser("check", help="acceptance check of a suite's scene and expert")
     c.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of python -m wldm.envs.check")
     fl = sub.add_parser("floor", help="the imitation floor of a dataset: state-only BC told the task order, run on "
@@ -231,6 +234,10 @@ def _main(argv: list[str] | None = None) -> int:
         merged = merge_into(new, args.into, new_name=", ".join(args.sources))
         print(f"{args.into}: " + "; ".join(f"{label} seeds {row['seeds']}" for label, row in merged["rows"].items()))
         return 0
+    if args.command == "analyze":
+        from wldm.analyze import main as analyze_main
+
+        return analyze_main(args.rest)
     if args.command == "check":
         from wldm.envs.check import main as check_main
 

@@ -15,7 +15,22 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
 ALIAS_KEYS = frozenset({"ib_alphas"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
+ADDED_EVERY_METHOD_KEYS = {"positions": "all"}  # the same for every method's
 ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
+
+
+def with_added_keys(saved: dict) -> dict:
+    """A checkpoint's config ``saved`` with the values that keys newer than it had before they existed
+    (:data:`ADDED_KEYS`, and per loss and backbone those of its ``method``): what it trained, in today's keys."""
+    saved = ADDED_KEYS | saved
+    method = saved.get("method")
+    if isinstance(method, dict):
+        method = ADDED_EVERY_METHOD_KEYS | method
+    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
+        method = ADDED_METHOD_KEYS[method["loss"]] | method
+    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
+        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
+    return saved if method is None else saved | {"method": method}
 
 
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
@@ -23,14 +38,7 @@ def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the
     :data:`ALIAS_KEYS` whose values reach training only through the compared ``method``, are left out)."""
     now = OmegaConf.to_container(cfg, resolve=True)
-    saved = ADDED_KEYS | saved
-    method = saved.get("method")
-    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
-        method = ADDED_METHOD_KEYS[method["loss"]] | method
-    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
-        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
-    if method is not None:
-        saved = saved | {"method": method}
+    saved = with_added_keys(saved)
     return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
             if k not in RESUMABLE_KEYS | ALIAS_KEYS and saved.get(k) != now.get(k)}
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wldm.eval.orders import by_task_in_order
+from wldm.analyze.orders import by_task_in_order
 
 SPLIT_COLOURS = {"heldout": "#1f77b4", "train": "#9ecae1"}
 SPLIT_LABELS = {"heldout": "held out", "train": "training orders"}
@@ -58,7 +58,7 @@ def tables_figure(tables, cells, names, paper, path: Path) -> Path:
 
 def per_task_figure(table, names, path: Path) -> Path:
     """Per task, the share of held-out turns a row completed: the task's turn comes once the demanded tasks
-    before it are done in order (:func:`wldm.eval.orders.by_task_in_order`), pooled over seeds."""
+    before it are done in order (:func:`wldm.analyze.orders.by_task_in_order`), pooled over seeds."""
     from wldm.envs.tasks import get_suite
 
     plt = _pyplot()

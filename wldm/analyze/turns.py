@@ -1,24 +1,26 @@
-"""Rows over training seeds from evaluations' ``results.json`` files: mean ± std of the Avg, and per seed.
+"""Per-task turn counts of evaluations' ``results.json`` files, one row per label over its seeds' files.
 
-    .venv/bin/python bench/seed_rows.py "w/o MI-=a.json,b.json,c.json" "1e-3=d.json,e.json" ...
+    wldm analyze turns "w/o MI-=a.json,b.json,c.json" "1e-3=d.json,e.json" ...
 
 Each argument is ``LABEL=FILE[,FILE...]`` (split at its last ``=``), one file per training seed
 (evaluations of one protocol).
 Prints a markdown table: the ordered and set count (each file's mean over its episodes, the Avg
 of ``summary``), as mean ± std over the files (:func:`wldm.reproduce.report.spread`) and per file,
 the share of episodes per demanded first task that completed that task first
-(:func:`wldm.eval.orders.by_first_task`), and per task how often it was done once its turn came
-(:func:`wldm.eval.orders.by_task_in_order`), both pooled over the files. ``--first-position`` adds, per
+(:func:`wldm.analyze.orders.by_first_task`), and per task how often it was done once its turn came
+(:func:`wldm.analyze.orders.by_task_in_order`), both pooled over the files. ``--first-position`` adds, per
 demanded first task, where in the demanded order the first completed task stands (1st, 2nd, ...; pooled:
-:func:`wldm.eval.orders.first_completion_position`): a policy that skips the video's first task shows as "2".
+:func:`wldm.analyze.orders.first_completion_position`): a policy that skips the video's first task shows as "2".
+``--second`` adds, of the episodes that did the demanded first task, how many then did the demanded
+second, another task, or nothing more (:func:`wldm.analyze.orders.second_task_choices`).
 ``--missed`` adds, per task, its turns not done by what the episode completed next
-(:func:`wldm.eval.orders.missed_turns`): another demanded task (a wrong choice), a task outside the demanded ones
+(:func:`wldm.analyze.orders.missed_turns`): another demanded task (a wrong choice), a task outside the demanded ones
 (Kitchen), or nothing more (a failure at the task, or no task at all).
 ``--seen FILE`` (an evaluation on the training combinations, e.g. ``*-train-argmax.json``) adds each step of the
-demanded orders split by its prefix (:func:`wldm.eval.orders.novel_prefixes`): done once its turn came where the
+demanded orders split by its prefix (:func:`wldm.analyze.orders.novel_prefixes`): done once its turn came where the
 tasks so far begin a training order ("seen"), and where they begin none ("novel": the video alone says what
 comes next), with the novel prefixes' own rates, and of the episodes that did every task, the share that did
-them in the demanded order and in another, training, order (:func:`wldm.eval.orders.whole_orders`).
+them in the demanded order and in another, training, order (:func:`wldm.analyze.orders.whole_orders`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from wldm.eval.orders import (
+from wldm.analyze.orders import (
     begins_one_of,
     by_first_task,
     by_prefix,
@@ -34,6 +36,7 @@ from wldm.eval.orders import (
     first_completion_position,
     missed_turns,
     novel_prefixes,
+    second_task_choices,
     whole_orders,
 )
 from wldm.reproduce.report import spread
@@ -44,7 +47,7 @@ def rate(tally: dict) -> str:
 
 
 def row(label: str, paths: list[str], first_position: bool = False, seen: list[str] | None = None,
-        missed: bool = False) -> str:
+        missed: bool = False, second: bool = False) -> str:
     """One markdown row for the evaluations in ``paths`` (one per seed); ``seen``: the training orders."""
     ordered, sets, episodes = [], [], []
     for path in paths:
@@ -61,6 +64,10 @@ def row(label: str, paths: list[str], first_position: bool = False, seen: list[s
         places = first_completion_position(episodes)
         line += " " + "; ".join(f"{k}: " + " ".join(f"{p} {v[p]:.2f}" for p in v if p != "episodes" and v[p])
                                 for k, v in places.items()) + " |"
+    if second:
+        c = second_task_choices(episodes)
+        line += (f" {c['first_done']}/{c['episodes']}: the demanded second {c['right_second']}, another "
+                 f"{c['other_second']}, nothing more {c['nothing_more']} |")
     if missed:
         line += " " + ", ".join(f"{k} {v['other_demanded']}/{v['outside']}/{v['nothing']}"
                                 for k, v in missed_turns(episodes).items()) + " |"
@@ -77,22 +84,25 @@ def row(label: str, paths: list[str], first_position: bool = False, seen: list[s
     return line
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="wldm analyze turns", description=__doc__.splitlines()[0])
     parser.add_argument("rows", nargs="+", metavar="LABEL=FILE[,FILE...]")
     parser.add_argument("--first-position", action="store_true",
                         help="add where in the demanded order each episode's first completed task stands")
     parser.add_argument("--missed", action="store_true",
                         help="add, per task, what its missed turns completed next: another demanded task / one "
                              "outside the demanded ones / nothing")
+    parser.add_argument("--second", action="store_true",
+                        help="add what the episodes that did the demanded first task did next")
     parser.add_argument("--seen", metavar="FILE", help="an evaluation on the training combinations: its combinations "
                                                         "are the training orders; adds the steps by seen/novel prefix")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     seen = None
     if args.seen:
         with open(args.seen) as f:
             seen = list(json.load(f)["combos"])
     extra = " place of the first completed task in the order, by demanded first task |" if args.first_position else ""
+    extra += " did the first task: then the demanded second / another / nothing |" if args.second else ""
     extra += (" missed turns, by what came next: another demanded task / outside / nothing |"
               if args.missed else "")
     extra += (" steps after a prefix of a training order | steps after a novel prefix | each novel prefix "
@@ -105,8 +115,5 @@ def main() -> None:
         label, sep, files = arg.rpartition("=")  # the last "=": labels such as "a1=0.01" keep theirs
         if not sep or not label or not files:
             parser.error(f"expected LABEL=FILE[,FILE...], got {arg!r}")
-        print(row(label, files.split(","), args.first_position, seen, args.missed))
-
-
-if __name__ == "__main__":
-    main()
+        print(row(label, files.split(","), args.first_position, seen, args.missed, args.second))
+    return 0

@@ -1,4 +1,4 @@
-"""What does ``h_v`` say of the order? ``python bench/hv_probes.py DATA CKPT... [--split test] [--demos N] [--fit-on-train] [--per-task]``.
+"""What does ``h_v`` say of the order? ``wldm analyze probes DATA CKPT... [--split test] [--demos N] [--fit-on-train] [--per-task]``.
 
 Prints, per checkpoint, :func:`wldm.eval.diagnostics.probe` for the current, the next and the previous
 task of the demonstrated order: a linear probe's accuracy from ``h_v`` (the mean, each step conditioned on
@@ -27,20 +27,20 @@ def representations_of(parts, split, demos: int | None) -> dict:
                            frames=cfg.frames, max_demos=demos)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
     from wldm.data import load_dataset
     from wldm.envs.tasks import get_suite
     from wldm.eval.diagnostics import probe
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="wldm analyze probes", description=__doc__.splitlines()[0])
     parser.add_argument("data", type=Path)
     parser.add_argument("checkpoints", type=Path, nargs="+")
     parser.add_argument("--split", choices=("test", "train"), default="test")
     parser.add_argument("--demos", type=int, default=None, help="demonstrations probed, spread over the orders")
     parser.add_argument("--fit-on-train", action="store_true", help="fit on the training orders, score on --split")
     parser.add_argument("--per-task", action="store_true", help="also the current task's accuracy per true task")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
     data = load_dataset(args.data)
     split = data.test if args.split == "test" else data.train
@@ -63,7 +63,4 @@ def main() -> None:
                 per = probes["current", f]["per_class"]
                 print(f"  current task per true task ({'h_v' if f == 'h' else 'state'}): "
                       + ", ".join(f"{letters[c]} {acc:.2f}" for c, acc in per.items()))
-
-
-if __name__ == "__main__":
-    main()
+    return 0

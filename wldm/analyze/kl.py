@@ -1,4 +1,4 @@
-"""Where WL-DM's KL sits in ``h_v``: ``python bench/kl_per_dim.py DATA CKPT... [--batches N]``.
+"""Where WL-DM's KL sits in ``h_v``: ``wldm analyze kl DATA CKPT... [--batches N]``.
 
 For each WL-DM checkpoint, the KL of its posterior (video and window) to its prior (the future
 segment, or the state for ``wldm_state_prior``) per dimension of ``h_v`` (``kl_per_dim`` of
@@ -25,10 +25,12 @@ def kl_profile(ckpt: Path, data, batches: int) -> torch.Tensor:
     from wldm.methods import build_loss
     from wldm.train import window_sampler
 
+    from wldm.resume import with_added_keys
+
     state = load_checkpoint(ckpt)
-    cfg = OmegaConf.create(state["config"])
+    cfg = OmegaConf.create(with_added_keys(state["config"]))
     if cfg.method.loss != "wldm":
-        raise SystemExit(f"{ckpt}: a {cfg.method.loss!r} checkpoint has no KL; expected a WL-DM one")
+        raise ValueError(f"{ckpt}: a {cfg.method.loss!r} checkpoint has no KL; expected a WL-DM one")
     parts = parts_from_checkpoint(state)
     loss = build_loss(cfg.method, parts).eval()
     total, n = None, 0
@@ -41,14 +43,14 @@ def kl_profile(ckpt: Path, data, batches: int) -> torch.Tensor:
     return total / n
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     from wldm.data import load_dataset
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="wldm analyze kl", description=__doc__.splitlines()[0])
     parser.add_argument("data", type=Path)
     parser.add_argument("checkpoints", type=Path, nargs="+")
     parser.add_argument("--batches", type=int, default=20)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
     data = load_dataset(args.data)
     print("| checkpoint | KL (nats) | dims | dims for 50% / 90% | largest dim | median dim | active (> 0.1 nat) |")
@@ -59,7 +61,4 @@ def main() -> None:
         half, most = int((share < 0.5).sum()) + 1, int((share < 0.9).sum()) + 1
         print(f"| {ckpt} | {float(kl.sum()):.1f} | {kl.numel()} | {half} / {most} | {float(kl[0]):.2f} | "
               f"{float(kl.median()):.3f} | {int((kl > 0.1).sum())} |")
-
-
-if __name__ == "__main__":
-    main()
+    return 0
