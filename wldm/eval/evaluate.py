@@ -55,27 +55,28 @@ class EvalReport:
     provenance: dict = field(default_factory=dict)  # what was evaluated, how, by which code (wldm.provenance)
 
     def per_combo(self) -> dict[str, dict[str, float]]:
+        """Per combination, the mean of every registered episode metric (:mod:`wldm.eval.metrics`) and
+        the number of episodes."""
+        from wldm.eval.metrics import METRICS
+
         out = {}
         for c in self.combos:
             eps = [e for e in self.episodes if e["combo"] == c]
-            out[c] = {
-                "ordered": float(np.mean([e["ordered"] for e in eps])),
-                "set": float(np.mean([e["set"] for e in eps])),
-                "episodes": len(eps),
-            }
+            out[c] = {name: float(np.mean([metric(e) for e in eps])) for name, metric in METRICS.items()}
+            out[c]["episodes"] = len(eps)
         return out
 
     def summary(self) -> dict[str, float]:
-        """Mean +- std over combinations of the per-combination means (the paper's Avg)."""
+        """Mean +- std over combinations of the per-combination means (the paper's Avg), per metric:
+        ``ordered_mean``, ``ordered_std``, ``set_mean``, ``set_std``, and those of any registered one."""
+        from wldm.eval.metrics import METRICS
+
         pc = self.per_combo()
-        ordered = np.array([v["ordered"] for v in pc.values()])
-        sets = np.array([v["set"] for v in pc.values()])
-        return {
-            "ordered_mean": float(ordered.mean()),
-            "ordered_std": float(ordered.std()),
-            "set_mean": float(sets.mean()),
-            "set_std": float(sets.std()),
-        }
+        out = {}
+        for name in METRICS:
+            values = np.array([v[name] for v in pc.values()])
+            out[f"{name}_mean"], out[f"{name}_std"] = float(values.mean()), float(values.std())
+        return out
 
     def markdown(self) -> str:
         """Table 1 layout: one row, the test combinations as columns, then Avg."""
