@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup run test check check-kitchen
+.PHONY: setup run test check check-kitchen gpu-check
 
 $(VENV)/.installed: pyproject.toml scripts/setup.sh requirements/constraints.txt
 	scripts/setup.sh
@@ -20,3 +20,6 @@ check: setup
 
 check-kitchen: setup
 	$(PY) -m wldm.envs.check kitchen --episodes 10
+
+gpu-check: setup   # on a GPU machine first: every method in fp32 and bf16 on cuda, reloaded on the CPU, one episode each
+	$(PY) bench/gpu_check.py --device cuda

@@ -14,7 +14,7 @@ from wldm.data.collect import CollectConfig, collect
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
 KEPT = {"env_speed", "eval_speed", "memory_scale", "method_speed", "train_speed", "plain_wldm", "same_results",
-        "data_sensitivity", "bench_common"}
+        "data_sensitivity", "bench_common", "gpu_check"}
 
 
 @pytest.fixture(scope="module")
@@ -65,3 +65,11 @@ def test_same_results_finds_a_tree_identical_to_itself():
 def test_data_sensitivity_runs():
     out = run_bench("data_sensitivity", "--combos", "DOWB", "--demos", "1")
     assert out.count("1 of 1 as collected first") == 5  # each setting, the first collection included
+
+
+def test_gpu_check_runs_its_table_on_the_cpu(tiny_mw):
+    """The GPU check's every step (train in fp32 and bf16, reload on the CPU, one episode each side), here
+    with --device cpu: on a GPU machine the same command runs with --device cuda."""
+    out = run_bench("gpu_check", "--device", "cpu", "--methods", "vbet", "--steps", "1", "--dataset", str(tiny_mw))
+    rows = [line for line in out.splitlines() if line.startswith("| vbet |")]
+    assert len(rows) == 2 and all("same weights" in r and r.count("ok (") == 2 for r in rows), out
