@@ -45,6 +45,14 @@ reuse_evals: true          # a row whose checkpoint and protocol were evaluated 
 stored_evals: []           # folders of evaluations' results.json files whose runs may be gone (e.g. committed):
                            # a row's seed whose every evaluation is there (same training config, seed, data hash
                            # and protocol) is read back instead of trained
+launcher:                   # --launcher slurm|local: each (row, seed) one submitit job (wldm.reproduce.launch)
+  kind: null                # null: this machine (--jobs N worker processes); slurm | local
+  partition: null           # SLURM partition (null: the cluster's default)
+  timeout_min: 60           # per job; a job that times out is requeued and resumes from its last checkpoint
+  cpus_per_task: 1          # per job, and its torch threads unless --threads says otherwise
+  gpus_per_node: 0
+  mem_gb: null
+  wait: true                # false (--no-wait): submit and return; the same command again builds the table
 estimate:                   # `wldm reproduce TABLE --estimate`: each row timed briefly, the table's wall time projected
   steps: 50                 # optimizer steps timed per row, after
   warmup: 10                # steps not timed (kernels, allocator)

@@ -107,8 +107,25 @@ start() {
   exit 1
 }
 
+job_steps() {  # the slurmstepd processes of this cluster's jobs: slurmd passed them its SLURM_CONF
+  for pid in $(pgrep -x slurmstepd || true); do
+    if tr '\0' '\n' < "/proc/$pid/environ" 2>/dev/null | grep -qx "SLURM_CONF=$CONF"; then echo "$pid"; fi
+  done
+  return 0
+}
+
+kill_tree() {  # a process and everything under it, children first
+  local child
+  for child in $(pgrep -P "$1" || true); do kill_tree "$child"; done
+  kill "$1" 2>/dev/null || true
+}
+
 stop() {
   [ -f "$PIDS" ] || { echo "local-slurm: nothing started here ($PIDS missing)"; return; }
+  # the jobs still running on this cluster (a requeued job's first steps among them) before its daemons
+  steps=$(job_steps)
+  for pid in $steps; do kill_tree "$pid"; done
+  for pid in $steps; do for _ in $(seq 25); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done; kill -9 "$pid" 2>/dev/null || true; done
   # slurmd and slurmctld first, munged last: each by the PID recorded when it started
   tac "$PIDS" | while read -r pid; do kill "$pid" 2>/dev/null || true; done
   for _ in $(seq 50); do xargs -r kill -0 < "$PIDS" 2>/dev/null || break; sleep 0.2; done

@@ -99,3 +99,116 @@ def test_a_sweep_runs_as_slurm_jobs_through_the_submitit_launcher(tmp_path):
         ids.append(job["slurm_job_id"])
         assert f"JobId={job['slurm_job_id']} " in record
     assert len(set(ids)) == 2 and "JobState=COMPLETED" in record
+
+
+@pytest.fixture
+def cluster(tmp_path, monkeypatch):
+    """The one-node SLURM of scripts/local-slurm.sh, for this test only (stopped by the PIDs it recorded)."""
+    folder = tmp_path / "slurm"
+    env = os.environ | {"WLDM_SLURM_DIR": str(folder)}
+    started = subprocess.run([str(SCRIPT), "start"], env=env, capture_output=True, text=True, timeout=600)
+    try:
+        assert started.returncode == 0, started.stderr
+        monkeypatch.setenv("SLURM_CONF", str(folder / "slurm.conf"))
+        yield folder
+    finally:  # (a start that failed half-way may have left a daemon)
+        subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def tiny_mw(tmp_path_factory):
+    from wldm.data.collect import CollectConfig, collect
+
+    return collect(CollectConfig(combos=["DOWB", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8),
+                   tmp_path_factory.mktemp("slurm-data") / "mw", progress=False)
+
+
+def table_config(data, out_dir, table: str, rows: str, *extra, steps: int = 2):
+    from omegaconf import OmegaConf
+
+    from wldm.config import load_config
+
+    cfg = load_config("reproduce", [f"dataset={data}", f"out_dir={out_dir}", "eval.max_episode_steps=20",
+                                    "eval.combos=[ODWB]", "seeds=[0]", f"+tables.{table}={rows}", *extra])
+    OmegaConf.set_struct(cfg, False)
+    cfg.quick.train = [f"max_steps={steps}", "epochs=200", "model.hidden=16", "model.layers=1", "model.heads=2",
+                       "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4",
+                       "log.wandb=false", "log.progress=false"]
+    cfg.quick.eval = {"videos_per_combo": 1, "runs_per_video": 1}
+    return cfg
+
+
+SLURM_JOBS = ["launcher.kind=slurm", "launcher.partition=local", "launcher.timeout_min=5"]
+
+
+def test_a_tables_rows_run_as_slurm_jobs_and_give_the_local_table(cluster, tiny_mw, tmp_path):
+    """`wldm reproduce ... --launcher slurm`: each (row, seed) one SLURM job (its id in jobs.json, in the run's
+    progress.json and in the cluster's record), and the same weights and table as the rows run here."""
+    import json
+
+    import torch
+
+    from wldm.reproduce import reproduce
+
+    on_slurm = reproduce("pair", table_config(tiny_mw, tmp_path / "slurm-out", "pair", "[wldm,vbet]", *SLURM_JOBS),
+                         quick=True, threads=1)
+    here = reproduce("pair", table_config(tiny_mw, tmp_path / "here", "pair", "[wldm,vbet]"), quick=True, threads=1)
+    jobs = json.loads((on_slurm.parent / "jobs.json").read_text())
+    record = (cluster / "jobs.txt").read_text()
+    for row in ("wldm", "vbet"):
+        progress = json.loads((tmp_path / "slurm-out" / "runs" / "mw-quick" / row / "progress.json").read_text())
+        job = progress["scheduler"]
+        assert jobs[row]["job_id"] == f"{job['slurm_array_job_id']}_{job['slurm_array_task_id']}"
+        assert f"JobId={job['slurm_job_id']} " in record
+        a, b = (torch.load(root / "runs" / "mw-quick" / row / "last.pt", weights_only=True)["model"]
+                for root in (tmp_path / "slurm-out", tmp_path / "here"))
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert "JobState=COMPLETED" in record
+    rows = [json.loads((t.parent / "results.json").read_text())["rows"] for t in (on_slurm, here)]
+    assert {k: v["by_bins"] for k, v in rows[0].items()} == {k: v["by_bins"] for k, v in rows[1].items()}
+
+
+def test_a_row_job_that_times_out_is_requeued_and_resumes_from_its_checkpoint(cluster, tiny_mw, tmp_path):
+    """SLURM signals a job whose time runs out; submitit requeues the row (RowJob.checkpoint), which resumes
+    from its last checkpoint. The first command returns at once (--no-wait); the same command, run again,
+    waits for the requeued job and builds the table."""
+    import json
+    import time
+
+    import submitit
+
+    from wldm.reproduce import reproduce
+
+    out = tmp_path / "out"
+    args = ("one", "[vbet]", *SLURM_JOBS, "checkpoint_every=20")
+    assert reproduce("one", table_config(tiny_mw, out, *args, "launcher.wait=false", steps=1500), quick=True,
+                     threads=1) is None
+    job_id = json.loads((out / "one-mw-quick" / "jobs.json").read_text())["vbet"]["job_id"]
+    job = submitit.SlurmJob(folder=out / "one-mw-quick" / "jobs", job_id=job_id)
+    progress = out / "runs" / "mw-quick" / "vbet" / "progress.json"
+    deadline = time.time() + 120
+    while not (progress.exists() and json.loads(progress.read_text()).get("step", 0) >= 60):
+        assert time.time() < deadline, "the row's job did not start training"
+        time.sleep(0.5)
+    before = json.loads(progress.read_text())["step"]
+    job._interrupt(timeout=True)  # what SLURM sends as a job's time runs out (USR2)
+    deadline = time.time() + 60
+    while "Requeued job" not in job.paths.stdout.read_text():
+        assert time.time() < deadline, job.paths.stderr.read_text()[-2000:]
+        time.sleep(0.5)
+    # SLURM holds a requeued job for about two minutes: let it start as soon as it is queued again
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        state = subprocess.run(["squeue", "-h", "-j", job_id, "-o", "%T"], capture_output=True, text=True,
+                               timeout=30).stdout.strip()
+        if state == "PENDING":
+            subprocess.run(["scontrol", "update", f"JobId={job_id}", "StartTime=now"], capture_output=True, timeout=30)
+        elif json.loads(progress.read_text()).get("started_at_step", 0) > 0:
+            break  # the requeued job trains again
+        time.sleep(0.5)
+    table = reproduce("one", table_config(tiny_mw, out, *args, steps=1500), quick=True, threads=1)
+    state = json.loads(progress.read_text())
+    assert state["phase"] == "done" and state["step"] == 1500
+    # resumed at its last checkpoint (every 20 steps, and at each epoch's end), not from the start
+    assert 60 <= state["started_at_step"] <= before + 20
+    assert json.loads((table.parent / "results.json").read_text())["rows"]["vbet"]["seeds"] == [0]

@@ -87,6 +87,11 @@ def _main(argv: list[str] | None = None) -> int:
     rp.add_argument("--estimate", action="store_true",
                     help="measure each row briefly and project the table's wall time (writes estimate.md); "
                          "trains nothing to keep")
+    rp.add_argument("--launcher", choices=("slurm", "local"), default=None,
+                    help="each (row, seed) a job of SLURM (or submitit's local processes), through submitit; "
+                         "launcher.partition=... launcher.timeout_min=... set its resources")
+    rp.add_argument("--no-wait", action="store_true",
+                    help="with --launcher: submit and return; run the same command again to build the table")
     rp.add_argument("overrides", nargs="*", help="overrides of configs/reproduce.yaml")
     for p in (q, tr, ev, rp):
         p.add_argument("--config-dir", action="append", default=[], metavar="DIR",
@@ -186,8 +191,11 @@ def _main(argv: list[str] | None = None) -> int:
     if args.command == "reproduce":
         from wldm.reproduce import main as reproduce_main
 
-        reproduce_main(args.table, args.suite, args.quick, args.overrides, args.threads, args.jobs, args.status,
-                       args.estimate, args.seeds, args.rows)
+        launch = ([f"launcher.kind={args.launcher}"] if args.launcher else []) + (["launcher.wait=false"] if args.no_wait else [])
+        if args.no_wait and not args.launcher and not any(o.startswith("launcher.kind=") for o in args.overrides):
+            raise ValueError("--no-wait submits jobs to a scheduler: give --launcher slurm (or local) with it")
+        reproduce_main(args.table, args.suite, args.quick, [*launch, *args.overrides], args.threads, args.jobs,
+                       args.status, args.estimate, args.seeds, args.rows)
         return 0
     if args.command == "collect":
         return _collect(args)

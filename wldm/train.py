@@ -239,6 +239,7 @@ class _ProgressFile:
             at, elapsed = self.at, time.perf_counter() - self.t0
             write_json_atomic(self.path, {
                 "phase": phase, "step": at.step, "steps": self.total_steps, "epoch": at.epoch,
+                "started_at_step": self.first_step,  # 0, or the checkpoint's step this process resumed from
                 "steps_per_s": (at.step - self.first_step) / elapsed if elapsed > 0 else 0.0,
                 "train_seconds": at.seconds_before + elapsed, "threads": torch.get_num_threads(),
                 "scheduler": scheduler_job()})

@@ -15,6 +15,7 @@ from wldm.reproduce.merge import merge_into
 from wldm.rundir import locked
 from wldm.config import import_modules, load_config
 from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
+from wldm.reproduce.launch import Launcher, launched_rows
 from wldm.reproduce.pool import run_rows
 from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
 from wldm.reproduce.rows import row_run_config, run_row, stored_row
@@ -119,8 +120,10 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
     return found
 
 
-def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None, jobs: int = 1) -> Path:
-    """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``.
+def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None,
+              jobs: int = 1) -> Path | None:
+    """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``
+    (``None``: its rows were submitted to ``cfg.launcher`` without waiting, :mod:`wldm.reproduce.launch`).
 
     ``jobs > 1`` runs that many rows at once in worker processes, each with
     ``threads`` (default: the CPU count / ``jobs``) torch threads: on a few cores,
@@ -131,6 +134,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
 
     if jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs}")
+    launcher = Launcher.from_config(cfg)  # (refused before anything is collected)
     out, runs, precision = table_dirs(table, cfg, quick)
     entries = table_entries(cfg.tables[table])
     extra = table_train_overrides(cfg, quick, precision)
@@ -172,6 +176,9 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         # seed by seed: a table stopped half-way has whole seeds of every row to report
         runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
         jobs = min(jobs, len(runs_of))
+        if launcher is not None:  # each job its own allocation: its cores, no bars in its log
+            jobs, threads = 1, threads or launcher.cpus_per_task
+            extra.append("log.progress=false")
         if jobs > 1:
             threads = threads or max(1, (os.cpu_count() or 1) // jobs)
             extra.append("log.progress=false")  # parallel bars would interleave
@@ -180,8 +187,13 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                       ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
                       stored_evals=tuple(str(f) for f in stored_evals), paired_data=paired)
         try:
-            results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
-                                share_cores=jobs * threads if share and jobs > 1 else 0)
+            if launcher is not None:  # each (row, seed) a job of the scheduler; None: submitted, not waited for
+                results = launched_rows(row, runs_of, runs, out, launcher)
+                if results is None:
+                    return None
+            else:
+                results = run_rows(row, runs_of, jobs, runs, started, float(cfg.get("status_every") or 0), clock,
+                                    share_cores=jobs * threads if share and jobs > 1 else 0)
             floor_entry = (floor_results(floor, data_dir, read_meta(data_dir)["hash"], runs, seeds, reuse=reuse_evals)
                            if floor else None)
         finally:
