@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 
 import wldm
 from wldm.atomic import write_json_atomic
+from wldm.collectors import shutdown_collector
 from wldm.data.kmeans import ActionKMeans
 from wldm.data.storage import (
     FORMAT_VERSION,
@@ -179,7 +180,7 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
                 break
     finally:
         torch.set_num_threads(threads)
-        collector.shutdown()
+        shutdown_collector(collector)
         if env is not None and not env.is_closed:
             env.close()
 

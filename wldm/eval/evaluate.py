@@ -26,6 +26,7 @@ import torch
 from tqdm.auto import tqdm
 
 from wldm.atomic import atomic_path, write_json_atomic, write_text_atomic
+from wldm.collectors import shutdown_collector
 from wldm.envs.tasks import Suite, get_suite
 
 
@@ -310,7 +311,7 @@ def evaluate(
                 if all(f >= len(p) for f, p in zip(finished, plans)):
                     break
     finally:
-        collector.shutdown()
+        shutdown_collector(collector)
         bar.close()
     report.episodes.sort(key=lambda e: (combos.index(e["combo"]), e["video"], e["run"]))
     report.seconds = time.perf_counter() - t0
