@@ -109,3 +109,49 @@ def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[R
     stamp = code_stamp()
     return {"table": table, "suite": suite, "profile": profile, "commit": stamp["commit"], "machine": stamp["machine"],
             "date": time.strftime("%Y-%m-%d"), "version": stamp["version"], "protocol": protocol, "rows": rows}
+
+
+def row_timings(runs_of: list, results: list) -> dict[str, str]:
+    """Per (row, seed) label: how long it took, and what it reused (a run, an evaluation, stored files)."""
+    from wldm.reproduce.rows import run_name
+
+    timings = {}
+    for (label, _, _, _), r in zip(runs_of, results):
+        shared = "" if r.run == run_name(label) else f" of {r.run}"
+        reused = "eval reused" if r.eval_reused else "eval only"
+        timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
+        if r.stored:
+            timings[label] = f"read from {r.stored}"
+        if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
+            timings[label] += f", {r.train_seconds:.0f} s of training in all"
+    return timings
+
+
+def table_lines(spec, results: list, by_row: dict, runs_of: list, *, bins: tuple[str, ...], seeds: list[int],
+                ev: dict, jobs: int, validation: dict | None, floor_entry: dict | None, clock) -> list[str]:
+    """A table's ``table.md``: per combination, over seeds, the paper's grid, the training combinations,
+    the floor, and the wall time (``clock``: :class:`wldm.reproduce.status.CommandClock`)."""
+    from wldm.reproduce.floor_row import floor_lines
+    from wldm.reproduce.status import COMMANDS_FILE
+
+    rows = [r.report for r in results]
+    lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
+             + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
+    lines += per_combo_lines(rows) + [""]
+    if len(seeds) > 1 or len(bins) > 1:
+        lines += seed_lines(by_row, bins) + [""]
+    grid = grid_lines(spec, [[r.report for r in rs] for rs in by_row.values()])
+    if grid:
+        lines += grid + [""]
+    if validation:
+        lines += validation_lines(results, validation) + [""]
+    if floor_entry:
+        lines += floor_lines(floor_entry) + [""]
+    timings = row_timings(runs_of, results)
+    resumed = len(clock.commands) > 1
+    lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
+                 f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
+                 + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
+                 + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
+                    if resumed else ""))
+    return lines

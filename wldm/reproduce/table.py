@@ -14,10 +14,10 @@ from wldm.atomic import write_json_atomic, write_text_atomic
 from wldm.reproduce.merge import merge_into
 from wldm.rundir import locked
 from wldm.config import import_modules, load_config
-from wldm.reproduce.floor_row import floor_config, floor_lines, floor_results
+from wldm.reproduce.floor_row import floor_config, floor_results
 from wldm.reproduce.launch import Launcher, launched_rows
 from wldm.reproduce.pool import run_rows
-from wldm.reproduce.report import grid_lines, per_combo_lines, seed_lines, table_results, validation_lines
+from wldm.reproduce.report import table_lines, table_results
 from wldm.reproduce.rows import row_run_config, run_row, stored_row
 from wldm.reproduce.stored import check_folders, load_stored
 from wldm.reproduce.specs import (
@@ -38,7 +38,7 @@ from wldm.reproduce.specs import (
     table_eval_protocol,
     table_seeds,
 )
-from wldm.reproduce.status import COMMANDS_FILE, CommandClock, table_status
+from wldm.reproduce.status import CommandClock, table_status
 
 
 def table_train_overrides(cfg: DictConfig, quick: bool, precision: str) -> list[str]:
@@ -120,6 +120,41 @@ def stored_seeds(table: str, cfg: DictConfig, quick: bool = False) -> dict[str, 
     return found
 
 
+def planned_datasets(table: str, cfg: DictConfig, data_dir: Path, seeds: list[int], paired: bool) -> dict:
+    """``{path: collection settings}`` of every dataset the table's rows train on (each seed's own under
+    ``paired``), their settings checked before anything is collected."""
+    from wldm.data.collect import CollectConfig
+
+    datasets = row_datasets(cfg.tables[table], data_dir)
+    if paired:  # each seed trains on its own collection: (data, training) pairs, collected as seed 0's was
+        datasets = {paired_dataset(path, s): collection_settings(path, settings) | {"seed": s}
+                    for path, settings in datasets.items() for s in seeds}
+    for path, settings in datasets.items():  # the settings are CollectConfig's
+        try:
+            CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)).validate()
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
+    return datasets
+
+
+def collect_missing(cfg: DictConfig, datasets: dict, paired: bool) -> None:
+    """Collects each of ``datasets`` not on disk yet, and refuses one of another suite (or, ``paired``, seed)."""
+    from wldm.data.collect import CollectConfig, collect
+    from wldm.data.storage import read_meta
+
+    for path, settings in datasets.items():
+        if not (path / "meta.json").exists():
+            print(f"collecting the {cfg.suite} dataset with the paper's defaults"
+                  + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
+            collect(CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)), path)
+        meta = read_meta(path)  # (each row loads and verifies its dataset itself)
+        if meta["suite"] != cfg.suite:
+            raise ValueError(f"{path} holds a {meta['suite']!r} dataset; expected suite {cfg.suite!r}")
+        if paired and meta["seed"] != settings["seed"]:
+            raise ValueError(f"paired_data: {path} holds data collected with seed {meta['seed']}, not "
+                             f"{settings['seed']}; collect it with `wldm collect --seed {settings['seed']}`")
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None,
               jobs: int = 1) -> Path | None:
     """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``
@@ -129,7 +164,6 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     ``threads`` (default: the CPU count / ``jobs``) torch threads: on a few cores,
     small models train faster as parallel single-thread jobs than as one multi-thread job.
     """
-    from wldm.data.collect import CollectConfig, collect
     from wldm.data.storage import read_meta
 
     if jobs < 1:
@@ -149,29 +183,11 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     bins, seeds = table_bins(cfg), table_seeds(cfg)
     started = time.time()
     data_dir = table_data_dir(cfg)
-    datasets = row_datasets(cfg.tables[table], data_dir)
     paired = paired_data(cfg)
-    if paired:  # each seed trains on its own collection: (data, training) pairs, collected as seed 0's was
-        datasets = {paired_dataset(path, s): collection_settings(path, settings) | {"seed": s}
-                    for path, settings in datasets.items() for s in seeds}
-    for path, settings in datasets.items():  # before anything is collected: the settings are CollectConfig's
-        try:
-            CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)).validate()
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"table {table!r}: cannot collect {path} with {settings}: {e}") from None
+    datasets = planned_datasets(table, cfg, data_dir, seeds, paired)
     with locked(out):  # one command at a time works on a table's rows and files
         clock = CommandClock(out)  # the table's inputs are checked: from here on, this command's time counts for it
-        for path, settings in datasets.items():
-            if not (path / "meta.json").exists():
-                print(f"collecting the {cfg.suite} dataset with the paper's defaults"
-                      + "".join(f", {k}={v}" for k, v in settings.items()) + f" -> {path}")
-                collect(CollectConfig(suite=cfg.suite, **({"seed": int(cfg.seed)} | settings)), path)
-            meta = read_meta(path)  # (each row loads and verifies its dataset itself)
-            if meta["suite"] != cfg.suite:
-                raise ValueError(f"{path} holds a {meta['suite']!r} dataset; expected suite {cfg.suite!r}")
-            if paired and meta["seed"] != settings["seed"]:
-                raise ValueError(f"paired_data: {path} holds data collected with seed {meta['seed']}, not "
-                                 f"{settings['seed']}; collect it with `wldm collect --seed {settings['seed']}`")
+        collect_missing(cfg, datasets, paired)
         ev = table_eval_protocol(cfg, quick)
         # seed by seed: a table stopped half-way has whole seeds of every row to report
         runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
@@ -198,36 +214,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                            if floor else None)
         finally:
             clock.tick()
-        rows = [r.report for r in results]
         by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
                   for label, method, overrides in entries}
-        timings = {}
-        for (label, _, _, _), r in zip(runs_of, results):
-            shared = "" if r.run == run_name(label) else f" of {r.run}"
-            reused = "eval reused" if r.eval_reused else "eval only"
-            timings[label] = f"{r.seconds:.0f} s" + ("" if r.trained else f" (run{shared} reused, {reused})")
-            if r.stored:
-                timings[label] = f"read from {r.stored}"
-            if r.train_seconds > r.seconds:  # trained (also) by earlier commands: its training time in all
-                timings[label] += f", {r.train_seconds:.0f} s of training in all"
-        lines = [f"Action bins: {bins[0]}" + (f" (also evaluated: {', '.join(bins[1:])}, below)" if bins[1:] else "")
-                 + f"; {len(seeds)} training seed(s) per row ({', '.join(map(str, seeds))}).", ""]
-        lines += per_combo_lines(rows) + [""]
-        if len(seeds) > 1 or len(bins) > 1:
-            lines += seed_lines(by_row, bins) + [""]
-        grid = grid_lines(cfg.tables[table], [[r.report for r in rs] for rs in by_row.values()])
-        if grid:
-            lines += grid + [""]
-        if validation:
-            lines += validation_lines(results, validation) + [""]
-        if floor_entry:
-            lines += floor_lines(floor_entry) + [""]
-        resumed = len(clock.commands) > 1
-        lines.append(f"{ev['videos_per_combo']} videos x {ev['runs_per_video']} runs per held-out combination; "
-                     f"wall time {clock.seconds:.0f} s with {jobs} job(s) ("
-                     + ", ".join(f"{k}: {v}" for k, v in timings.items()) + ")"
-                     + (f"; {clock.total:.0f} s over the {len(clock.commands)} commands in {COMMANDS_FILE}"
-                        if resumed else ""))
+        lines = table_lines(cfg.tables[table], results, by_row, runs_of, bins=bins, seeds=seeds, ev=ev, jobs=jobs,
+                            validation=validation, floor_entry=floor_entry, clock=clock)
         summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
             "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
         if floor_entry:
