@@ -169,7 +169,7 @@ def test_a_tables_rows_run_as_slurm_jobs_and_give_the_local_table(cluster, tiny_
 
 
 def test_a_row_job_that_times_out_is_requeued_and_resumes_from_its_checkpoint(cluster, tiny_mw, tmp_path):
-    """SLURM signals a job whose time runs out; submitit requeues the row (RowJob.checkpoint), which resumes
+    """SLURM signals a job whose time runs out; submitit requeues the row (RowJob, a Checkpointable), which resumes
     from its last checkpoint. The first command returns at once (--no-wait); the same command, run again,
     waits for the requeued job and builds the table."""
     import json

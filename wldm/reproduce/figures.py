@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from wldm.analyze.orders import by_task_in_order
+from wldm.reproduce.frontpage import paper_rows
 
 SPLIT_COLOURS = {"heldout": "#1f77b4", "train": "#9ecae1"}
 SPLIT_LABELS = {"heldout": "held out", "train": "training orders"}
@@ -42,7 +43,7 @@ def tables_figure(tables, cells, names, paper, path: Path) -> Path:
             err = np.array([[c.mean - c.low, c.high - c.mean] if c else [0, 0] for c in got]).T
             ax.bar(x + (k - 0.5) * 0.38, means, 0.38, yerr=err, capsize=3, color=SPLIT_COLOURS[split],
                    label=SPLIT_LABELS[split])
-        published = (paper.get(table.suite, {}).get(table.name) or {}).get("rows", {})
+        published = paper_rows(paper, table)
         marks = [published.get(label, {}).get("avg", np.nan) for label in order]
         ax.scatter(x - 0.19, marks, marker="D", color="black", zorder=3, label="paper (held out)")
         ax.set_xticks(x, display, rotation=20, ha="right")

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import DictConfig
+from submitit.helpers import Checkpointable
 
 from wldm.atomic import write_json_atomic
 from wldm.reproduce.status import read_progress
@@ -58,17 +59,12 @@ class Launcher:
         return launcher
 
 
-class RowJob:
-    """One (row, seed) as a submitit job. submitit calls :meth:`checkpoint` when SLURM preempts the job or
-    its time runs out, and requeues the same call: the row resumes from its last checkpoint."""
+class RowJob(Checkpointable):
+    """One (row, seed) as a submitit job. As a ``Checkpointable``, submitit requeues the same call when SLURM
+    preempts the job or its time runs out, and the row resumes from its last checkpoint."""
 
     def __call__(self, row, *entry):
         return row(*entry)
-
-    def checkpoint(self, row, *entry):
-        from submitit.helpers import DelayedSubmission
-
-        return DelayedSubmission(self, row, *entry)
 
 
 def executor(launcher: Launcher, folder: Path):
@@ -154,11 +150,14 @@ def launched_rows(row, entries: list, runs: Path, table_dir: Path, launcher: Lau
         print("not waiting (--no-wait): `wldm reproduce ... --status` shows the rows; run the same command again "
               "to build the table once they are done", flush=True)
         return None
-    failures = {label: _failure(job) for label, job in jobs.items()}  # waits for each
-    failed = {label: f for label, f in failures.items() if f}
+    done, failed = {}, {}
+    for label, job in jobs.items():  # waits for each
+        try:
+            done[label] = job.result()
+        except Exception as e:
+            failed[label] = f"{type(e).__name__} (log: {job.paths.stderr})"
     if failed:
         raise RuntimeError("jobs failed: " + "; ".join(f"row {label!r}: {f}" for label, f in failed.items())
                            + "; run the same command again to submit them again")
-    done = {label: job.result() for label, job in jobs.items()}
     return [done[entry[0]] if entry[0] in done else row(*entry) for entry in entries]
 
