@@ -1,5 +1,6 @@
 # `wldm collect`: expert demonstrations of every combination (paper: 20 per combination).
-suite: metaworld
+suite: metaworld         # a registered suite; one of your own is registered by its module (imports)
+imports: []             # the user's modules, e.g. [my_pkg.my_suite] (README "Add a suite")
 combos: null            # null: the suite's 24 dataset combinations (17 train + 7 held out)
 demos_per_combo: null    # null: the suite's default (20 Meta-World, 24 Kitchen)
 pixels: false           # also store rendered frames (pixel videos)

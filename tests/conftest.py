@@ -19,3 +19,20 @@ def repository_results_untouched():
     yield
     added = sorted(set(listing()) - set(before))
     assert not added, f"tests wrote into {results}: {[p for p, _ in added]}"
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """A tiny Meta-World dataset (tiny_runs.collect_tiny), collected once per test module."""
+    from tiny_runs import collect_tiny
+
+    return collect_tiny(tmp_path_factory.mktemp("tiny") / "mw")
+
+
+@pytest.fixture
+def kmeans():
+    """Eight action bins of the Meta-World action space."""
+    from wldm.data import ActionKMeans
+
+    torch.manual_seed(0)
+    return ActionKMeans(torch.rand(8, 4) * 2 - 1)

@@ -18,6 +18,7 @@ torch.set_num_threads(1)
 rank, world = 0, int(os.environ.get("WORLD_SIZE", "1"))
 if world > 1:
     rank, world, _, _ = init_distributed(torch.device("cpu"))
+print(f"rank {rank} of world {world} (SLURM job {os.environ.get('SLURM_JOB_ID')})", flush=True)
 seed_everything(int(cfg.seed))  # as train(): the same initial weights and noise in every process
 data = load_dataset(cfg.dataset)
 parts, loss = build(cfg, data)

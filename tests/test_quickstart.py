@@ -40,7 +40,7 @@ def test_a_committed_policy_that_differs_from_its_manifest_is_refused(tmp_path):
 
 
 def test_an_exported_policy_acts_as_the_checkpoint_it_came_from(tmp_path):
-    from test_train_eval import small_cfg
+    from tiny_runs import small_cfg
 
     from wldm.data.collect import CollectConfig, collect
     from wldm.envs import make_env

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from test_add_backbone import readme_section
+from readme_blocks import readme_section
 from wldm.data.collect import CollectConfig, collect
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -14,7 +14,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def test_the_readmes_examples_run(tmp_path):
     data = collect(CollectConfig(combos=["DOWB", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8),
                    tmp_path / "mw", progress=False)
-    script = "\n".join(code for language, code in readme_section("Use it") if language == "python")
+    script = "\n".join(code for language, code in readme_section(README, "Use it") if language == "python")
     substitutions = [
         ('pixels=True, image_size=64', 'pixels=False'),  # (rendering adds nothing the example checks)
         ('load_dataset("data/mw")', f'load_dataset("{data}")'),

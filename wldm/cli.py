@@ -102,7 +102,7 @@ def _collect(args: argparse.Namespace) -> int:
 
     from omegaconf import OmegaConf
 
-    from wldm.config import load_config
+    from wldm.config import import_modules, load_config
     from wldm.data.collect import CollectConfig, collect
     from wldm.data.storage import read_meta
 
@@ -120,6 +120,7 @@ def _collect(args: argparse.Namespace) -> int:
         "seed": args.seed,
     }
     cfg.update({k: v for k, v in flags.items() if v is not None})
+    import_modules(cfg.pop("imports"))  # a suite of the user's registers itself on import
     config = CollectConfig(**cfg)
     t0 = time.perf_counter()
     out = collect(config, args.out, overwrite=args.overwrite, progress=not args.no_progress)
@@ -168,12 +169,13 @@ def _eval(args: argparse.Namespace) -> int:
 
 def _reproduce(args: argparse.Namespace) -> int:
     """``wldm reproduce TABLE ...``: a paper table or a study."""
+    from wldm.envs.registry import DEFAULT_SUITE
     from wldm.reproduce import main as reproduce_main
 
     launch = ([f"launcher.kind={args.launcher}"] if args.launcher else []) + (["launcher.wait=false"] if args.no_wait else [])
     if args.no_wait and not args.launcher and not any(o.startswith("launcher.kind=") for o in args.overrides):
         raise ValueError("--no-wait submits jobs to a scheduler: give --launcher slurm (or local) with it")
-    reproduce_main(args.table, args.suite, args.quick, [*launch, *args.overrides], args.threads, args.jobs,
+    reproduce_main(args.table, args.suite or DEFAULT_SUITE, args.quick, [*launch, *args.overrides], args.threads, args.jobs,
                    args.status, args.estimate, args.seeds, args.rows)
     return 0
 

@@ -30,7 +30,8 @@ def _run_commands(sub) -> None:
     ev.add_argument("overrides", nargs="*")
     rp = sub.add_parser("reproduce", help="collect, train and evaluate the methods of a paper table")
     rp.add_argument("table", help="a paper table of configs/reproduce.yaml (table1 ... table8), a study of configs/studies/, or one given as +tables.NAME=[...]")
-    rp.add_argument("--suite", default="metaworld")
+    rp.add_argument("--suite", default=None, help="a registered suite (default: metaworld; a suite of your own "
+                                                  "with imports=[my_pkg.my_suite])")
     rp.add_argument("--quick", action="store_true", help="fewer epochs and runs, same protocol shape")
     rp.add_argument("--threads", type=int, default=None, help="torch threads per job")
     rp.add_argument("--jobs", type=int, default=1, help="rows trained and evaluated at once, in worker processes")

@@ -22,6 +22,7 @@ from tensordict import TensorDict
 from wldm.atomic import write_json_atomic
 from wldm.data import load_dataset
 from wldm.data.dataset import DemoSplit
+from wldm.envs.registry import suite_definition
 from wldm.envs.tasks import get_suite
 from wldm.lr_schedule import check_lr_schedule, set_lr
 from wldm.modules.heads import BeTHead
@@ -29,7 +30,9 @@ from wldm.modules.state_bc import StateBCNet, StateBCPolicy
 from wldm.modules.tokenizers import STD_FLOOR
 from wldm.objectives.state_bc import StateBCLoss
 from wldm.provenance import code_stamp
+from wldm.train import optimisation_step
 
+CPU = torch.device("cpu")  # (the floor is small: it trains where wldm's tests and tables run)
 FLOOR_FILE = "floor.json"  # the record run_floor writes into its out folder
 
 
@@ -166,10 +169,7 @@ def train_floor(dataset, cfg: FloorConfig, log_every: int = 1000) -> tuple[State
             observations = observations + noise_scale * torch.randn(observations.shape, generator=g)
         batch = TensorDict({"observation": observations, "task_order": order[rows], "action": action[rows]},
                            batch_size=[cfg.batch_size])
-        out = loss_fn(batch)
-        optim.zero_grad(set_to_none=True)
-        out["loss_bc"].backward()
-        optim.step()
+        out = optimisation_step(loss_fn, loss_fn, optim, batch, CPU, autocast_dtype=None, grad_clip=None)
         if step == 0 or (step + 1) % log_every == 0 or step + 1 == cfg.steps:
             curve.append({"step": step + 1, **{k: v.item() for k, v in out.items()}})
     fit = {"train_steps": int(obs.shape[0]), "seconds": time.perf_counter() - t0, "curve": curve,
@@ -185,7 +185,7 @@ def run_floor(data: str | Path, out: str | Path, cfg: FloorConfig, progress: boo
     suite = get_suite(dataset.suite)
     consistency = label_consistency(dataset.train, seed=cfg.seed)
     policy, fit = train_floor(dataset, cfg)
-    budget = cfg.max_episode_steps or {"metaworld": 1000, "kitchen": 500}[dataset.suite]
+    budget = cfg.max_episode_steps or suite_definition(dataset.suite).max_episode_steps
     report = evaluate(policy, dataset, suite=dataset.suite, combos="train", videos_per_combo=cfg.videos_per_combo,
                       runs_per_video=cfg.runs_per_video, max_episode_steps=budget, seed=cfg.seed,
                       progress=progress, label="state BC floor")

@@ -58,18 +58,11 @@ def load_pretrained(method: str, directory: str | Path = PRETRAINED_DIR) -> dict
     return state
 
 
-def run(cfg: DictConfig) -> dict:
-    """Run the quickstart; returns ``{label: EvalReport}`` and prints the tables."""
-    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+def quickstart_data(cfg: DictConfig, data_dir: Path):
+    """The quickstart's dataset at ``data_dir``, collected first if it is not there."""
     from wldm.data import load_dataset
     from wldm.data.collect import CollectConfig, collect
-    from wldm.envs.metaworld_expert import MetaWorldExpertPolicy
-    from wldm.eval import evaluate
-    from wldm.train import train
 
-    t0 = time.perf_counter()
-    out = Path(cfg.out_dir)
-    data_dir = out / "data"
     if not (data_dir / "meta.json").exists():
         print(f"[1/4] collecting {cfg.collect.demos_per_combo} expert demos of each order -> {data_dir}")
         collect(
@@ -79,21 +72,44 @@ def run(cfg: DictConfig) -> dict:
         )
     data = load_dataset(data_dir)
     print(f"      {data.meta['n_episodes']} demos, {data.meta['n_steps']} steps; train {len(data.train)}, test {len(data.test)}")
+    return data
+
+
+def brief_run(cfg: DictConfig, method: str, data, data_dir: Path, out: Path, ev: dict, sample: bool):
+    """``method`` trained briefly on ``data`` (retrained each time) and evaluated on the held-out orders."""
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+    from wldm.eval import evaluate
+    from wldm.train import train
+
+    print(f"[2/4] training {method} briefly")
+    run_dir = train(load_config("train", [
+        "experiment=mw", f"method={method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
+        f"seed={cfg.seed}", "overwrite=true", *cfg.train,  # the quickstart's own brief runs, retrained each time
+    ]))
+    parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
+    print(f"      evaluating {method} on the held-out orders")
+    policy = parts.policy(sample=sample, seed=int(cfg.seed))
+    report = evaluate(policy, data, video_frames=parts.config.video_frames, label=method, **ev)
+    report.save(run_dir / "eval")
+    return report
+
+
+def run(cfg: DictConfig) -> dict:
+    """Run the quickstart; returns ``{label: EvalReport}`` and prints the tables."""
+    from wldm.checkpoint import parts_from_checkpoint
+    from wldm.envs import expert_policy
+    from wldm.eval import evaluate
+
+    t0 = time.perf_counter()
+    out = Path(cfg.out_dir)
+    data_dir = out / "data"
+    data = quickstart_data(cfg, data_dir)
     reports, checks = {}, {}
     ev = dict(videos_per_combo=int(cfg.eval.videos_per_combo), runs_per_video=int(cfg.eval.runs_per_video),
               max_episode_steps=int(cfg.eval.max_episode_steps), seed=int(cfg.seed), progress=False)
     sample = bool(cfg.eval.get("sample", False))
     for method in cfg.methods:
-        print(f"[2/4] training {method} briefly")
-        run_dir = train(load_config("train", [
-            "experiment=mw", f"method={method}", f"dataset={data_dir}", f"out_dir={out / 'runs' / method}",
-            f"seed={cfg.seed}", "overwrite=true", *cfg.train,  # the quickstart's own brief runs, retrained each time
-        ]))
-        parts = parts_from_checkpoint(load_checkpoint(run_dir / "last.pt"))
-        print(f"      evaluating {method} on the held-out orders")
-        policy = parts.policy(sample=sample, seed=int(cfg.seed))
-        reports[method] = evaluate(policy, data, video_frames=parts.config.video_frames, label=method, **ev)
-        reports[method].save(run_dir / "eval")
+        reports[method] = brief_run(cfg, str(method), data, data_dir, out, ev, sample)
     pre = cfg.get("pretrained") or {}
     held = dict(ev, videos_per_combo=int(pre.get("videos_per_combo", 1)), runs_per_video=int(pre.get("runs_per_video", 2)))
     for method in pre.get("methods") or []:
@@ -108,8 +124,8 @@ def run(cfg: DictConfig) -> dict:
         if pre.get("video") and method == pre["methods"][0]:
             gif = rollout_gif(parts, data, out / "videos", sample=sample, seed=int(cfg.seed),
                               budget=int(cfg.eval.max_episode_steps))
-    reports["expert"] = evaluate(MetaWorldExpertPolicy(seed=int(cfg.seed)), data, label="expert", **ev)
-    checks["expert"] = evaluate(MetaWorldExpertPolicy(seed=int(cfg.seed)), data, combos=list(data.train.combos),
+    reports["expert"] = evaluate(expert_policy(data.suite, seed=int(cfg.seed)), data, label="expert", **ev)
+    checks["expert"] = evaluate(expert_policy(data.suite, seed=int(cfg.seed)), data, combos=list(data.train.combos),
                                 label="expert", **dict(held, runs_per_video=1))
     print(f"\n[4/4] ordered success count (tasks completed in the demonstrated order, of 4) on the "
           f"{len(data.test.combos)} held-out orders;"

@@ -212,9 +212,10 @@ def _optimiser(cfg: DictConfig, loss, device: torch.device, world: int):
     return optim, torch.compile(model) if cfg.get("compile") else model
 
 
-def _optimisation_step(step_fn, loss, optim, batch: TensorDictBase, device: torch.device,
+def optimisation_step(step_fn, loss, optim, batch: TensorDictBase, device: torch.device,
                        autocast_dtype: torch.dtype | None, grad_clip: float | None) -> TensorDictBase:
-    """One gradient step on ``batch``; returns the loss's output (its ``loss_*`` entries sum to what was minimised)."""
+    """One gradient step of ``optim`` on ``batch`` through ``step_fn`` (``loss``, or its DDP / compiled wrapper);
+    returns the loss's output (its ``loss_*`` entries sum to what was minimised). :mod:`wldm.floor` steps with it too."""
     # mixed precision (precision=bf16): matmuls in bfloat16, weights, optimizer and losses in float32
     with torch.autocast(device.type, dtype=autocast_dtype, enabled=autocast_dtype is not None):
         losses = step_fn(batch.to(device))
@@ -370,7 +371,7 @@ def _fit(cfg: DictConfig, run_dir: Path, data, parts: PolicyParts, loss, state: 
             if world > 1:  # this process holds rows offset.. of the global batch
                 n_global = set_batch_shard(loss, sampler, at.batch_in_epoch, int(cfg.batch_size), rank, world)
             lr = set_lr(optim, float(cfg.lr), schedule, at.step, planned)  # max_steps stops a run on its epochs' curve
-            losses = _optimisation_step(step_fn, loss, optim, batch, device, autocast_dtype, cfg.grad_clip)
+            losses = optimisation_step(step_fn, loss, optim, batch, device, autocast_dtype, cfg.grad_clip)
             at.step, at.batch_in_epoch, seen = at.step + 1, at.batch_in_epoch + 1, seen + n_global
             if at.step % int(cfg.log.every) == 0 or at.step == 1:
                 if threads is not None and (n := threads()) != torch.get_num_threads():

@@ -28,45 +28,35 @@ import torch
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-import wldm
 from wldm.atomic import write_json_atomic
 from wldm.collectors import shutdown_collector
-from wldm.data.kmeans import ActionKMeans
-from wldm.data.storage import (
-    FORMAT_VERSION,
-    META_FILE,
-    atomic_directory,
-    content_hash,
-    file_manifest,
-    write_meta,
-)
+from wldm.data.consolidate import consolidate
+from wldm.data.storage import META_FILE
+from wldm.envs.registry import DEFAULT_SUITE, suite_definition
 from wldm.envs.tasks import get_suite
 from wldm.rundir import locked
 
 STEP_KEYS = ("observation", "action", "current_task", ("next", "task_completed"), ("next", "success_count"))
 
 
-SUITE_DEFAULTS = {
-    "metaworld": {"demos_per_combo": 20, "camera": "wldm_front", "max_episode_steps": 1000, "max_passes": 4},
-    "kitchen": {"demos_per_combo": 24, "camera": None, "max_episode_steps": 500, "max_passes": 10},
-}
+SUITE_DEFAULT_FIELDS = ("demos_per_combo", "camera", "max_episode_steps", "max_passes")  # None: the suite's own
 
 
 @dataclass
 class CollectConfig:
     """What to collect.  Defaults follow the paper: 20 demonstrations of each of the 24 orders."""
 
-    suite: str = "metaworld"
+    suite: str = DEFAULT_SUITE  # a registered suite (wldm.envs.register_suite)
     combos: list[str] | None = None  # default: the suite's dataset combinations
-    demos_per_combo: int | None = None  # default: 20 (Meta-World), 24 (Kitchen: ~566 over 24 combinations)
+    demos_per_combo: int | None = None  # default: the suite's (20 Meta-World, 24 Kitchen: ~566 over 24 combinations)
     pixels: bool = False
     image_size: int = 64
-    camera: str | None = None  # default: "wldm_front" (Meta-World), the env's view (Kitchen)
+    camera: str | None = None  # default: the suite's ("wldm_front" Meta-World, the env's view Kitchen)
     seed: int = 0
     workers: int = 2
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     n_clusters: int = 32
-    max_passes: int | None = None  # rounds of replacement episodes for rejected demonstrations (4; Kitchen 10)
+    max_passes: int | None = None  # rounds of replacement episodes for rejected demonstrations (the suite's: 4; Kitchen 10)
     frames_per_batch: int = 200  # per worker
     expert: dict = field(default_factory=dict)  # settings of the suite's expert to change, e.g. {"dart_std": 0.1}
 
@@ -86,12 +76,10 @@ class CollectConfig:
         return combos
 
     def __post_init__(self) -> None:
-        defaults = SUITE_DEFAULTS.get(self.suite)
-        if defaults is None:
-            raise ValueError(f"unknown suite {self.suite!r}; expected one of {sorted(SUITE_DEFAULTS)}")
-        for name, value in defaults.items():
+        definition = suite_definition(self.suite)
+        for name in SUITE_DEFAULT_FIELDS:
             if getattr(self, name) is None:
-                setattr(self, name, value)
+                setattr(self, name, getattr(definition, name))
 
     def validate(self) -> None:
         for name in ("demos_per_combo", "image_size", "workers", "max_episode_steps", "n_clusters", "frames_per_batch"):
@@ -121,22 +109,17 @@ def _split_plan(plan: list, workers: int) -> list[list]:
     return [plan[bounds[i] : bounds[i + 1]] for i in range(n)]
 
 
-def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[tuple[int, TensorDict]]:
-    """Run planned ``(combo, episode_seed, plan_index)`` episodes; yield ``(plan_index, steps [T])``.
-
-    With several workers each runs its own env and expert in a process of a
-    ``MultiSyncCollector`` (the main process only receives batches, and blocks
-    while waiting instead of spinning, which matters on a 2-core machine).
-    """
+def _expert_collector(chunks: list[list], cfg: CollectConfig):
+    """``(collector, its env or None, the step keys to keep)``: the suite's expert over one env per chunk of
+    the plan, in this process (one chunk) or in a ``MultiSyncCollector``'s worker processes."""
     from torchrl.collectors import Collector, MultiSyncCollector
 
     from wldm.envs import expert_policy, make_env
 
-    chunks = _split_plan(plan, cfg.workers)
     makers = [
         partial(
             make_env,
-            suite=cfg.suite,
+            suite=suite_definition(cfg.suite),  # (a worker imports a user's suite module by unpickling it)
             tasks=chunk[0][0],
             pixels=cfg.pixels,
             image_size=cfg.image_size,
@@ -157,6 +140,18 @@ def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[t
     else:
         env = makers[0]()
         collector = Collector(env, policy, frames_per_batch=cfg.frames_per_batch, total_frames=-1)
+    return collector, env, keys
+
+
+def run_plan(plan: list[tuple[str, int, int]], cfg: CollectConfig) -> Iterator[tuple[int, TensorDict]]:
+    """Run planned ``(combo, episode_seed, plan_index)`` episodes; yield ``(plan_index, steps [T])``.
+
+    With several workers each runs its own env and expert in a process of a
+    ``MultiSyncCollector`` (the main process only receives batches, and blocks
+    while waiting instead of spinning, which matters on a 2-core machine).
+    """
+    chunks = _split_plan(plan, cfg.workers)
+    collector, env, keys = _expert_collector(chunks, cfg)
     pending: list[list[TensorDict]] = [[] for _ in chunks]
     finished = [0] * len(chunks)
     threads = torch.get_num_threads()
@@ -253,10 +248,9 @@ def collect(cfg: CollectConfig, out: str | Path, overwrite: bool = False, progre
         return _collect(cfg, out, replace, progress)
 
 
-def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Path:
-    combos = cfg.resolved_combos()
-    suite = get_suite(cfg.suite)
-    partial_dir = _partial_dir(out)
+def _prepare_shards(cfg: CollectConfig, partial_dir: Path) -> Path:
+    """The shard folder of a collection into ``partial_dir``: the combinations a killed collection of the same
+    settings finished are kept, anything else (other settings, half-written shards) removed."""
     shards = partial_dir / "shards"
     fingerprint_file = partial_dir / "config.json"
     if partial_dir.exists():
@@ -267,6 +261,28 @@ def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Pa
     write_json_atomic(fingerprint_file, {"fingerprint": cfg.fingerprint(), "demos_per_combo": cfg.demos_per_combo})
     for stale in shards.glob(".*.tmp"):
         shutil.rmtree(stale, ignore_errors=True)
+    return shards
+
+
+def _plan_pass(cfg: CollectConfig, combos: list[str], kept: dict, attempt: int) -> tuple[list, dict]:
+    """Pass ``attempt``'s episodes of the unfinished ``combos``: what each still needs (one spare after the
+    first pass), as ``(combo, episode seed, plan index)``, and per plan index ``(combo, seed, order key)``."""
+    all_combos = get_suite(cfg.suite).all_combos()
+    plan, plan_meta = [], {}
+    for c in combos:
+        need = cfg.demos_per_combo - len(kept[c])
+        for k in range(need if attempt == 0 else need + 1):
+            s = episode_seed(cfg.seed, all_combos.index(c), attempt, k)
+            plan_meta[len(plan)] = (c, s, (attempt, k))
+            plan.append((c, s, len(plan)))
+    return plan, plan_meta
+
+
+def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Path:
+    combos = cfg.resolved_combos()
+    suite = get_suite(cfg.suite)
+    partial_dir = _partial_dir(out)
+    shards = _prepare_shards(cfg, partial_dir)
 
     done = {c for c in combos if (shards / c / "episodes.json").exists()}
     kept: dict[str, list[tuple[tuple[int, int], TensorDict, dict]]] = {c: [] for c in combos if c not in done}
@@ -275,15 +291,7 @@ def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Pa
     bar = tqdm(total=len(combos) * cfg.demos_per_combo, desc="demos", disable=not progress, unit="demo")
     bar.update(len(done) * cfg.demos_per_combo)
     for attempt in range(cfg.max_passes):
-        plan, plan_meta = [], {}
-        for c in combos:
-            if c in done:
-                continue
-            need = cfg.demos_per_combo - len(kept[c])
-            for k in range(need if attempt == 0 else need + 1):
-                s = episode_seed(cfg.seed, suite.all_combos().index(c), attempt, k)
-                plan_meta[len(plan)] = (c, s, (attempt, k))
-                plan.append((c, s, len(plan)))
+        plan, plan_meta = _plan_pass(cfg, [c for c in combos if c not in done], kept, attempt)
         if not plan:
             break
         for index, steps in run_plan(plan, cfg):
@@ -312,83 +320,6 @@ def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Pa
             f"in {cfg.max_passes} passes ({rejected} rejected); the partial data stays in {partial_dir}"
         )
     stats = {"kept": len(combos) * cfg.demos_per_combo, "rejected": rejected, "seconds": time.perf_counter() - t0}
-    _consolidate(cfg, combos, shards, out, replace, stats)
+    consolidate(cfg, combos, shards, out, replace, stats)
     shutil.rmtree(partial_dir, ignore_errors=True)
     return out
-
-
-def _consolidate(cfg: CollectConfig, combos: list[str], shards: Path, out: Path, overwrite: bool, stats: dict) -> None:
-    """Merge the per-combination shards into one memory-mapped dataset, fit k-means, write meta."""
-    suite = get_suite(cfg.suite)
-    parts = [TensorDict.load_memmap(shards / c, allow_pickle=False) for c in combos]
-    metas = [json.loads((shards / c / "episodes.json").read_text())["episodes"] for c in combos]
-    lengths = [m["length"] for ms in metas for m in ms]
-    n_steps, n_eps = sum(lengths), len(lengths)
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    test = set(suite.test_combos)
-
-    with atomic_directory(out, overwrite=overwrite) as tmp:
-        template = parts[0][0].clone()
-        template["episode"] = torch.zeros((), dtype=torch.int64)
-        template["step"] = torch.zeros((), dtype=torch.int64)
-        template["skill", "cluster"] = torch.zeros((), dtype=torch.int64)
-        steps = template.expand(n_steps).memmap_like(prefix=tmp / "steps")
-        ep = 0
-        for part, ms in zip(parts, metas):
-            local = 0
-            for m in ms:
-                s, T = int(starts[ep]), m["length"]
-                chunk = part[local : local + T]
-                local += T
-                for key in chunk.keys(True, True):
-                    steps[key][s : s + T] = chunk[key]
-                steps["episode"][s : s + T] = ep
-                steps["step"][s : s + T] = torch.arange(T)
-                ep += 1
-        combo_index = torch.tensor([combos.index(m["combo"]) for ms in metas for m in ms])
-        episodes = TensorDict(
-            {
-                "start": torch.as_tensor(starts, dtype=torch.int64),
-                "length": torch.as_tensor(lengths, dtype=torch.int64),
-                "tasks": torch.tensor([list(suite.parse(m["combo"])) for ms in metas for m in ms]),
-                "seed": torch.tensor([m["seed"] for ms in metas for m in ms], dtype=torch.int64),
-                "combo": combo_index,
-                "is_test": torch.tensor([m["combo"] in test for ms in metas for m in ms]),
-            },
-            batch_size=[n_eps],
-        )
-        episodes.memmap(prefix=tmp / "episodes")
-
-        train_mask = ~episodes["is_test"][steps["episode"]]
-        train_actions = steps["action"][train_mask]
-        if train_actions.shape[0] == 0:
-            train_actions = steps["action"]  # a collection of test orders only
-        kmeans = ActionKMeans.fit(train_actions, n_clusters=cfg.n_clusters, seed=cfg.seed)
-        TensorDict({"centers": kmeans.centers}, batch_size=[]).memmap(prefix=tmp / "kmeans")
-        for s in range(0, n_steps, 65536):
-            steps["skill", "cluster"][s : s + 65536] = kmeans.assign(steps["action"][s : s + 65536])
-
-        manifest = file_manifest(tmp)
-        per_combo = {c: len(ms) for c, ms in zip(combos, metas)}
-        meta = {
-            "format_version": FORMAT_VERSION,
-            "wldm_version": wldm.__version__,
-            "suite": cfg.suite,
-            "combos": combos,
-            "demos_per_combo": per_combo,
-            "split": {
-                "train": [c for c in combos if c not in test],
-                "test": [c for c in combos if c in test],
-            },
-            "n_episodes": n_eps,
-            "n_steps": n_steps,
-            "frames": ["state"] + (["pixels"] if cfg.pixels else []),
-            "config": asdict(cfg) | {"combos": combos},
-            "expert": asdict(cfg.expert_config()),
-            "seed": cfg.seed,
-            "collection": stats,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "manifest": manifest,
-            "hash": content_hash(manifest),
-        }
-        write_meta(tmp, meta)

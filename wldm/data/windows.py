@@ -221,17 +221,10 @@ class WindowSampler:
         video = _masked(frames[v_idx], v_mask)
 
         # future segment f_t .. f_{t+L}
-        k = torch.arange(spec.future_max + 1)
-        f_rel = t[:, None] + k  # [B, F]
-        f_mask = (k[None] <= L[:, None]) & (f_rel < T[:, None])
-        f_idx = start[:, None] + torch.minimum(f_rel, T[:, None] - 1)
+        f_idx, f_mask = _steps_ahead(start, t, T, torch.arange(spec.future_max + 1)[None] <= L[:, None])  # [B, F]
         future = _masked(frames[f_idx], f_mask)
-
         # skill targets x_t .. x_{t+M-1}
-        k = torch.arange(spec.skill_max)
-        s_rel = t[:, None] + k
-        s_mask = (k[None] < M[:, None]) & (s_rel < T[:, None])
-        s_idx = start[:, None] + torch.minimum(s_rel, T[:, None] - 1)
+        s_idx, s_mask = _steps_ahead(start, t, T, torch.arange(spec.skill_max)[None] < M[:, None])  # [B, S]
         targets = steps["skill", "cluster"][s_idx].masked_fill(~s_mask, IGNORE_INDEX)
 
         return TensorDict(
@@ -249,6 +242,14 @@ class WindowSampler:
             },
             batch_size=[B],
         )
+
+
+def _steps_ahead(start: torch.Tensor, t: torch.Tensor, length: torch.Tensor,
+                 keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flat indices ``[B, K]`` of steps ``t .. t+K-1`` of episodes starting at ``start`` ``[B]`` with ``length``
+    steps (clamped to the last step), and their mask: ``keep`` ``[B, K]`` and inside the episode."""
+    rel = t[:, None] + torch.arange(keep.shape[1])  # [B, K]
+    return start[:, None] + torch.minimum(rel, length[:, None] - 1), keep & (rel < length[:, None])
 
 
 def shard_rows(n: int, rank: int, world: int) -> slice:

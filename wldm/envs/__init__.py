@@ -2,7 +2,15 @@
 
 import gymnasium as gym
 
-from wldm.envs.tasks import KITCHEN, METAWORLD, SUITES, Suite, get_suite, ordered_success_count, set_success_count
+from wldm.envs.registry import (
+    DEFAULT_SUITE,
+    SUITE_DEFINITIONS,
+    SuiteDefinition,
+    register_suite,
+    suite_definition,
+    unregister_suite,
+)
+from wldm.envs.tasks import KITCHEN, METAWORLD, Suite, get_suite, ordered_success_count, set_success_count
 
 if "wldm/MetaWorldMulti-v0" not in gym.registry:
     gym.register(
@@ -32,51 +40,44 @@ def make_batched_env(*args, **kwargs):
     return _make_batched_env(*args, **kwargs)
 
 
-def _expert_classes(suite: str):
-    """``(policy class, config class)`` of ``suite``'s scripted expert."""
-    if suite == "metaworld":
-        from wldm.envs.metaworld_expert import ExpertConfig, MetaWorldExpertPolicy
-
-        return MetaWorldExpertPolicy, ExpertConfig
-    if suite == "kitchen":
-        from wldm.envs.kitchen_expert import KitchenExpertConfig, KitchenExpertPolicy
-
-        return KitchenExpertPolicy, KitchenExpertConfig
-    raise ValueError(f"unknown suite {suite!r}; expected 'metaworld' or 'kitchen'")
-
-
 def expert_config(suite: str, changes: dict | None = None):
-    """The ``suite``'s expert config (``ExpertConfig`` or ``KitchenExpertConfig``) with ``changes``
+    """The ``suite``'s expert settings (its expert's ``config_class``, e.g. ``ExpertConfig``) with ``changes``
     (field: value) applied; an unknown field is an error that lists the known ones."""
     import dataclasses
 
-    config = _expert_classes(suite)[1]
+    definition = suite_definition(suite)
+    config = definition.expert_class().config_class
     fields = {f.name: f for f in dataclasses.fields(config)}
     unknown = sorted(set(changes or {}) - set(fields))
     if unknown:
-        raise ValueError(f"{unknown} are not settings of the {suite} expert; expected some of {sorted(fields)}")
+        raise ValueError(f"{unknown} are not settings of the {definition.name} expert; expected some of {sorted(fields)}")
     # lists from YAML become the tuples the frozen config holds
     return config(**{k: tuple(v) if isinstance(v, list) else v for k, v in (changes or {}).items()})
 
 
 def expert_policy(suite: str, seed: int | None = None, config: dict | None = None):
-    """The scripted expert of ``suite`` as a TorchRL policy (``MetaWorldExpertPolicy`` or ``KitchenExpertPolicy``).
+    """The scripted expert of ``suite`` as a TorchRL policy (its :class:`~wldm.envs.scripted.ScriptedExpertPolicy`).
 
     ``config``: settings of the suite's expert to change (:func:`expert_config`), e.g. ``{"dart_std": 0.1}``.
     """
-    return _expert_classes(suite)[0](seed=seed, config=expert_config(suite, config))
+    return suite_definition(suite).expert_class()(seed=seed, config=expert_config(suite, config))
 
 
 __all__ = [
+    "DEFAULT_SUITE",
     "KITCHEN",
     "METAWORLD",
-    "SUITES",
+    "SUITE_DEFINITIONS",
     "Suite",
+    "SuiteDefinition",
     "expert_config",
     "expert_policy",
     "get_suite",
     "make_batched_env",
     "make_env",
+    "register_suite",
     "ordered_success_count",
     "set_success_count",
+    "suite_definition",
+    "unregister_suite",
 ]

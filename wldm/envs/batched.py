@@ -22,6 +22,7 @@ from torchrl.envs import EnvBase, TransformedEnv
 from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
 
 from wldm.envs.multitask import MultiTaskEnv
+from wldm.envs.registry import DEFAULT_SUITE, SuiteDefinition
 
 INFO_KEYS = ("task_completed", "task_completion_step", "task_order", "episode_seed")
 
@@ -141,7 +142,7 @@ class MultiTaskBatchEnv(EnvBase):
 def make_batched_env(
     envs: Sequence[dict],
     *,
-    suite: str = "metaworld",
+    suite: str | SuiteDefinition = DEFAULT_SUITE,
     pixels: bool = False,
     image_size: int = 64,
     camera: str | None = None,

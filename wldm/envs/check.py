@@ -1,12 +1,12 @@
 """Acceptance check of a suite's scene and expert: ``python -m wldm.envs.check metaworld --episodes 10``
-(or ``kitchen``).
+(or ``kitchen``, or a suite of your own: ``my_suite --import my_pkg.my_suite``).
 
 Runs the scripted expert on every combination of the suite for ``--episodes``
 seeds each and prints, per order, how many episodes completed all tasks in the
 demonstrated order, the mean steps per task, and the env's steps/s without and
 with rendering. It passes if the share of all episodes that complete every task in
-order, and that share within each combination, reach :data:`REQUIRED` and
-:data:`REQUIRED_PER_COMBO`.
+order, and that share within each combination, reach the suite's ``required`` and ``required_per_combo``
+(:class:`~wldm.envs.registry.SuiteDefinition`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 import wldm  # noqa: F401  (headless OpenGL before mujoco)
-from wldm.envs.metaworld_expert import MetaWorldExpert
-from wldm.envs.metaworld_multi import MetaWorldMultiEnv
+from wldm.config import import_modules
+from wldm.envs.factory import make_scene
+from wldm.envs.registry import suite_definition
 from wldm.envs.tasks import get_suite
 
 
@@ -28,11 +29,8 @@ def _expert(suite: str, combo: str, seed: int, config: dict | None = None):
     """One episode's expert of ``suite`` with its settings changed by ``config`` (:func:`wldm.envs.expert_config`)."""
     from wldm.envs import expert_config
 
-    if suite == "metaworld":
-        return MetaWorldExpert(combo, seed=seed, config=expert_config(suite, config))
-    from wldm.envs.kitchen_expert import KitchenExpert
-
-    return KitchenExpert(combo, seed=seed, config=expert_config(suite, config))
+    policy = suite_definition(suite).expert_class()(config=expert_config(suite, config))
+    return policy.make_expert(np.asarray(get_suite(suite).parse(combo)), seed)
 
 
 @dataclass
@@ -65,19 +63,6 @@ def run_expert_episode(env, combo: str, seed: int, render: bool = False, expert:
         combo, seed, env.ordered_success_count(), steps, info["task_completion_step"], contact_steps,
         None if stalled is None else stalled.copy(),
     )
-
-
-def _make_env(suite: str, image_size: int, max_steps: int | None):
-    kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
-    if suite == "metaworld":
-        return MetaWorldMultiEnv(width=image_size, height=image_size, **kwargs)
-    from wldm.envs.kitchen_multi import KitchenMultiEnv
-
-    return KitchenMultiEnv(width=image_size, height=image_size, **kwargs)
-
-
-REQUIRED = {"metaworld": 0.97, "kitchen": 0.90}  # share of all episodes that complete every task in order
-REQUIRED_PER_COMBO = {"metaworld": 0.9, "kitchen": 0.7}  # ... and of each combination's episodes
 
 
 @dataclass
@@ -116,30 +101,9 @@ def stalled_steps_per_task(results: list[EpisodeResult], suite) -> dict[str, flo
     return {letter: float(np.mean(sums[letter])) for letter in suite.letters if letter in sums}
 
 
-def check_suite(
-    suite_name: str, episodes: int, combos: list[str], render_episodes: int, image_size: int,
-    max_steps: int | None = None, required: float | None = None, required_per_combo: float | None = None,
-    expert: dict | None = None,
-) -> CheckResult:
-    """Run the suite's expert (its settings changed by ``expert``) on ``combos`` x ``episodes`` seeds (0, 1, ...)
-    and print what it did (per combination: episodes that completed all tasks in order, steps per episode and
-    per task; rates)."""
-    suite = get_suite(suite_name)
-    env = _make_env(suite_name, image_size, max_steps)
-    results: list[EpisodeResult] = []
-    t0 = time.perf_counter()
-    for combo in combos:
-        results.extend(run_expert_episode(env, combo, seed, expert=expert) for seed in range(episodes))
-    sim_time = time.perf_counter() - t0
-    sim_steps = sum(r.steps for r in results)
-
-    t0 = time.perf_counter()
-    rendered = [run_expert_episode(env, combos[i % len(combos)], 1000 + i, render=True, expert=expert)
-                for i in range(render_episodes)]
-    render_time = time.perf_counter() - t0
-    render_steps = sum(r.steps for r in rendered)
-    env.close()
-
+def print_combinations(results: list[EpisodeResult], combos: list[str], suite) -> dict[str, tuple[int, int]]:
+    """Print per combination the episodes that completed every task in order, the steps per episode and the
+    mean steps spent on each task; return ``{combo: (completed in order, episodes)}``."""
     print(f"{'order':6} {'success':>9} {'steps':>7} " + " ".join(f"{n[:12]:>13}" for n in suite.task_names))
     completed = {}
     for combo in combos:
@@ -159,7 +123,35 @@ def check_suite(
                     durations.append(r.completion_step[task] - start)
             per_task.append(f"{np.mean(durations):13.1f}" if durations else f"{'-':>13}")
         print(f"{combo:6} {ok:>4}/{len(rs):<4} {np.mean([r.steps for r in rs]):7.1f} " + " ".join(per_task))
-    n_ok = sum(r.ordered == 4 for r in results)
+    return completed
+
+
+def check_suite(
+    suite_name: str, episodes: int, combos: list[str], render_episodes: int, image_size: int,
+    max_steps: int | None = None, required: float | None = None, required_per_combo: float | None = None,
+    expert: dict | None = None,
+) -> CheckResult:
+    """Run the suite's expert (its settings changed by ``expert``) on ``combos`` x ``episodes`` seeds (0, 1, ...)
+    and print what it did (per combination: episodes that completed all tasks in order, steps per episode and
+    per task; rates)."""
+    suite = get_suite(suite_name)
+    env = make_scene(suite_name, combos[0], image_size=image_size, max_episode_steps=max_steps)
+    results: list[EpisodeResult] = []
+    t0 = time.perf_counter()
+    for combo in combos:
+        results.extend(run_expert_episode(env, combo, seed, expert=expert) for seed in range(episodes))
+    sim_time = time.perf_counter() - t0
+    sim_steps = sum(r.steps for r in results)
+
+    t0 = time.perf_counter()
+    rendered = [run_expert_episode(env, combos[i % len(combos)], 1000 + i, render=True, expert=expert)
+                for i in range(render_episodes)]
+    render_time = time.perf_counter() - t0
+    render_steps = sum(r.steps for r in rendered)
+    env.close()
+
+    completed = print_combinations(results, combos, suite)
+    n_ok = sum(r.ordered == suite.combo_length for r in results)
     print(
         "per task, episodes that reached the task and completed it: "
         + ", ".join(
@@ -169,11 +161,12 @@ def check_suite(
         )
     )
     rate = n_ok / len(results)
-    check = CheckResult(completed, REQUIRED[suite_name] if required is None else required,
-                        REQUIRED_PER_COMBO[suite_name] if required_per_combo is None else required_per_combo)
-    all_steps = [r.steps for r in results if r.ordered == 4] or [0]
+    definition = suite_definition(suite_name)
+    check = CheckResult(completed, definition.required if required is None else required,
+                        definition.required_per_combo if required_per_combo is None else required_per_combo)
+    all_steps = [r.steps for r in results if r.ordered == suite.combo_length] or [0]
     print(
-        f"\nall orders: {n_ok}/{len(results)} episodes ({100 * rate:.1f}%) completed all four tasks in order; "
+        f"\nall orders: {n_ok}/{len(results)} episodes ({100 * rate:.1f}%) completed all {suite.combo_length} tasks in order; "
         f"steps per episode mean {np.mean(all_steps):.0f}, p95 {np.percentile(all_steps, 95):.0f}, "
         f"max {np.max(all_steps)} (budget {env.max_episode_steps})"
     )
@@ -195,7 +188,9 @@ def check_suite(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m wldm.envs.check", description=__doc__.splitlines()[0])
-    parser.add_argument("suite", choices=["metaworld", "kitchen"])
+    parser.add_argument("suite", help="a registered suite: metaworld, kitchen, or one of --import's")
+    parser.add_argument("--import", action="append", default=[], dest="imports", metavar="MODULE",
+                        help="a module that registers a suite of your own (wldm.envs.register_suite)")
     parser.add_argument("--episodes", type=int, default=10, help="seeds per combination")
     parser.add_argument("--combos", nargs="*", default=None, help="combinations (default: all)")
     parser.add_argument("--render-episodes", type=int, default=3, help="episodes timed with rendering")
@@ -212,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             parser.error(f"--expert takes KEY=VALUE, got {item!r}")
         changes[key] = yaml.safe_load(value)
+    import_modules(args.imports)
     suite = get_suite(args.suite)
     combos = args.combos or list(suite.all_combos())
     for c in combos:

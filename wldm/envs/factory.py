@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Sequence
 
 import torch
@@ -10,10 +11,9 @@ from torchrl.envs import Compose, DoubleToFloat, InitTracker, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 from torchrl.envs.libs.gym import GymWrapper
 
-from wldm.envs.metaworld_multi import DEFAULT_CAMERA, DEFAULT_MAX_EPISODE_STEPS, MetaWorldMultiEnv
 from wldm.envs.metaworld_scene import SceneLayout
 from wldm.envs.multitask import MultiTaskEnv
-from wldm.envs.tasks import get_suite
+from wldm.envs.registry import DEFAULT_SUITE, SuiteDefinition, suite_definition
 from wldm.envs.transforms import DemoVideo, RenderPixels, TaskProgress
 
 
@@ -29,7 +29,7 @@ def _info_reader(n_tasks: int, combo_length: int) -> default_info_dict_reader:
 
 
 def make_scene(
-    suite: str = "metaworld",
+    suite: str | SuiteDefinition = DEFAULT_SUITE,
     tasks: str = "DOBW",
     *,
     image_size: int = 64,
@@ -39,34 +39,22 @@ def make_scene(
     episode_plan: Sequence[tuple[str, int]] | None = None,
 ) -> MultiTaskEnv:
     """The gymnasium scene of one task combination of ``suite`` (arguments as :func:`make_env`)."""
-    spec = get_suite(suite)
-    spec.parse(tasks)
-    if suite == "metaworld":
-        return MetaWorldMultiEnv(
-            tasks=tasks,
-            max_episode_steps=max_episode_steps or DEFAULT_MAX_EPISODE_STEPS,
-            layout=layout or SceneLayout(),
-            camera=camera or DEFAULT_CAMERA,
-            width=image_size,
-            height=image_size,
-            episode_plan=episode_plan,
-        )
-    from wldm.envs.kitchen_multi import DEFAULT_MAX_EPISODE_STEPS as KITCHEN_STEPS
-    from wldm.envs.kitchen_multi import KitchenMultiEnv
-
+    definition = suite_definition(suite)
+    definition.tasks.parse(tasks)
+    scene = definition.scene_class()
+    kwargs = dict(tasks=tasks, max_episode_steps=max_episode_steps or definition.max_episode_steps,
+                  width=image_size, height=image_size, episode_plan=episode_plan)
+    if (camera or definition.camera) is not None:
+        kwargs["camera"] = camera or definition.camera
     if layout is not None:
-        raise ValueError("layout applies to the metaworld suite only")
-    return KitchenMultiEnv(
-        tasks=tasks,
-        max_episode_steps=max_episode_steps or KITCHEN_STEPS,
-        width=image_size,
-        height=image_size,
-        episode_plan=episode_plan,
-    )
+        if "layout" not in inspect.signature(scene).parameters:
+            raise ValueError(f"layout applies to scenes that take one (Meta-World's), not to {definition.name}'s")
+        kwargs["layout"] = layout
+    return scene(**kwargs)
 
 
 def env_transforms(
-    suite: str,
+    suite: str | SuiteDefinition,
     *,
     pixels: bool = False,
     image_size: int = 64,
@@ -83,8 +71,8 @@ def env_transforms(
     """
     transforms = [InitTracker(), DoubleToFloat(in_keys=["observation"])]
     if pixels:
-        default_camera = DEFAULT_CAMERA if suite == "metaworld" else None
-        transforms.append(RenderPixels(camera=camera or default_camera, height=image_size, width=image_size))
+        camera = camera or suite_definition(suite).camera
+        transforms.append(RenderPixels(camera=camera, height=image_size, width=image_size))
     if demos is not None:
         transforms.append(
             DemoVideo(demos, num_frames=demo_frames, seed=demo_seed, sequential=demo_sequential, per_env=per_env_demos)
@@ -94,7 +82,7 @@ def env_transforms(
 
 
 def make_env(
-    suite: str = "metaworld",
+    suite: str | SuiteDefinition = DEFAULT_SUITE,
     tasks: str = "DOBW",
     *,
     pixels: bool = False,
@@ -119,13 +107,15 @@ def make_env(
     (``[3, image_size, image_size]`` uint8) and ``("demo", ...)``.
 
     Args:
-        suite: ``"metaworld"`` or ``"kitchen"`` (Franka Kitchen).
+        suite: a registered suite's name (``"metaworld"``, ``"kitchen"``: Franka Kitchen), or its
+            :class:`~wldm.envs.registry.SuiteDefinition` (what worker processes are given, so that they
+            import a user's suite module by unpickling it).
         tasks: the combination, e.g. ``"DOBW"``.
         pixels: render a frame into ``"pixels"`` at every step.
         image_size: side of the rendered frame.
-        camera: render camera (default ``"wldm_front"``).
+        camera: render camera (default: the suite's, ``"wldm_front"`` for Meta-World).
         seed: seed of the object jitter (``env.set_seed``).
-        max_episode_steps: step budget (default 1000: the expert needs 485 on average, at most ~800).
+        max_episode_steps: step budget (default: the suite's, 1000 for Meta-World).
         demos: if given, a :class:`DemoVideo` attaches one of them at every reset.
         demo_frames: frames per demonstration video.
         demo_seed: seed of the choice of demonstration.
@@ -136,7 +126,7 @@ def make_env(
             (``tasks`` is then only the first episode's combination).
         device: device of the tensordicts.
     """
-    spec = get_suite(suite)
+    spec = suite_definition(suite).tasks
     scene = make_scene(suite, tasks, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps,
                        layout=layout, episode_plan=episode_plan)
     base = GymWrapper(scene, device=device)

@@ -35,142 +35,30 @@ the expert recovers, are what a learner's own errors lead to.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 from typing import Iterator
 
 import numpy as np
 
 from wldm.envs.kitchen_control import (
     ARM_DOF,
-    FRONT,
     REST_POSTURE,
     KitchenKinematics,
     PoseController,
     orientation_error,
     rotation,
 )
+from wldm.envs.kitchen_expert_config import KitchenExpertConfig
+from wldm.envs.kitchen_tasks import OPEN, Command, KitchenTaskMotions
 from wldm.envs.scripted import ScriptedExpertPolicy
 from wldm.envs.tasks import KITCHEN
 
-OPEN, CLOSED = 1.0, -1.0
-_Z = np.array([0.0, 0.0, 1.0])
-_Y = np.array([0.0, 1.0, 0.0])
-# Kettle goal (gymnasium-robotics OBS_ELEMENT_GOALS["kettle"]): on the top-left burner.
-KETTLE_GOAL = np.array([-0.23, 0.75, 1.62])
-BOTTOM_KNOB_PITCH = -0.3  # rad about the finger axis: keeps wrist joint 6 off its limit at the low knob
 HOME_STEP = 0.09  # rad per step of the joint-space homing between tasks
 HOME_TOL = 0.25  # homing stops within this many rad of the initial pose on every joint
 TRANSIT_Y = 0.5  # hand depth (m) of the via point between tasks near the panel
-# Doors: approach angle off the normal (rad), hand turn as a fraction of the door's, lead of the target (rad).
-MICROWAVE_ANGLE = 0.35
-MICROWAVE_TURN = 0.3
-MICROWAVE_VIA = np.array([-0.06, -0.28, 0.05])  # detour left of and in front of the kettle, from the pre-grasp
-HINGE_ANGLE = 0.0
-DOOR_LEAD = 0.2
-HINGE_TURN = 0.4
 STALL_RAD = 0.01  # arm motion (rad, norm over the 7 joints) in one step below which a reach counts as stalled
 
 
-@dataclass(frozen=True)
-class KitchenExpertConfig:
-    """Per-episode randomness of the Kitchen expert, and where it approaches the doors.
-
-    Attributes:
-        speed_range: factor on the controller's speed limits, drawn per episode.
-        offset_std: std (m) of per-episode offsets of grasp and pre-grasp points.
-        aim_jitter: half-width of the uniform jitter of articulation aims (fraction of the motion).
-        noise_std: std (m) of the slowly varying noise added to position targets (transit moves).
-        noise_corr: AR(1) correlation of that noise from step to step.
-        dart_std: std (m per step) of the perturbation of the hand's velocity added to the
-            executed command (DART), through the arm's Jacobian: the hand is pushed off its path
-            without turning, and the arm's posture (its null space) is left alone; the gripper is
-            never perturbed.
-        dart_corr: AR(1) correlation of that perturbation from step to step.
-        dart_scope: ``"free"``: perturb only free-space moves (transits, coarse reaches, homing), where
-            the expert recovers before it touches anything; ``"all"``: every step, grasps and
-            articulations included.
-        dart_fade: distances (m) between which the perturbation fades in linearly, measured from
-            the hand to the nearer of the free-space move's target and the last place the hand was
-            unperturbed (the object it just left): none nearer than the first (a perturbed hand
-            knocks the doors, knobs and kettle it is near), in full beyond the second.
-        posture_dart_std: std (rad per step) of a perturbation of the arm's posture added to the executed
-            command on every step: a joint step projected into the null space of the hand's Jacobian, so
-            the hand's pose does not move (to first order) while the elbow wanders off the expert's
-            posture; the clean label carries the controller's pull back towards the rest posture. It
-            covers postures a learner's imprecise fit drifts into (its joints leave the demonstrations
-            while its hand stays within centimetres of them). 0: off (results/notes/kitchen.md gives what
-            other values did).
-        posture_dart_corr: AR(1) correlation of that perturbation from step to step.
-        clean_labels: label each step with the expert's action without noise (``False``: the
-            executed, noisy action).
-        microwave_pregrasp: range (m) of the microwave's pre-grasp distance from its handle, drawn
-            per episode. Beyond about 8 cm the arm meets its shoulder and wrist limits and stops short,
-            and the expert pushes on with a still arm: a wait the state does not show, which a learner
-            copies as a stall.
-        hinge_grasp_tol: how close (m) the hand comes to the hinge cabinet's handle before it closes
-            the fingers. Too tight a tolerance makes the hand creep the last millimetre at a fraction of
-            a millimetre per step, the same hidden wait.
-        door_settle: at the doors' pre-grasp, slow down and settle within 6 mm before turning in to
-            the handle (``False``: turn in once within 3 cm, without slowing; when to turn in then
-            no longer hangs on millimetres of a per-episode point).
-        light_aim: the light switch lever's aim (rad, from 0), pushed at full lead. The task is done
-            past about -0.39; the articulation stops within 0.02 rad of the aim (jittered by ``aim_jitter``),
-            so an aim nearer than -0.45 could stop short of it. A far aim with a lead that shrinks near it
-            makes the lever creep after the task is done, the arm nearly still: a push that a learner
-            copies where it moves nothing.
-    """
-
-    speed_range: tuple[float, float] = (0.85, 1.1)
-    offset_std: float = 0.003
-    aim_jitter: float = 0.05
-    noise_std: float = 0.004
-    noise_corr: float = 0.9
-    dart_std: float = 0.0
-    dart_corr: float = 0.8
-    dart_scope: str = "free"
-    dart_fade: tuple[float, float] = (0.05, 0.15)
-    posture_dart_std: float = 0.0
-    posture_dart_corr: float = 0.9
-    microwave_pregrasp: tuple[float, float] = (0.05, 0.07)
-    hinge_grasp_tol: float = 0.01
-    door_settle: bool = True
-    light_aim: float = -0.5
-
-    def __post_init__(self) -> None:
-        if self.dart_scope not in ("free", "all"):
-            raise ValueError(f"dart_scope must be 'free' or 'all', got {self.dart_scope!r}")
-        if self.dart_std < 0 or not 0 <= self.dart_corr < 1:
-            raise ValueError(f"dart_std must be >= 0 and dart_corr in [0, 1), got {self.dart_std}, {self.dart_corr}")
-        if self.posture_dart_std < 0 or not 0 <= self.posture_dart_corr < 1:
-            raise ValueError(f"posture_dart_std must be >= 0 and posture_dart_corr in [0, 1), got "
-                             f"{self.posture_dart_std}, {self.posture_dart_corr}")
-        lo, hi = self.microwave_pregrasp
-        if not 0 < lo <= hi:
-            raise ValueError(f"microwave_pregrasp must be (low, high) distances with 0 < low <= high, got "
-                             f"{self.microwave_pregrasp}")
-        if self.hinge_grasp_tol <= 0:
-            raise ValueError(f"hinge_grasp_tol must be > 0 (m), got {self.hinge_grasp_tol}")
-        if not -0.7 <= self.light_aim <= -0.45:
-            raise ValueError(f"light_aim must be in [-0.7, -0.45] rad (the task is done past about -0.39, "
-                             f"the lever ends near -0.7), got {self.light_aim}")
-    clean_labels: bool = True
-
-
-@dataclass
-class Command:
-    """One step's end-effector command."""
-
-    pos: np.ndarray
-    rot: np.ndarray
-    grip: float
-    speed: float = 1.0
-    free_axis: int | None = None  # hand axis left free to rotate about
-    noisy: bool = False  # add the episode's action noise (transit moves only)
-    perturb: bool = False  # a free-space move that DART may perturb (approaches, transits; not leaving an object)
-    joints: np.ndarray | None = None  # joint-space target [7] instead of the pose (homing)
-
-
-class KitchenExpert:
+class KitchenExpert(KitchenTaskMotions):
     """One episode's scripted expert (observation in, action out).
 
     Args:
@@ -458,126 +346,6 @@ class KitchenExpert:
             return itertools.chain(self._home(), self._task_motion(task))
         return self._task_motion(task)
 
-    def _task_motion(self, task: int) -> Iterator[Command]:
-        name = KITCHEN.task_names[task]
-        return {
-            "microwave": self._microwave,
-            "kettle": self._kettle,
-            "bottom burner": lambda: self._burner("knob_Joint_2", "knob 2", "knob2_site", BOTTOM_KNOB_PITCH),
-            "top burner": lambda: self._burner("knob_Joint_4", "knob 4", "knob4_site"),
-            "light switch": self._light,
-            "slide cabinet": self._slide,
-            "hinge cabinet": self._hinge,
-        }[name]()
-
-    def _door(
-        self, joint: str, body: str, handle_site: str, aim: float, side: float, angle: float,
-        free_axis: int | None = 1, turn_fraction: float = 1.0, via: np.ndarray | None = None,
-        pre_range: tuple[float, float] = (0.08, 0.11), grasp_tol: float = 0.006,
-    ) -> Iterator[Command]:
-        """Grasp a door's vertical handle and swing the door about its hinge.
-
-        The hand approaches at ``angle`` (rad) from the door's inward normal, turned
-        towards the hinge (``side`` = +1 when the hinge is at the door's -x end, -1 at
-        its +x end), and while the door swings it turns by ``turn_fraction`` of the
-        door's rotation, so the pull comes to press on a finger instead of relying on
-        friction alone.  ``free_axis`` leaves that hand axis free (1: pitch about the
-        fingers); ``via`` is a detour (offset from the pre-grasp) passed on the way; ``pre_range``:
-        the pre-grasp's distance (m) from the handle, drawn per episode; ``grasp_tol``: how close (m)
-        to the grasp point the hand comes before the fingers close.
-        """
-        kin = self.kin
-        handle = kin.site(handle_site) + self._jitter()
-        _, door_r = kin.body_pose(body)
-        inward = door_r[:, 1]  # into the door's face, away from the robot
-        yaw0 = float(np.arctan2(-inward[0], inward[1]))  # rotation about z taking +y (FRONT's approach) to it
-        rot = rotation(_Z, yaw0 + side * angle) @ FRONT
-        approach = rot[:, 2]
-        center = handle - approach * 0.012
-        pre = center - approach * self._rng.uniform(*pre_range)
-        if via is not None:  # a fixed detour, e.g. around the kettle on the way to the microwave
-            yield from self._reach(pre + via + self._jitter(2.0), rot, OPEN, tol=0.04, ang_tol=0.4, free_axis=free_axis)
-        yield from self._pregrasp(pre, rot, OPEN, free_axis, settle=self.config.door_settle)
-        yield from self._reach(center, rot, OPEN, tol=grasp_tol, ang_tol=0.06, speed=0.6, free_axis=free_axis)
-        yield from self._hold(CLOSED, 3)
-        yield from self._articulate(joint, body, aim, CLOSED, lead=DOOR_LEAD, follow="object", free_axis=free_axis,
-                                    turn_fraction=turn_fraction)
-        yield from self._hold(OPEN, 2)
-        yield from self._retreat(0.08)
-
-    def _microwave(self) -> Iterator[Command]:
-        start = self.kin.joint_q("microwave")
-        yield from self._door("microwave", "microdoorroot", "microhandle_site", self._aim(start, -0.8), side=1.0,
-                              angle=MICROWAVE_ANGLE, turn_fraction=MICROWAVE_TURN, via=MICROWAVE_VIA,
-                              pre_range=self.config.microwave_pregrasp)
-
-    def _hinge(self) -> Iterator[Command]:
-        start = self.kin.joint_q("right_hinge_cabinet")
-        yield from self._door("right_hinge_cabinet", "hingerightdoor", "hinge_site2", self._aim(start, 1.4), side=-1.0,
-                              angle=HINGE_ANGLE, free_axis=None, turn_fraction=HINGE_TURN,
-                              grasp_tol=self.config.hinge_grasp_tol)
-
-    def _burner(self, joint: str, body: str, site: str, pitch: float = 0.0) -> Iterator[Command]:
-        kin = self.kin
-        knob = kin.site(site) + self._jitter()
-        rot = rotation(np.array([1.0, 0.0, 0.0]), pitch) @ FRONT  # pitched about the finger axis
-        pre = knob - rot[:, 2] * self._rng.uniform(0.08, 0.11)
-        yield from self._pregrasp(pre, rot, OPEN, tol=0.005)
-        yield from self._insert(knob - rot[:, 2] * 0.045, rot, OPEN)
-        yield from self._hold(CLOSED, 3)
-        yield from self._articulate(joint, body, self._aim(kin.joint_q(joint), -1.0), CLOSED, lead=0.12, follow="hand")
-        yield from self._hold(OPEN, 2)
-        yield from self._retreat(0.08)
-        hand, _ = kin.ee_pose()  # clear of the knob: untwist the wrist before the next task
-        yield from self._reach(hand, rot, OPEN, tol=0.03, ang_tol=0.25, max_steps=12, perturb=False)
-
-    def _light(self) -> Iterator[Command]:
-        kin = self.kin
-        tip = kin.site("light_site") + self._jitter()
-        rot = FRONT
-        side = np.array([0.045, -0.03, 0.0])  # right of the lever, fingertips at its tip
-        pre = tip + side + np.array([0.03, -0.06, 0.0])
-        yield from self._transit(pre, rot, CLOSED)
-        yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12)
-        yield from self._insert(tip + side, rot, CLOSED)
-        aim = self._aim(kin.joint_q("light_switch"), self.config.light_aim)
-        yield from self._articulate("light_switch", "lightswitchroot", aim, CLOSED, lead=0.3, full_lead=True)
-        yield from self._retreat(0.06, CLOSED)
-
-    def _slide(self) -> Iterator[Command]:
-        kin = self.kin
-        handle = kin.site("slide_site") + self._jitter()
-        rot = FRONT
-        side = np.array([-0.05, -0.02, 0.0])  # left of the handle
-        pre = handle + side + np.array([-0.02, -0.06, 0.0])
-        yield from self._transit(pre, rot, CLOSED, free_axis=2)
-        yield from self._reach(pre, rot, CLOSED, tol=0.02, ang_tol=0.12, free_axis=2)
-        yield from self._insert(handle + side, rot, CLOSED, free_axis=2)
-        yield from self._articulate("slide_cabinet", "slidelink", self._aim(kin.joint_q("slide_cabinet"), 0.38),
-                                    CLOSED, lead=0.05, hinge=False, free_axis=2)
-        yield from self._retreat(0.06, CLOSED, free_axis=2)
-
-    def _kettle(self) -> Iterator[Command]:
-        kin = self.kin
-        handle = kin.site("kettle_site") + self._jitter()
-        rot = rotation(_Y, -np.pi / 2) @ FRONT  # fingers close vertically around the horizontal handle
-        pre = handle - _Y * self._rng.uniform(0.08, 0.11)
-        yield from self._pregrasp(pre, rot, OPEN)
-        yield from self._insert(handle - _Y * 0.02, rot, OPEN)
-        yield from self._hold(CLOSED, 4)
-        kettle_p, _ = kin.body_pose("kettle")
-        hand_p, _ = kin.ee_pose()
-        grasp = hand_p - kettle_p  # hand relative to the kettle's base
-        lift = np.array([0.0, 0.0, self._rng.uniform(0.05, 0.07)])
-        goal = KETTLE_GOAL + np.array([*self._jitter(2.0)[:2], 0.0])
-        yield from self._reach(hand_p + lift, rot, CLOSED, tol=0.015, ang_tol=0.1, speed=0.6)
-        yield from self._reach(goal + grasp + lift, rot, CLOSED, tol=0.015, ang_tol=0.1, speed=0.8)
-        yield from self._reach(goal + grasp + np.array([0, 0, 0.01]), rot, CLOSED, tol=0.01, ang_tol=0.1, speed=0.5)
-        yield from self._hold(OPEN, 2)
-        yield from self._retreat(0.12)
-        hand, _ = kin.ee_pose()  # clear the kettle's handle before the arm moves on
-        yield from self._reach(hand + _Z * 0.12, rot, OPEN, tol=0.03, ang_tol=0.3, max_steps=12, perturb=False)
-
 
 class KitchenExpertPolicy(ScriptedExpertPolicy):
     """The Kitchen expert as a TorchRL policy (``td -> td`` writing the executed ``"action"`` [9], its clean
@@ -585,10 +353,11 @@ class KitchenExpertPolicy(ScriptedExpertPolicy):
     :class:`~wldm.envs.scripted.ScriptedExpertPolicy`."""
 
     action_dim = 9
+    config_class = KitchenExpertConfig
     separate_labels = True
 
     def __init__(self, seed: int | None = None, config: KitchenExpertConfig | None = None) -> None:
-        super().__init__(seed=seed, config=KitchenExpertConfig() if config is None else config)
+        super().__init__(seed=seed, config=config)
 
     def make_expert(self, order: np.ndarray, seed: int | np.random.SeedSequence) -> KitchenExpert:
         return KitchenExpert(order, seed=seed, config=self.config)

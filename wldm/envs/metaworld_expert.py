@@ -76,15 +76,15 @@ class MetaWorldExpert:
     """One episode's scripted expert (NumPy in, NumPy out).
 
     Args:
-        tasks: the order to perform, e.g. ``"DOBW"`` or task ids.
+        tasks: the order to perform, e.g. ``"DOBW"`` or task ids (one or more of the scene's four).
         seed: seed of this episode's randomness.
         config: randomness settings.
     """
 
     def __init__(self, tasks: str | np.ndarray, seed: int | np.random.SeedSequence | None = None, config: ExpertConfig = ExpertConfig()):
-        if isinstance(tasks, str):
-            tasks = METAWORLD.parse(tasks)
-        self.tasks = np.asarray(METAWORLD.parse(list(tasks)), dtype=np.int64)
+        # one or more of the scene's tasks: a suite of a few of them reuses this expert (README "Add a suite")
+        ids = METAWORLD.parse(tasks if isinstance(tasks, str) else [int(t) for t in tasks], any_length=True)
+        self.tasks = np.asarray(ids, dtype=np.int64)
         self.config = config
         rng = np.random.default_rng(seed)
         self._rng = rng
@@ -141,9 +141,10 @@ class MetaWorldExpertPolicy(ScriptedExpertPolicy):
     """
 
     action_dim = 4
+    config_class = ExpertConfig
 
     def __init__(self, seed: int | None = None, config: ExpertConfig | None = None) -> None:
-        super().__init__(seed=seed, config=ExpertConfig() if config is None else config)
+        super().__init__(seed=seed, config=config)
 
     @property
     def separate_labels(self) -> bool:

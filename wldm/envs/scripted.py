@@ -11,7 +11,8 @@ from tensordict.nn import TensorDictModuleBase
 class ScriptedExpertPolicy(TensorDictModuleBase):
     """A suite's scripted expert as a TorchRL policy: ``td -> td`` writing ``"action"`` and ``"current_task"``.
 
-    Subclasses give the suite's ``action_dim`` and :meth:`make_expert` (and default the ``config``)
+    Subclasses give the suite's ``action_dim``, :meth:`make_expert` and ``config_class`` (the dataclass of the
+    expert's settings; ``config=None`` is its defaults)
     (:class:`~wldm.envs.metaworld_expert.MetaWorldExpertPolicy`,
     :class:`~wldm.envs.kitchen_expert.KitchenExpertPolicy`).
 
@@ -37,6 +38,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
 
     in_keys = ["observation", "task_completed", "task_order", "is_init", "episode_seed"]
     action_dim: int
+    config_class: type
     separate_labels: bool = False
 
     @property
@@ -51,7 +53,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         super().__init__()
         self._base_seed = 0 if seed is None else int(seed)
         self._seeds = np.random.default_rng(seed)
-        self.config = config
+        self.config = self.config_class() if config is None else config
         self._experts: list = []
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

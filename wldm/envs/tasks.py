@@ -145,15 +145,12 @@ KITCHEN = Suite(
     ),
 )
 
-SUITES: dict[str, Suite] = {s.name: s for s in (METAWORLD, KITCHEN)}
-
-
 def get_suite(name: str) -> Suite:
-    """Look a suite up by name (``"metaworld"`` or ``"kitchen"``)."""
-    try:
-        return SUITES[name]
-    except KeyError:
-        raise ValueError(f"unknown suite {name!r}; expected one of {sorted(SUITES)}") from None
+    """The task set of the registered suite ``name`` (``"metaworld"``, ``"kitchen"``, or a user's:
+    :func:`wldm.envs.registry.register_suite`)."""
+    from wldm.envs.registry import suite_definition
+
+    return suite_definition(name).tasks
 
 
 def ordered_success_count(completion_step: np.ndarray, demo_tasks: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from tqdm.auto import tqdm
 
 from wldm.atomic import atomic_path, write_json_atomic, write_text_atomic
 from wldm.collectors import shutdown_collector
+from wldm.envs.registry import DEFAULT_SUITE, suite_definition
 from wldm.envs.tasks import Suite, get_suite
 
 
@@ -134,7 +135,6 @@ class EvalReport:
         return out
 
 
-DEFAULT_DATASETS = {"metaworld": "data/mw", "kitchen": "data/kitchen"}
 BACKENDS = ("batched", "serial", "parallel")
 
 
@@ -200,13 +200,13 @@ def evaluate(
     policy,
     dataset=None,
     *,
-    suite: str = "metaworld",
+    suite: str | None = None,
     combos: str | list[str] = "test",
     videos_per_combo: int = 3,
     runs_per_video: int = 10,
     frames: str = "state",
     video_frames: int = 64,
-    max_episode_steps: int = 1000,
+    max_episode_steps: int | None = None,
     seed: int = 0,
     parallel: bool = False,
     backend: str | None = None,
@@ -220,12 +220,15 @@ def evaluate(
 
     Args:
         policy: a TorchRL policy reading ``("demo", "video")`` (e.g. ``parts.policy()``).
-        dataset: a :class:`~wldm.data.DemoDataset` or its path (default ``data/mw`` for
+        dataset: a :class:`~wldm.data.DemoDataset` or its path (default: the suite's, ``data/mw`` for
             Meta-World); videos come from its test split (held-out combinations), or its
             train split for training combinations.
+        suite: the dataset's registered suite (:func:`wldm.envs.register_suite`; ``None``: the dataset's, or
+            Meta-World's when no dataset is given).
         combos: ``"test"`` (the dataset's held-out combinations: the suite's, or those of
             its named re-split), ``"train"``, or a list.
         videos_per_combo, runs_per_video: the protocol (paper: 3 x 10).
+        max_episode_steps: the step budget (``None``: the one the dataset was collected with).
         parallel: shorthand for ``backend="parallel"``.
         backend: ``"batched"`` (default), ``"serial"`` or ``"parallel"`` (see the module doc).
         workers: processes of a ``MultiSyncCollector`` sharing the slots (``1``: this process).
@@ -236,83 +239,128 @@ def evaluate(
         frames_per_batch: collector steps per env between result checks (default 100,
             10 for pixel videos: the collector stores the conditioning video at every step).
     """
-    spec = get_suite(suite)
+    dataset, definition = dataset_and_suite(dataset, suite)
+    backend = backend or ("parallel" if parallel else "batched")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    plan = plan_episodes(dataset, combos, videos_per_combo, runs_per_video, frames, seed, envs_per_combo)
+    if max_episode_steps is None:
+        max_episode_steps = int(dataset.meta.get("config", {}).get("max_episode_steps") or definition.max_episode_steps)
+    # worker processes get the definition: unpickling it imports a user's suite module
+    shared = dict(suite=definition, max_episode_steps=max_episode_steps, demo_frames=video_frames,
+                  demo_sequential=True)
+    if hasattr(policy, "reset"):
+        policy.reset()
+    if frames_per_batch is None:
+        frames_per_batch = 10 if frames == "pixels" else 100
+    report = EvalReport(definition.name, plan.combos, label=label)
+    collector = make_collector(policy, plan.slots, shared, backend, workers, frames_per_batch)
+    return run_episodes(collector, plan, definition.tasks, report, progress)
+
+
+def run_episodes(collector, plan: EpisodePlan, spec: Suite, report: EvalReport, progress: bool) -> EvalReport:
+    """Run ``plan`` through ``collector`` (shut down after), its episodes recorded in ``report``, sorted by
+    combination, video and run."""
+    bar = tqdm(total=plan.n_episodes, desc=f"eval {report.label}", disable=not progress, unit="episode")
+    t0 = time.perf_counter()
+    try:
+        # inference mode: no autograd bookkeeping in the policy nor in the collector's buffers
+        with torch.inference_mode():
+            tally_episodes(collector, plan, spec, report, bar, t0)
+    finally:
+        shutdown_collector(collector)
+        bar.close()
+    report.episodes.sort(key=lambda e: (plan.combos.index(e["combo"]), e["video"], e["run"]))
+    report.seconds = time.perf_counter() - t0
+    return report
+
+
+def dataset_and_suite(dataset, suite: str | None):
+    """``(dataset, its suite's definition)``: ``dataset`` loaded if a path (``None``: the suite's default
+    dataset, Meta-World's without a suite), and refused if it is not of ``suite``."""
     if dataset is None or isinstance(dataset, (str, Path)):
         from wldm.data import load_dataset
 
-        dataset = load_dataset(dataset or DEFAULT_DATASETS[suite])
-    if dataset.suite != suite:
+        dataset = load_dataset(dataset or suite_definition(suite or DEFAULT_SUITE).default_dataset)
+    if suite is not None and dataset.suite != suite:
         raise ValueError(f"the dataset is of suite {dataset.suite!r}, not {suite!r}")
+    return dataset, suite_definition(dataset.suite)
+
+
+@dataclass
+class EpisodePlan:
+    """The episodes of an evaluation, laid out over env slots: per slot its ``make_env`` arguments (its
+    combination, episode seeds and demonstration videos), its ``(video, run)`` episodes in order, and its
+    combination."""
+
+    combos: list[str]
+    slots: list[dict] = field(default_factory=list)
+    episodes: list[list[tuple[int, int]]] = field(default_factory=list)  # per slot
+    slot_combo: list[str] = field(default_factory=list)
+
+    @property
+    def n_episodes(self) -> int:
+        return sum(len(e) for e in self.episodes)
+
+
+def plan_episodes(dataset, combos: str | list[str], videos_per_combo: int, runs_per_video: int, frames: str,
+                  seed: int, envs_per_combo: int | None) -> EpisodePlan:
+    """Each combination's ``videos_per_combo x runs_per_video`` episodes (arguments as :func:`evaluate`), in
+    contiguous shares over ``envs_per_combo`` slots (``None``: one per video); episode seeds depend only on
+    ``(seed, combination index, video, run)``, so the layout does not change which episodes run."""
+    spec = get_suite(dataset.suite)
     if combos in ("test", "train"):
         combos = split_combos(dataset, combos)
     combos = [spec.format(spec.parse(c)) for c in combos]
     if videos_per_combo <= 0 or runs_per_video <= 0:
         raise ValueError("videos_per_combo and runs_per_video must be positive")
-    backend = backend or ("parallel" if parallel else "batched")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     per_combo = videos_per_combo if envs_per_combo is None else int(envs_per_combo)
     if not 1 <= per_combo <= videos_per_combo * runs_per_video:
         raise ValueError(f"envs_per_combo must be in [1, videos x runs = {videos_per_combo * runs_per_video}], "
                          f"got {envs_per_combo}")
-    slots, plans, slot_combo = [], [], []
+    plan = EpisodePlan(combos)
     for ci, c in enumerate(combos):
         split = dataset.test if c in dataset.test.combos else dataset.train
         videos = split.demo_videos(frames=frames, combo=c)
         if len(videos) < videos_per_combo:
             raise ValueError(f"{c}: the dataset has {len(videos)} demonstrations, {videos_per_combo} requested")
-        plan = [(v, r) for v in range(videos_per_combo) for r in range(runs_per_video)]
-        for share in split_slots(len(plan), per_combo):
-            part = [plan[i] for i in share]
-            plans.append(part)
-            slot_combo.append(c)
-            slots.append(
-                dict(tasks=c, episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in part],
-                     demos=[videos[v] for v, _ in part])
-            )
-    shared = dict(suite=suite, max_episode_steps=max_episode_steps, demo_frames=video_frames, demo_sequential=True)
-    if hasattr(policy, "reset"):
-        policy.reset()
-    if frames_per_batch is None:
-        frames_per_batch = 10 if frames == "pixels" else 100
-    collector = make_collector(policy, slots, shared, backend, workers, frames_per_batch)
-    n_slots = len(slots)
-    report = EvalReport(suite, combos, label=label)
+        runs = [(v, r) for v in range(videos_per_combo) for r in range(runs_per_video)]
+        for share in split_slots(len(runs), per_combo):
+            part = [runs[i] for i in share]
+            plan.episodes.append(part)
+            plan.slot_combo.append(c)
+            plan.slots.append(dict(tasks=c, episode_plan=[(c, episode_seed(seed, ci, v, r)) for v, r in part],
+                                   demos=[videos[v] for v, _ in part]))
+    return plan
+
+
+def tally_episodes(collector, plan: EpisodePlan, spec: Suite, report: EvalReport, bar, t0: float) -> None:
+    """Read ``collector``'s batches until every slot has run its planned episodes; append one record per
+    episode to ``report.episodes`` (its combination, video, run, counts, steps and completion order)."""
+    n_slots = len(plan.slots)
     finished = [0] * n_slots
     steps_in_episode = [0] * n_slots
-    total = sum(len(p) for p in plans)
-    bar = tqdm(total=total, desc=f"eval {label}", disable=not progress, unit="episode")
-    t0 = time.perf_counter()
-    try:
-        # inference mode: no autograd bookkeeping in the policy nor in the collector's buffers
-        with torch.inference_mode():
-            for batch in collector:
-                report.batch_seconds.append(time.perf_counter() - t0)
-                done = batch["next", "done"].reshape(n_slots, -1)  # [slots, T]
-                ordered = batch["next", "success_count"].reshape(n_slots, -1)
-                sets = batch["next", "set_count"].reshape(n_slots, -1)
-                completion = batch["next", "task_completion_step"].reshape(n_slots, done.shape[1], -1)  # [slots, T, tasks]
-                for w in range(n_slots):
-                    last = -1
-                    for t in done[w].nonzero().flatten().tolist():
-                        steps_in_episode[w] += t - last
-                        last = t
-                        if finished[w] < len(plans[w]):
-                            v, r = plans[w][finished[w]]
-                            report.episodes.append(
-                                {"combo": slot_combo[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
-                                 "set": int(sets[w, t]), "steps": steps_in_episode[w],
-                                 "completed": completion_order(completion[w, t], spec)}
-                            )
-                            bar.update(1)
-                        finished[w] += 1
-                        steps_in_episode[w] = 0
-                    steps_in_episode[w] += done.shape[1] - 1 - last
-                if all(f >= len(p) for f, p in zip(finished, plans)):
-                    break
-    finally:
-        shutdown_collector(collector)
-        bar.close()
-    report.episodes.sort(key=lambda e: (combos.index(e["combo"]), e["video"], e["run"]))
-    report.seconds = time.perf_counter() - t0
-    return report
+    for batch in collector:
+        report.batch_seconds.append(time.perf_counter() - t0)
+        done = batch["next", "done"].reshape(n_slots, -1)  # [slots, T]
+        ordered = batch["next", "success_count"].reshape(n_slots, -1)
+        sets = batch["next", "set_count"].reshape(n_slots, -1)
+        completion = batch["next", "task_completion_step"].reshape(n_slots, done.shape[1], -1)  # [slots, T, tasks]
+        for w in range(n_slots):
+            last = -1
+            for t in done[w].nonzero().flatten().tolist():
+                steps_in_episode[w] += t - last
+                last = t
+                if finished[w] < len(plan.episodes[w]):
+                    v, r = plan.episodes[w][finished[w]]
+                    report.episodes.append(
+                        {"combo": plan.slot_combo[w], "video": v, "run": r, "ordered": int(ordered[w, t]),
+                         "set": int(sets[w, t]), "steps": steps_in_episode[w],
+                         "completed": completion_order(completion[w, t], spec)}
+                    )
+                    bar.update(1)
+                finished[w] += 1
+                steps_in_episode[w] = 0
+            steps_in_episode[w] += done.shape[1] - 1 - last
+        if all(f >= len(e) for f, e in zip(finished, plan.episodes)):
+            return

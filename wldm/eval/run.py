@@ -29,20 +29,7 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
     if cfg.threads:
         torch.set_num_threads(int(cfg.threads))
     parts = parts_from_checkpoint(state, cfg.get("imports"), bool(cfg.get("trust_imports", False)))
-    # the held-out set the checkpoint was trained against, unless the eval names another
-    split = cfg.get("split") or state["config"].get("split")
-    dataset = load_dataset(cfg.dataset or state["config"]["dataset"], split=split)
-    if dataset.hash != state["dataset_hash"]:
-        trained = state["config"]["dataset"]
-        if not cfg.get("allow_other_dataset", False):
-            raise ValueError(
-                f"checkpoint {cfg.checkpoint} trained on {trained} (suite {state['config']['env']['suite']!r}, hash "
-                f"{state['dataset_hash'][:12]}), not on {dataset.path} (suite {dataset.suite!r}, hash {dataset.hash[:12]}); "
-                f"evaluate on its own dataset, or pass allow_other_dataset=true (same suite, other demonstrations)")
-        if dataset.suite != state["config"]["env"]["suite"]:
-            raise ValueError(f"checkpoint {cfg.checkpoint} is a {state['config']['env']['suite']!r} policy; "
-                             f"{dataset.path} holds {dataset.suite!r} demonstrations")
-        print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
+    dataset = checkpoint_dataset(cfg, state)
     combos = cfg.combos if isinstance(cfg.combos, str) else list(cfg.combos)
     budget = int(cfg.max_episode_steps or dataset.meta["config"]["max_episode_steps"])
     policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=cfg.get("history"))
@@ -60,21 +47,10 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
         if history != parts.config.window:
             protocol["history"] = history
         report = evaluate(
-            policy,
-            dataset,
-            suite=dataset.suite,
-            combos=combos,
-            videos_per_combo=int(cfg.videos_per_combo),
-            runs_per_video=int(cfg.runs_per_video),
-            frames=parts.config.frames,
-            video_frames=parts.config.video_frames,
-            max_episode_steps=budget,
-            seed=int(cfg.seed),
-            parallel=bool(cfg.parallel),
-            backend=cfg.get("backend") or None,
-            workers=int(cfg.get("workers") or 1),
-            envs_per_combo=cfg.get("envs_per_combo"),
-            progress=bool(cfg.progress),
+            policy, dataset, suite=dataset.suite, combos=combos, videos_per_combo=int(cfg.videos_per_combo),
+            runs_per_video=int(cfg.runs_per_video), frames=parts.config.frames, video_frames=parts.config.video_frames,
+            max_episode_steps=budget, seed=int(cfg.seed), parallel=bool(cfg.parallel), backend=cfg.get("backend") or None,
+            workers=int(cfg.get("workers") or 1), envs_per_combo=cfg.get("envs_per_combo"), progress=bool(cfg.progress),
             label=state["method"],
         )
         report.provenance = evaluation_provenance(
@@ -83,36 +59,67 @@ def evaluate_checkpoint(cfg: DictConfig) -> EvalReport:
             seed=int(cfg.seed), protocol=protocol | {"combos": report.combos})
         report.save(out)
         if cfg.get("record_videos"):
-            from wldm.eval.video import demo_frames, record_rollout, side_by_side
-
-            for combo in report.combos[: int(cfg.record_videos)]:
-                split, index = first_demo(dataset, combo)
-                policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history)
-                ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
-                                    size=int(cfg.video_size), video_frames=parts.config.video_frames,
-                                    frames=parts.config.frames)
-                demo = demo_frames(split, index, size=int(cfg.video_size))
-                side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
-        probes = None
-        if cfg.get("diagnostics"):
-            from wldm.eval.diagnostics import bottleneck_noise, hv_diagnostics, video_dependence
-
-            probes = hv_diagnostics(parts, dataset, out)
-            print("h_v linear probes (held-out demos): " + ", ".join(
-                f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f};"
-                f" fitted on the training orders {v['fit_on_train_accuracy']:.2f}, state {v['state_fit_on_train_accuracy']:.2f})"
-                for k, v in probes.items()))
-            dependence = video_dependence(parts, dataset.test)
-            write_json_atomic(out / "video_dependence.json", dependence)
-            print("first action's change under another first task's video (held-out demos): " + ", ".join(
-                f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
-            if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
-                noise = bottleneck_noise(parts, dataset.test)
-                write_json_atomic(out / "bottleneck_noise.json", noise)
-                print(f"h_v at step 0 (held-out demos): posterior std {noise[0]['scale']:.3f}, first tasks apart by "
-                      f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
+            record_videos(cfg, parts, dataset, report.combos[: int(cfg.record_videos)], history, budget, out)
+        probes = run_diagnostics(parts, dataset, out) if cfg.get("diagnostics") else None
         log_results(cfg, report, probes, out, exp_name=f"{state['method']}-seed{state['seed']}-eval")
     return report
+
+
+def checkpoint_dataset(cfg: DictConfig, state: dict):
+    """The dataset ``cfg`` evaluates ``state`` on: its own (with the held-out set it trained against, unless
+    ``cfg.split`` names another), or ``cfg.dataset``, refused unless it is the same data or
+    ``allow_other_dataset`` lets other demonstrations of the same suite in."""
+    # the held-out set the checkpoint was trained against, unless the eval names another
+    split = cfg.get("split") or state["config"].get("split")
+    dataset = load_dataset(cfg.dataset or state["config"]["dataset"], split=split)
+    if dataset.hash != state["dataset_hash"]:
+        trained = state["config"]["dataset"]
+        if not cfg.get("allow_other_dataset", False):
+            raise ValueError(
+                f"checkpoint {cfg.checkpoint} trained on {trained} (suite {state['config']['env']['suite']!r}, hash "
+                f"{state['dataset_hash'][:12]}), not on {dataset.path} (suite {dataset.suite!r}, hash {dataset.hash[:12]}); "
+                f"evaluate on its own dataset, or pass allow_other_dataset=true (same suite, other demonstrations)")
+        if dataset.suite != state["config"]["env"]["suite"]:
+            raise ValueError(f"checkpoint {cfg.checkpoint} is a {state['config']['env']['suite']!r} policy; "
+                             f"{dataset.path} holds {dataset.suite!r} demonstrations")
+        print(f"note: evaluating on dataset {dataset.hash[:12]}, the checkpoint trained on {state['dataset_hash'][:12]}")
+    return dataset
+
+
+def record_videos(cfg: DictConfig, parts, dataset, combos: list[str], history, budget: int, out: Path) -> None:
+    """One rollout per combination of ``combos`` beside its first demonstration, ``out/videos/<combo>.<format>``."""
+    from wldm.eval.video import demo_frames, record_rollout, side_by_side
+
+    for combo in combos:
+        split, index = first_demo(dataset, combo)
+        policy = parts.policy(sample=bool(cfg.sample), seed=int(cfg.seed), history=history)
+        ro = record_rollout(policy, split, index, seed=int(cfg.seed), max_episode_steps=budget,
+                            size=int(cfg.video_size), video_frames=parts.config.video_frames,
+                            frames=parts.config.frames)
+        demo = demo_frames(split, index, size=int(cfg.video_size))
+        side_by_side(demo, ro["frames"], ro["success_count"], combo, out / "videos" / f"{combo}.{cfg.video_format}")
+
+
+def run_diagnostics(parts, dataset, out: Path) -> dict:
+    """``h_v``'s linear probes, the video dependence of the first action and (with several first tasks) the
+    bottleneck's noise against the spread of ``h_v``, printed and written to ``out``; returns the probes."""
+    from wldm.eval.diagnostics import bottleneck_noise, hv_diagnostics, video_dependence
+
+    probes = hv_diagnostics(parts, dataset, out)
+    print("h_v linear probes (held-out demos): " + ", ".join(
+        f"{k} task {v['accuracy']:.2f} (state alone {v['state_only_accuracy']:.2f}, majority {v['majority']:.2f};"
+        f" fitted on the training orders {v['fit_on_train_accuracy']:.2f}, state {v['state_fit_on_train_accuracy']:.2f})"
+        for k, v in probes.items()))
+    dependence = video_dependence(parts, dataset.test)
+    write_json_atomic(out / "video_dependence.json", dependence)
+    print("first action's change under another first task's video (held-out demos): " + ", ".join(
+        f"{task} {steps[0]['change']:.4f} (own error {steps[0]['own_mse']:.4f})" for task, steps in dependence.items()))
+    if len(dataset.test.episodes["tasks"][:, 0].unique()) > 1:
+        noise = bottleneck_noise(parts, dataset.test)
+        write_json_atomic(out / "bottleneck_noise.json", noise)
+        print(f"h_v at step 0 (held-out demos): posterior std {noise[0]['scale']:.3f}, first tasks apart by "
+              f"{noise[0]['between']:.3f}, demos of one first task by {noise[0]['within']:.3f}")
+    return probes
 
 
 def log_results(cfg: DictConfig, report: EvalReport, probes: dict | None, out: Path, exp_name: str) -> None:

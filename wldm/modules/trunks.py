@@ -26,8 +26,8 @@ from torch import nn
 
 from tensordict import TensorDict
 
-from wldm.modules.attention import (Block, Packing, attention_bias, causal_mask, key_mask, pack_bucket,
-                                   prefixed_causal_mask)
+from wldm.modules.attention import Block, attention_bias, causal_mask, key_mask
+from wldm.modules.prefix_cache import after_prefix, prefix_kv, prefixed, stack_kv, video_prefix
 
 TRUNKS: dict[str, type["Trunk"]] = {}
 
@@ -129,74 +129,6 @@ class Trunk(nn.Module):
         return self.forward(cache.get("video", None), cache.get("valid", None), obs, obs_mask, actions)[:, -1]
 
 
-def prefix_kv(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor,
-              bucket: int | None = None) -> list[torch.Tensor]:
-    """Per block, the keys/values ``[U, P, 2H]`` that causal ``blocks`` give the tokens after ``prefix``.
-
-    ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``; the prefix attends causally among
-    its valid tokens only, and padding tokens (a future segment past ``L``) skip the
-    per-token layers. ``bucket``: of the packed tokens (:class:`Packing`; ``None``: :func:`pack_bucket`).
-    """
-    packing = Packing(prefix_valid, pack_bucket(prefix) if bucket is None else bucket)
-    prefix_mask = attention_bias(causal_mask(prefix_valid), prefix.dtype)  # [U, 1, P, P]
-    tokens = packing.pack(prefix)  # [N, H]
-    last, kvs = len(blocks) - 1, []
-    for i, block in enumerate(blocks):
-        kv, tokens = block.prefix_step(tokens, packing, prefix_mask, update=i < last)
-        kvs.append(kv)
-    return kvs
-
-
-def after_prefix(blocks: nn.ModuleList, kvs, prefix_valid: torch.Tensor, x: torch.Tensor,
-                 valid: torch.Tensor, queries: slice | None = None) -> torch.Tensor:
-    """Causal ``blocks`` over ``[prefix, x]`` given the prefix's per-block :func:`prefix_kv` ``[B, P, 2H]``.
-
-    ``prefix_valid`` ``[B, P]``, ``x`` ``[B, S, H]``, ``valid`` ``[B, S]``; returns the ``x``
-    part ``[B, S, H]``, or only the positions ``queries`` of the last block. Keys/values of
-    ``P + S`` rows (a :func:`stack_kv` cache with scratch rows) take ``x``'s in their last ``S``.
-    """
-    mask = attention_bias(prefixed_causal_mask(prefix_valid, valid), x.dtype)  # [B, 1, S, P+S]
-    scratch = kvs[0].shape[1] == prefix_valid.shape[1] + x.shape[1]
-    last = len(blocks) - 1
-    for i, block in enumerate(blocks):
-        x = block.forward_after(x, kvs[i], mask, queries if i == last else None, scratch=scratch)
-    return x
-
-
-def stack_kv(kvs: list[torch.Tensor], scratch_tokens: int = 0) -> torch.Tensor:
-    """Per-block ``[B, P, 2H]`` -> one cache tensor ``[B, blocks, P + scratch_tokens, 2H]``; the scratch
-    rows take the keys and values of the tokens after the prefix at every :func:`after_prefix` call
-    (execution only). Read back per block with ``.unbind(1)`` (views)."""
-    B, P, C = kvs[0].shape
-    out = kvs[0].new_zeros(B, len(kvs), P + scratch_tokens, C)
-    for i, kv in enumerate(kvs):
-        out[:, i, :P] = kv
-    return out
-
-
-def _prefixed(blocks: nn.ModuleList, prefix: torch.Tensor, prefix_valid: torch.Tensor, x: torch.Tensor,
-              valid: torch.Tensor, index: torch.Tensor | None, queries: slice | None = None) -> torch.Tensor:
-    """Causal blocks over ``[prefix[index], x]``, each distinct prefix computed once; returns the ``x`` part.
-
-    ``prefix`` ``[U, P, H]``, ``prefix_valid`` ``[U, P]``, ``x`` ``[B, S, H]``, ``valid``
-    ``[B, S]``, ``index`` ``[B]`` (``None``: ``U == B``, row ``b`` has prefix ``b``); ``queries``:
-    the positions of ``x`` the last block computes (see :func:`after_prefix`).
-    """
-    kvs = prefix_kv(blocks, prefix, prefix_valid)  # per block [U, P, 2H]
-    if index is not None:
-        kvs, prefix_valid = [kv.index_select(0, index) for kv in kvs], prefix_valid.index_select(0, index)
-    return after_prefix(blocks, kvs, prefix_valid, x, valid, queries)
-
-
-def _prefix(video: torch.Tensor | None, video_mask: torch.Tensor | None, obs: torch.Tensor):
-    B = obs.shape[0]
-    if video is None:
-        return obs.new_zeros(B, 0, obs.shape[-1]), torch.zeros(B, 0, dtype=torch.bool, device=obs.device)
-    if video_mask is None:
-        video_mask = torch.ones(video.shape[:2], dtype=torch.bool, device=video.device)
-    return video, video_mask
-
-
 @register_trunk("gpt")
 class GPTTrunk(Trunk):
     """C-BeT style: causal self-attention over ``[video tokens, observation tokens]``."""
@@ -212,9 +144,9 @@ class GPTTrunk(Trunk):
             for block in self.blocks:
                 x = block(x, mask)
             return self.norm(x)
-        video, video_mask = _prefix(video, video_mask, video)
+        video, video_mask = video_prefix(video, video_mask, video)
         # the video tokens see only earlier video tokens: a prefix computed once per video
-        x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, obs_mask, video_index)
+        x = prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, obs_mask, video_index)
         return self.norm(x)
 
     tokens_per_step = 1  # window tokens per observation
@@ -222,7 +154,7 @@ class GPTTrunk(Trunk):
     def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
             return Trunk.video_cache(self, video, video_mask, batch, window)
-        video, video_mask = _prefix(video, video_mask, video)
+        video, video_mask = video_prefix(video, video_mask, video)
         kvs = prefix_kv(self.blocks, self._embed_video(video), video_mask)
         kv = stack_kv(kvs, self.tokens_per_step * window)  # [B, layers, Lv + window tokens, 2H]
         return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
@@ -288,8 +220,8 @@ class DTTrunk(Trunk):
             for i, block in enumerate(self.blocks):
                 x = block(x, mask, queries=observations if i == last else None)
         else:
-            video, video_mask = _prefix(video, video_mask, video)
-            x = _prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index,
+            video, video_mask = video_prefix(video, video_mask, video)
+            x = prefixed(self.blocks, self.drop(self._embed_video(video)), video_mask, x, traj_mask, video_index,
                           queries=observations)
         return self.norm(x)  # [B, W, H]
 
@@ -341,7 +273,7 @@ class VIMATrunk(Trunk):
         x = self.drop(x)
         self_mask = attention_bias(causal_mask(traj_mask), x.dtype)
         if video is not None:
-            video, video_mask = _prefix(video, video_mask, obs)
+            video, video_mask = video_prefix(video, video_mask, obs)
             ctx = self._embed_video(video)  # [U, Lv, H]: each distinct video once
             if video_index is not None:
                 video_mask = video_mask.index_select(0, video_index)  # [B, Lv]
@@ -357,7 +289,7 @@ class VIMATrunk(Trunk):
     def video_cache(self, video, video_mask, batch, window=0):
         if video is None:
             return Trunk.video_cache(self, video, video_mask, batch, window)
-        video, video_mask = _prefix(video, video_mask, video)
+        video, video_mask = video_prefix(video, video_mask, video)
         ctx = self._embed_video(video)
         kv = stack_kv([block.context_kv(ctx) for block in self.cross])  # [B, layers, Lv, 2H]
         return TensorDict({"kv": kv, "valid": video_mask}, batch_size=[batch])
@@ -392,7 +324,7 @@ class ViPTrunk(Trunk):
 
     def embed(self, video: torch.Tensor, video_mask: torch.Tensor | None) -> torch.Tensor:
         """``[B, Lv, H]`` frame tokens -> ``[B, H]`` video embedding."""
-        video, video_mask = _prefix(video, video_mask, video)
+        video, video_mask = video_prefix(video, video_mask, video)
         x = self._embed_video(video)
         mask = attention_bias(key_mask(video_mask, x.shape[1]), x.dtype)
         for block in self.video_blocks:

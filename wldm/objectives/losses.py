@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import torch
-import torch.distributed as dist
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
@@ -22,17 +21,7 @@ from wldm.data.windows import IGNORE_INDEX
 from wldm.modules.heads import BeTHead, SkillHead, decoder_state
 from wldm.objectives.registry import register_loss
 from wldm.objectives.schedules import ScheduleLike, as_schedule
-
-Reduction = Literal["mean", "sum", "none"]
-
-
-def _reduce(x: torch.Tensor, mask: torch.Tensor, reduction: Reduction) -> torch.Tensor:
-    x = x * mask.to(x.dtype)
-    if reduction == "none":
-        return x
-    if reduction == "sum":
-        return x.sum()
-    return x.sum() / mask.sum().clamp_min(1)
+from wldm.objectives.sharding import BatchShard, Reduction, reduce_loss, reduce_masked, rsample
 
 
 def gaussian_kl(loc_q, scale_q, loc_p, scale_p) -> torch.Tensor:
@@ -95,7 +84,7 @@ class VideoBCLoss(LossModule):
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
     _out_keys = ["loss_bc", "bin_accuracy", "offset_mse"]
-    _shard: tuple[int, int] | None = None
+    _shard: BatchShard | None = None
 
     def __init__(
         self,
@@ -133,13 +122,11 @@ class VideoBCLoss(LossModule):
     def set_shard(self, offset: int | None, total: int | None = None) -> None:
         """Data parallelism: this process holds rows ``offset .. offset + B`` of a global batch of ``total``.
 
-        Then ``reduction="mean"`` losses are means over the *global* batch (the valid-step
-        counts are all-reduced over the default process group, so that DDP's gradient
-        average equals the gradient of the global batch), and the reparameterisation noise
-        is drawn for the global batch and sliced, so N processes train exactly as one.
-        ``set_shard(None)`` goes back to a single process.
+        Then ``reduction="mean"`` losses are means over the *global* batch and the reparameterisation
+        noise is the global batch's, sliced (:mod:`wldm.objectives.sharding`), so N processes train exactly
+        as one. ``set_shard(None)`` goes back to a single process.
         """
-        self._shard = None if offset is None else (int(offset), int(total))
+        self._shard = None if offset is None else BatchShard(int(offset), int(total))
 
     # -- pieces shared by the subclasses -------------------------------------------
     def _encode(self, module: TensorDictModule, td: TensorDictBase, video_key, mask_key):
@@ -162,23 +149,12 @@ class VideoBCLoss(LossModule):
         return tuple(out.get(key) for key in module.out_keys)
 
     def _reduce_loss(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """``_reduce`` with ``self.reduction``; under :meth:`set_shard` a mean over the global batch."""
-        if self._shard is None or self.reduction != "mean":
-            return _reduce(x, mask, self.reduction)
-        count = mask.sum().to(x.dtype).detach()
-        world = 1
-        if dist.is_available() and dist.is_initialized():
-            dist.all_reduce(count)
-            world = dist.get_world_size()
-        return (x * mask.to(x.dtype)).sum() / (count.clamp_min(1) / world)
+        """``x`` reduced over ``mask`` with ``self.reduction``; under :meth:`set_shard` a mean over the global batch."""
+        return reduce_loss(x, mask, self.reduction, self._shard)
 
     def _rsample(self, loc: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
         """``loc + scale * eps``; under :meth:`set_shard` ``eps`` is this shard's rows of the global batch's noise."""
-        if self._shard is None:
-            return loc + scale * torch.randn_like(loc)
-        offset, total = self._shard
-        eps = torch.randn((total, *loc.shape[1:]), dtype=loc.dtype, device=loc.device)
-        return loc + scale * eps[offset : offset + loc.shape[0]]
+        return rsample(loc, scale, self._shard)
 
     def _position_mask(self, mask: torch.Tensor, positions: str | int) -> torch.Tensor:
         """The steps of ``mask`` ``[B, W]`` that ``positions`` keeps (windows are left-padded: the last is ``t``)."""
@@ -202,7 +178,7 @@ class VideoBCLoss(LossModule):
         focal, offset_error, bins = head.loss_terms(logits, offsets, action, self.focal_gamma)
         per_step = focal + self.offset_loss_scale * offset_error
         accuracy = ((logits.argmax(-1) == bins) & mask).sum() / mask.sum().clamp_min(1)
-        return self._reduce_loss(per_step, mask), accuracy.detach(), _reduce(offset_error, mask, "mean").detach()
+        return self._reduce_loss(per_step, mask), accuracy.detach(), reduce_masked(offset_error, mask, "mean").detach()
 
     def _representation(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         k = self.tensor_keys
@@ -367,7 +343,7 @@ class WLDMLoss(VideoBCLoss):
             out |= {
                 "loss_prior_bc": loss_prior_bc,
                 "loss_mi_minus": alpha1 * self._reduce_loss(weighed, ib_mask),
-                "kl": (_reduce(kl, ib_mask, "mean")).detach(),
+                "kl": (reduce_masked(kl, ib_mask, "mean")).detach(),
                 "kl_per_dim": ((kl_dims * valid).sum((0, 1)) / valid.sum().clamp_min(1)).detach(),
                 "prior_bin_accuracy": prior_acc,
             }
@@ -385,7 +361,7 @@ class WLDMLoss(VideoBCLoss):
             acc = ((logits.argmax(-1) == targets) & t_mask).sum() / t_mask.sum().clamp_min(1)
             out |= {
                 "loss_mi_plus": alpha2 * self._reduce_loss(ce, t_mask),
-                "skill_ce": _reduce(ce, t_mask, "mean").detach(),
+                "skill_ce": reduce_masked(ce, t_mask, "mean").detach(),
                 "skill_accuracy": acc.detach(),
             }
         else:
@@ -393,65 +369,3 @@ class WLDMLoss(VideoBCLoss):
         out["alpha1"] = torch.tensor(alpha1)
         out["alpha2"] = torch.tensor(alpha2)
         return TensorDict(out, batch_size=[])
-
-
-@register_loss("vip")
-class ViPLoss(VideoBCLoss):
-    """ViP baseline: BC plus an unsupervised contrastive (InfoNCE) loss on the video embedding.
-
-    Two views of each conditioning video keep random subsets of its frames; the views
-    of one video are positives, those of other demonstrations negatives (windows of
-    the same demonstration, by ``("meta", "episode")``, are not used as negatives).
-
-    Args:
-        contrastive_weight: weight of ``loss_contrastive``.
-        temperature: InfoNCE temperature.
-        keep: fraction of frames each view keeps.
-        Other args as :class:`VideoBCLoss`; the encoder's trunk must be ``"vip"``.
-    """
-
-    @dataclass
-    class _AcceptedKeys(VideoBCLoss._AcceptedKeys):
-        """Keys of :class:`VideoBCLoss`, plus ``episode``: demonstration id ``[B]`` (optional)."""
-
-        episode: NestedKey = ("meta", "episode")
-
-    default_keys = _AcceptedKeys
-    _out_keys = ["loss_bc", "loss_contrastive", "bin_accuracy", "offset_mse", "contrastive_accuracy"]
-
-    def __init__(
-        self,
-        encoder: TensorDictModule,
-        action_head: BeTHead,
-        *,
-        contrastive_weight: float = 0.1,
-        temperature: float = 0.1,
-        keep: float = 0.6,
-        **kwargs,
-    ) -> None:
-        super().__init__(encoder, action_head, **kwargs)
-        if not hasattr(encoder.module.trunk, "embed"):
-            raise ValueError("ViPLoss needs the 'vip' trunk")
-        self.contrastive_weight, self.temperature, self.keep = contrastive_weight, temperature, keep
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDict:
-        out = super().forward(tensordict)
-        k = self.tensor_keys
-        video, video_mask = tensordict.get(k.video), tensordict.get(k.video_mask)
-        enc = self.encoder.module
-        views = []
-        for _ in range(2):
-            keep = (torch.rand(video_mask.shape, device=video_mask.device) < self.keep) & video_mask
-            keep[~keep.any(-1)] = video_mask[~keep.any(-1)]  # never an empty view
-            views.append(F.normalize(enc.video_embedding(video, keep), dim=-1))
-        logits = views[0] @ views[1].T / self.temperature  # [B, B]
-        episode = tensordict.get(k.episode, None)
-        if episode is not None:
-            same = episode[:, None] == episode[None, :]
-            logits = logits.masked_fill(same & ~torch.eye(len(episode), dtype=torch.bool, device=logits.device), -1e9)
-        target = torch.arange(logits.shape[0], device=logits.device)
-        nce = 0.5 * (F.cross_entropy(logits, target, reduction="none") + F.cross_entropy(logits.T, target, reduction="none"))
-        ones = torch.ones_like(nce, dtype=torch.bool)
-        out["loss_contrastive"] = self.contrastive_weight * _reduce(nce, ones, self.reduction)
-        out["contrastive_accuracy"] = (logits.argmax(-1) == target).float().mean().detach()
-        return out

@@ -8,9 +8,9 @@ command), ``estimate`` (projected wall time)."""
 
 from wldm.reproduce.pool import run_rows, shared_threads
 from wldm.reproduce.rows import RowResult, run_row
-from wldm.reproduce.specs import BINS, EXPERIMENTS, row_config, run_name, table_entries
+from wldm.reproduce.specs import BINS, experiment_of, row_config, run_name, table_entries
 from wldm.reproduce.status import CommandClock, status_line, table_status
 from wldm.reproduce.table import main, reproduce
 
-__all__ = ["BINS", "EXPERIMENTS", "CommandClock", "RowResult", "main", "reproduce", "row_config", "run_name",
+__all__ = ["BINS", "experiment_of", "CommandClock", "RowResult", "main", "reproduce", "row_config", "run_name",
            "run_row", "run_rows", "shared_threads", "status_line", "table_entries", "table_status"]

@@ -14,10 +14,16 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from wldm.envs.registry import DEFAULT_SUITE, registered_suites
 from wldm.reproduce.intervals import RESAMPLES, Interval, cell_interval, paired_difference
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-SUITE_NAMES = {"metaworld": "Meta-World", "kitchen": "Franka Kitchen"}
+
+
+def suite_titles() -> dict[str, str]:
+    """Registered suite -> the name tables give it, wldm's own first."""
+    return {name: definition.title for name, definition in registered_suites().items()}
+
 REFERENCE = "wldm"
 TABLE_NAMES = {"table1": "Table 1: WL-DM and the baselines", "table2": "Table 2: ablations of WL-DM"}
 SPLIT_NAMES = {"heldout": "held out", "train": "training orders"}
@@ -70,7 +76,7 @@ def load_rows(saved: dict, results_dir: Path, source: Path) -> dict[str, Row]:
 def load_tables(results_dir: Path) -> list[Table]:
     """Every published table under ``results_dir``, suite by suite (Meta-World first), table by name."""
     tables = []
-    for suite in sorted(SUITE_NAMES, key=list(SUITE_NAMES).index):
+    for suite in suite_titles():
         for path in sorted((results_dir / suite).glob("*.json")):
             saved = json.loads(path.read_text())
             tables.append(Table(suite, path.stem, path, saved, load_rows(saved, results_dir, path)))
@@ -101,7 +107,7 @@ def reproduce_command(table: Table) -> str:
         return table.saved["command"]
     protocol = table.saved.get("protocol") or {}
     parts = ["wldm reproduce", table.name]
-    parts += ["--suite kitchen"] if table.suite == "kitchen" else []
+    parts += [f"--suite {table.suite}"] if table.suite != DEFAULT_SUITE else []
     parts += ["--quick"] if table.saved.get("profile") == "quick" else []
     parts += [f'"seeds=[{",".join(map(str, protocol.get("seeds", [0])))}]"']
     parts += ["validation.enabled=true"] if protocol.get("validation") else []
@@ -244,7 +250,7 @@ def report(results_dir: Path, figures: bool = True, write: bool = True) -> str:
     tables = load_tables(results_dir)
     cells = {(t.suite, t.name): compute_cells(t) for t in tables}
     shown: dict[str, list[str]] = {}
-    for suite in SUITE_NAMES:
+    for suite in suite_titles():
         of_suite = [t for t in tables if t.suite == suite]
         if not of_suite:
             continue
@@ -269,7 +275,8 @@ def headline_lines(tables: list[Table], cells: dict, paper: dict, hashes: dict[s
     if not firsts:
         return []
     labels = list(dict.fromkeys(label for t in firsts for label in row_order(t, paper)))
-    head = "| Table 1, held out | " + " | ".join(f"{SUITE_NAMES[t.suite]} | paper" for t in firsts) + " |"
+    titles = suite_titles()
+    head = "| Table 1, held out | " + " | ".join(f"{titles[t.suite]} | paper" for t in firsts) + " |"
     lines = ["## Table 1 at a glance", "", head, "|---|" + "---|---|" * len(firsts)]
     for label in labels:
         cells_of_row = []
@@ -286,7 +293,7 @@ def headline_lines(tables: list[Table], cells: dict, paper: dict, hashes: dict[s
     for t in firsts:
         data = {h for r in t.rows.values() for h in r.dataset_hashes}
         if hashes.get(t.suite) not in data:
-            lines.append(f"{SUITE_NAMES[t.suite]}'s was made on data that a fresh clone does not collect (see its section).")
+            lines.append(f"{titles[t.suite]}'s was made on data that a fresh clone does not collect (see its section).")
     return lines
 
 
@@ -298,7 +305,7 @@ def render(tables: list[Table], cells: dict, paper: dict, hashes: dict[str, str]
              "WL-DM against its baselines on the paper's tables, as measured with this code on a 2-core CPU.",
              "Each table below is read from its JSON and the evaluations beside it (`results/runs/`).", ""]
     lines += headline_lines(tables, cells, paper, hashes) + [""]
-    for suite, suite_name in SUITE_NAMES.items():
+    for suite, suite_name in suite_titles().items():
         of_suite = [t for t in tables if t.suite == suite]
         if not of_suite:
             continue

@@ -89,16 +89,23 @@ def _job(launcher: Launcher, folder: Path, job_id: str):
     return cls(folder=folder, job_id=job_id)
 
 
+def _scheduler_state(launcher: Launcher, job) -> str | None:
+    """What the scheduler says of a job: SLURM's state while ``squeue`` lists it (``None`` after, or without
+    ``squeue``), or the state of submitit's local job."""
+    if launcher.kind == "slurm":
+        if shutil.which("squeue") is None:
+            return None
+        out = subprocess.run(["squeue", "-h", "-j", str(job.job_id), "-o", "%T"], capture_output=True, text=True)
+        return (out.stdout.strip() or None) if out.returncode == 0 else None
+    return job.state
+
+
 def _queued(launcher: Launcher, job) -> bool:
     """Whether a recorded job is still queued or running (its result not written yet)."""
     if job.paths.result_pickle.exists():
         return False
-    if launcher.kind == "slurm":
-        if shutil.which("squeue") is None:
-            return False
-        out = subprocess.run(["squeue", "-h", "-j", str(job.job_id), "-o", "%T"], capture_output=True, text=True)
-        return out.returncode == 0 and bool(out.stdout.strip())
-    return job.state in ("RUNNING", "PENDING")
+    state = _scheduler_state(launcher, job)
+    return state is not None if launcher.kind == "slurm" else state in ("RUNNING", "PENDING")
 
 
 def _failure(job) -> str | None:
@@ -161,3 +168,25 @@ def launched_rows(row, entries: list, runs: Path, table_dir: Path, launcher: Lau
                            + "; run the same command again to submit them again")
     return [done[entry[0]] if entry[0] in done else row(*entry) for entry in entries]
 
+
+
+def job_state(launcher: Launcher, job) -> str:
+    """A recorded job's state: ``done``, ``failed (error, log)``, the scheduler's (``PENDING``, ``RUNNING``...),
+    or ``gone`` (no result, and the scheduler does not list it)."""
+    if job.paths.result_pickle.exists():
+        failure = _failure(job)
+        return "done" if failure is None else f"failed ({failure})"
+    return _scheduler_state(launcher, job) or "gone"
+
+
+def jobs_status(table_dir: Path) -> list[str]:
+    """One line per job that ``--launcher`` recorded for the table (``jobs.json``): its row, id and state."""
+    record_path = table_dir / JOBS_FILE
+    if not record_path.exists():
+        return []
+    lines = []
+    for label, entry in json.loads(record_path.read_text()).items():
+        launcher = Launcher(kind=entry["kind"])
+        state = job_state(launcher, _job(launcher, table_dir / "jobs", entry["job_id"]))
+        lines.append(f"  {label}: {entry['kind']} job {entry['job_id']}, {state}")
+    return [f"jobs ({record_path}):", *lines]

@@ -157,51 +157,30 @@ def run_row(label: str, method: str, overrides: list[str], seed: int, **kwargs) 
         os._exit(code)
 
 
-def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
-             seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
-             validation: dict | None = None, reuse_evals: bool = True,
-             bins: tuple[str, ...] = ("argmax",), stored_evals: tuple[str, ...] = (),
-             paired_data: bool = False) -> RowResult:
-    """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
-    bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
-    (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
-    same protocol instead of rerunning it; ``stored_evals``: folders of evaluations whose runs may be gone
-    (:mod:`wldm.reproduce.stored`): a row whose every evaluation is there is read back, not trained."""
-    from wldm.data import load_dataset
-    from wldm.eval import evaluate
-    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+def train_row(runs: Path, run_dir: Path, run_cfg: DictConfig, data_hash: str, config: Callable[[Path], DictConfig],
+              threads) -> tuple[Path, DictConfig, bool]:
+    """Train (or resume, or reuse) a row's run: ``(run directory, its config, whether it trained now)``. A row
+    whose training equals another row's run (:func:`equal_run`) shares that run."""
     from wldm.train import train
 
-    t = time.perf_counter()
-    run_dir = own_dir = runs / run_name(label)
-    set_phase(own_dir, "starting")
-
-    def config(out: Path) -> DictConfig:
-        return row_run_config(suite, method, overrides, data_dir=data_dir, out=out, seed=seed,
-                              extra_train=extra_train, threads=threads, paired_data=paired_data)
-
-    run_cfg = config(run_dir)
-    data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
-    if stored_evals and reuse_evals:
-        found = stored_row(load_stored(list(stored_evals)), run_cfg, data, ev, label=label, suite=suite, seed=seed,
-                           bins=bins, validation=validation)
-        if found is not None:
-            set_phase(own_dir, "done")
-            return found
     if not (run_dir / "last.pt").exists() and runs.is_dir():
-        same = equal_run(runs, run_cfg, data.hash)
+        same = equal_run(runs, run_cfg, data_hash)
         if same is not None:  # the same training under another row's name: share it
             run_dir, run_cfg = same, config(same)
     ckpt = run_dir / "last.pt"
     written_before = ckpt.stat().st_mtime_ns if ckpt.exists() else None
     train(run_cfg, threads=threads if callable(threads) else None)
-    trained = ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was (not rewritten)
-    state = load_checkpoint(ckpt)
-    parts = parts_from_checkpoint(state, run_cfg.get("imports"))  # the run this process trained
-    if threads:
-        torch.set_num_threads(threads() if callable(threads) else int(threads))
-    set_phase(own_dir, "evaluating")
-    ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
+    return run_dir, run_cfg, ckpt.stat().st_mtime_ns != written_before  # False: a finished run reused as it was
+
+
+def evaluate_row(parts, state: dict, data, run_dir: Path, own_dir: Path, ev: dict, fixed: dict, *, seed: int,
+                 bins: tuple[str, ...], validation: dict | None, reuse_evals: bool) -> tuple[dict, dict, list[bool]]:
+    """A row's evaluations, one per way of picking the bin (and on the training combinations with
+    ``validation``), each read back where the same checkpoint was evaluated under the same protocol:
+    ``(reports by bin, training-combination reports by bin, whether each was read back)``."""
+    from wldm.eval import evaluate
+
+    ckpt = run_dir / "last.pt"
     what = {"checkpoint_sha256": file_sha256(ckpt), "dataset_hash": data.hash}  # (a shared run: the same file)
     reports, checks, reused = {}, {}, []
     for mode in bins:
@@ -226,6 +205,47 @@ def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_
             checks[mode], _ = stored_evaluation(own_dir / f"eval-train-{mode}", what | {"eval": key | val},
                                           lambda: evaluated(val), reuse_evals, run_dir / f"eval-train-{mode}")
             set_phase(own_dir, "evaluating")
+    return reports, checks, reused
+
+
+def _run_row(label: str, method: str, overrides: list[str], *, suite: str, data_dir: Path, runs: Path,
+             seed: int, extra_train: list[str], ev: dict, threads: int | Callable[[], int] | None = None,
+             validation: dict | None = None, reuse_evals: bool = True,
+             bins: tuple[str, ...] = ("argmax",), stored_evals: tuple[str, ...] = (),
+             paired_data: bool = False) -> RowResult:
+    """One row, trained (or resumed) with ``seed`` and evaluated in this process, once per way of picking the
+    bin in ``bins``; ``threads``: torch threads, or a function asked for them as the row goes
+    (:func:`shared_threads`); ``reuse_evals``: read back an evaluation of the same checkpoint under the
+    same protocol instead of rerunning it; ``stored_evals``: folders of evaluations whose runs may be gone
+    (:mod:`wldm.reproduce.stored`): a row whose every evaluation is there is read back, not trained."""
+    from wldm.checkpoint import load_checkpoint, parts_from_checkpoint
+    from wldm.data import load_dataset
+
+    t = time.perf_counter()
+    run_dir = own_dir = runs / run_name(label)
+    set_phase(own_dir, "starting")
+
+    def config(out: Path) -> DictConfig:
+        return row_run_config(suite, method, overrides, data_dir=data_dir, out=out, seed=seed,
+                              extra_train=extra_train, threads=threads, paired_data=paired_data)
+
+    run_cfg = config(run_dir)
+    data = load_dataset(run_cfg.dataset, split=run_cfg.get("split"))  # the row's own data or split, if it has one
+    if stored_evals and reuse_evals:
+        found = stored_row(load_stored(list(stored_evals)), run_cfg, data, ev, label=label, suite=suite, seed=seed,
+                           bins=bins, validation=validation)
+        if found is not None:
+            set_phase(own_dir, "done")
+            return found
+    run_dir, run_cfg, trained = train_row(runs, run_dir, run_cfg, data.hash, config, threads)
+    state = load_checkpoint(run_dir / "last.pt")
+    parts = parts_from_checkpoint(state, run_cfg.get("imports"))  # the run this process trained
+    if threads:
+        torch.set_num_threads(threads() if callable(threads) else int(threads))
+    set_phase(own_dir, "evaluating")
+    ev, fixed = row_eval_protocol(ev, data, parts, suite=suite, seed=seed, label=label)
+    reports, checks, reused = evaluate_row(parts, state, data, run_dir, own_dir, ev, fixed, seed=seed, bins=bins,
+                                           validation=validation, reuse_evals=reuse_evals)
     set_phase(own_dir, "done")
     return RowResult(reports, time.perf_counter() - t, trained, run_dir.name, checks,
                      float(state.get("train_seconds", 0.0)), all(reused), seed)

@@ -8,9 +8,15 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from wldm.config import load_config
+from wldm.envs.registry import suite_definition
 from wldm.envs.tasks import get_suite
 
-EXPERIMENTS = {"metaworld": "mw", "kitchen": "kitchen"}  # suite -> configs/experiment/<name>.yaml (and data/<name>)
+
+
+def experiment_of(suite: str) -> str:
+    """The suite's training config ``configs/experiment/<name>.yaml``, also the name in its tables' folders
+    and its default dataset ``data/<name>`` (e.g. ``mw``: :attr:`~wldm.envs.registry.SuiteDefinition.experiment`)."""
+    return suite_definition(suite).experiment
 
 
 def table_entries(spec) -> list[tuple[str, str, list[str]]]:
@@ -72,7 +78,7 @@ def scale_schedules(cfg: DictConfig, factor: float) -> None:
 def row_config(suite: str, method: str, overrides: list[str], extra_train: list[str]) -> DictConfig:
     """The training config of one table row, ``extra_train`` (the profile's overrides: quick epochs, precision)
     last; where they change the epochs, the alpha schedules keep their share of them."""
-    base = [f"experiment={EXPERIMENTS[suite]}", f"method={method}", *overrides]
+    base = [f"experiment={experiment_of(suite)}", f"method={method}", *overrides]
     cfg = load_config("train", base + extra_train)
     paper_epochs = int(load_config("train", base).epochs)
     if int(cfg.epochs) != paper_epochs:
@@ -175,16 +181,15 @@ def table_dirs(table: str, cfg: DictConfig, quick: bool) -> tuple[Path, Path, st
     from wldm.train import PRECISIONS
 
     check_table(table, cfg)
-    if cfg.suite not in EXPERIMENTS:
-        raise ValueError(f"unknown suite {cfg.suite!r}; expected one of {sorted(EXPERIMENTS)}")
+    experiment = experiment_of(cfg.suite)  # (an unknown suite is refused by name)
     precision = str(cfg.get("precision", "fp32"))
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {sorted(PRECISIONS)}, got {precision!r}")
     tag = ("-quick" if quick else "") + ("" if precision == "fp32" else f"-{precision}")
-    out = Path(cfg.out_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}{tag}"  # e.g. table1-mw-quick, table1-kitchen
+    out = Path(cfg.out_dir) / f"{table}-{experiment}{tag}"  # e.g. table1-mw-quick, table1-kitchen
     # runs are shared by the tables of one suite and profile (table2 reuses table1's wldm);
     # resuming refuses a run directory that was trained with another config
-    runs = Path(cfg.out_dir) / "runs" / (EXPERIMENTS[cfg.suite] + tag)
+    runs = Path(cfg.out_dir) / "runs" / (experiment + tag)
     return out, runs, precision
 
 
@@ -259,4 +264,4 @@ def paired_dataset(path: str | Path, seed: int) -> Path:
 
 def table_data_dir(cfg: DictConfig) -> Path:
     """The dataset of a table's rows that name none of their own: ``cfg.dataset``, or the suite's default."""
-    return Path(cfg.dataset or f"data/{EXPERIMENTS[cfg.suite]}")
+    return Path(cfg.dataset or suite_definition(cfg.suite).default_dataset)

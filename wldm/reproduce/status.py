@@ -118,6 +118,9 @@ def table_status(table: str, cfg: DictConfig, quick: bool = False, stored: dict[
     lines = [status_line(labels, runs, since=None, ages=True, stored=stored)]
     if (out / "table.md").exists():
         lines.append(f"table: {out / 'table.md'}")
+    from wldm.reproduce.launch import jobs_status
+
+    lines += jobs_status(out)  # a table whose rows were submitted with --launcher
     commands = read_commands(out)
     if commands:
         state = "finished" if commands[-1]["finished"] else "not finished"

@@ -21,7 +21,7 @@ from wldm.reproduce.report import table_lines, table_results
 from wldm.reproduce.rows import row_run_config, run_row, stored_row
 from wldm.reproduce.stored import check_folders, load_stored
 from wldm.reproduce.specs import (
-    EXPERIMENTS,
+    experiment_of,
     check_rows,
     check_table,
     paired_dataset,
@@ -155,6 +155,50 @@ def collect_missing(cfg: DictConfig, datasets: dict, paired: bool) -> None:
                              f"{settings['seed']}; collect it with `wldm collect --seed {settings['seed']}`")
 
 
+def job_layout(jobs: int, threads: int | None, launcher: Launcher | None, extra: list[str]) -> tuple[int, int | None]:
+    """``(rows at once in this command, torch threads per row)``; a launcher's job runs one row on its own
+    allocation's cores. Rows in parallel or in a scheduler's logs draw no progress bars (added to ``extra``)."""
+    if launcher is not None:
+        jobs, threads = 1, threads or launcher.cpus_per_task
+        extra.append("log.progress=false")
+    if jobs > 1:
+        threads = threads or max(1, (os.cpu_count() or 1) // jobs)
+        extra.append("log.progress=false")  # parallel bars would interleave
+    return jobs, threads
+
+
+def table_flag(cfg: DictConfig, key: str, default: bool) -> bool:
+    """The boolean ``cfg.<key>``, refused by name if it is anything but true or false."""
+    flag = cfg.get(key, default)
+    if not isinstance(flag, bool):
+        raise ValueError(f"{key} must be true or false, got {flag!r}")
+    return flag
+
+
+def write_table(table: str, cfg: DictConfig, out: Path, entries: list, results: list, runs_of: list,
+                floor_entry: dict | None, clock: CommandClock, *, profile: str, protocol: dict, jobs: int) -> list[str]:
+    """A table's ``results.json`` and ``table.md`` in ``out`` (and the JSON merged into ``cfg.results_dir``);
+    returns the table's lines."""
+    by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
+              for label, method, overrides in entries}
+    bins = tuple(protocol["bins"])
+    lines = table_lines(cfg.tables[table], results, by_row, runs_of, bins=bins, seeds=protocol["seeds"],
+                        ev=protocol["eval"], jobs=jobs, validation=protocol["validation"], floor_entry=floor_entry,
+                        clock=clock)
+    summary = table_results(table, cfg.suite, profile, by_row, bins, protocol)
+    if floor_entry:
+        summary["floor"] = floor_entry
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", summary)
+    lines.append(f"Results: {out / 'results.json'}")
+    if cfg.get("results_dir"):  # the explicit step: merged with what is there, never replacing a row or seed
+        results_file = Path(cfg.results_dir) / f"{table}-{experiment_of(cfg.suite)}-{summary['profile']}.json"
+        merge_into(summary, results_file, new_name=str(out / "results.json"))
+        lines.append(f"Merged into: {results_file}")
+    write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
+    return lines
+
+
 def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | None = None,
               jobs: int = 1) -> Path | None:
     """Collect (if needed), train and evaluate every row of ``table``; writes and returns its ``table.md``
@@ -172,10 +216,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
     out, runs, precision = table_dirs(table, cfg, quick)
     entries = table_entries(cfg.tables[table])
     extra = table_train_overrides(cfg, quick, precision)
-    share, reuse_evals = cfg.get("share_idle_cores", False), cfg.get("reuse_evals", True)
-    for key, flag in (("share_idle_cores", share), ("reuse_evals", reuse_evals)):
-        if not isinstance(flag, bool):
-            raise ValueError(f"{key} must be true or false, got {flag!r}")
+    share, reuse_evals = (table_flag(cfg, "share_idle_cores", False), table_flag(cfg, "reuse_evals", True))
     stored_evals = cfg.get("stored_evals") or []
     check_folders(stored_evals)  # before anything is collected or trained
     check_rows(table, cfg.suite, entries, extra)
@@ -191,13 +232,7 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
         ev = table_eval_protocol(cfg, quick)
         # seed by seed: a table stopped half-way has whole seeds of every row to report
         runs_of = [(seed_label(label, s), method, overrides, s) for s in seeds for label, method, overrides in entries]
-        jobs = min(jobs, len(runs_of))
-        if launcher is not None:  # each job its own allocation: its cores, no bars in its log
-            jobs, threads = 1, threads or launcher.cpus_per_task
-            extra.append("log.progress=false")
-        if jobs > 1:
-            threads = threads or max(1, (os.cpu_count() or 1) // jobs)
-            extra.append("log.progress=false")  # parallel bars would interleave
+        jobs, threads = job_layout(min(jobs, len(runs_of)), threads, launcher, extra)
         validation = validation_protocol(cfg)
         row = partial(run_row, suite=cfg.suite, data_dir=data_dir, runs=runs, extra_train=extra,
                       ev=ev, threads=threads, validation=validation, reuse_evals=reuse_evals, bins=bins,
@@ -214,22 +249,10 @@ def reproduce(table: str, cfg: DictConfig, quick: bool = False, threads: int | N
                            if floor else None)
         finally:
             clock.tick()
-        by_row = {label: [r for r, (_, m, o, _) in zip(results, runs_of) if (m, o) == (method, overrides)]
-                  for label, method, overrides in entries}
-        lines = table_lines(cfg.tables[table], results, by_row, runs_of, bins=bins, seeds=seeds, ev=ev, jobs=jobs,
-                            validation=validation, floor_entry=floor_entry, clock=clock)
-        summary = table_results(table, cfg.suite, profile_name(quick, precision), by_row, bins, {
-            "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra, "seeds": list(seeds)})
-        if floor_entry:
-            summary["floor"] = floor_entry
-        out.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(out / "results.json", summary)
-        lines.append(f"Results: {out / 'results.json'}")
-        if cfg.get("results_dir"):  # the explicit step: merged with what is there, never replacing a row or seed
-            results_file = Path(cfg.results_dir) / f"{table}-{EXPERIMENTS[cfg.suite]}-{summary['profile']}.json"
-            merge_into(summary, results_file, new_name=str(out / "results.json"))
-            lines.append(f"Merged into: {results_file}")
-        write_text_atomic(out / "table.md", "\n".join(lines) + "\n")
+        lines = write_table(table, cfg, out, entries, results, runs_of, floor_entry, clock,
+                            profile=profile_name(quick, precision), protocol={
+                                "eval": ev, "bins": list(bins), "validation": validation, "train_overrides": extra,
+                                "seeds": list(seeds)}, jobs=jobs)
         clock.tick(finished=True)
         print("\n".join(lines))
         return out / "table.md"

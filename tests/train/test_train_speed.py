@@ -10,7 +10,7 @@ from wldm.data import ActionKMeans, load_dataset
 from wldm.modules import make_policy
 from wldm.objectives import WLDMLoss
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 from plain_wldm import PlainWLDM, plain_inputs  # noqa: E402
 from train_speed import synthetic_batch  # noqa: E402
 

@@ -14,7 +14,7 @@ from wldm.analyze.orders import by_task_in_order, second_task_choices
 from wldm.data.collect import CollectConfig, collect
 from wldm.quickstart import PRETRAINED_DIR
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EVALS = [ROOT / "results" / "runs" / "mw_standardise" / f"vbet_standardise_seed{s}-heldout-argmax.json" for s in (0, 1)]
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "local-slurm.sh"
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "local-slurm.sh"
 
 pytestmark = pytest.mark.skipif(
     shutil.which("slurmctld") is None or shutil.which("munged") is None or (os.geteuid() != 0 and shutil.which("sudo") is None),
@@ -138,6 +138,34 @@ def table_config(data, out_dir, table: str, rows: str, *extra, steps: int = 2):
     return cfg
 
 
+def test_torchrun_as_a_slurm_job_step_trains_data_parallel(cluster, tiny_mw, tmp_path):
+    """``srun ... torchrun --standalone --nproc_per_node 2``, the SLURM form of docs/training.md's command: both
+    ranks run inside one SLURM job, and their first gradient is the single process's."""
+    import re
+    import sys
+
+    import torch
+
+    from tiny_runs import ddp_overrides
+
+    root = SCRIPT.parents[1]
+    args = ddp_overrides(tiny_mw, tmp_path, "wldm")
+    env = os.environ | {"PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
+    script = str(root / "tests" / "ddp_gradients.py")
+    subprocess.run([sys.executable, script, str(tmp_path / "one.pt"), *args], env=env, check=True, timeout=300,
+                   capture_output=True)
+    step = subprocess.run(["srun", "-p", "local", "-N", "1", "-n", "1", "-c", "2", "-t", "5", sys.executable, "-m",
+                           "torch.distributed.run", "--standalone", "--nproc_per_node", "2", script,
+                           str(tmp_path / "two.pt"), *args], env=env, capture_output=True, text=True, timeout=300)
+    assert step.returncode == 0, step.stdout[-2000:] + step.stderr[-2000:]
+    ranks = re.findall(r"rank (\d) of world 2 \(SLURM job (\d+)\)", step.stdout)
+    assert sorted(r for r, _ in ranks) == ["0", "1"] and len({job for _, job in ranks}) == 1, step.stdout
+    one, two = torch.load(tmp_path / "one.pt"), torch.load(tmp_path / "two.pt")
+    assert one.keys() == two.keys() and len(one) > 10
+    for name, grad in one.items():
+        assert float((two[name] - grad).abs().max() / grad.abs().max().clamp_min(1e-12)) < 1e-5, name
+
+
 SLURM_JOBS = ["launcher.kind=slurm", "launcher.partition=local", "launcher.timeout_min=5"]
 
 
@@ -173,6 +201,7 @@ def test_a_row_job_that_times_out_is_requeued_and_resumes_from_its_checkpoint(cl
     from its last checkpoint. The first command returns at once (--no-wait); the same command, run again,
     waits for the requeued job and builds the table."""
     import json
+    import re
     import time
 
     import submitit
@@ -185,6 +214,10 @@ def test_a_row_job_that_times_out_is_requeued_and_resumes_from_its_checkpoint(cl
                      threads=1) is None
     job_id = json.loads((out / "one-mw-quick" / "jobs.json").read_text())["vbet"]["job_id"]
     job = submitit.SlurmJob(folder=out / "one-mw-quick" / "jobs", job_id=job_id)
+    from wldm.reproduce.status import table_status
+
+    status = table_status("one", table_config(tiny_mw, out, *args, steps=1500), quick=True)  # (runs nothing)
+    assert re.search(rf"  vbet: slurm job {job_id}, (PENDING|CONFIGURING|RUNNING)", status), status
     progress = out / "runs" / "mw-quick" / "vbet" / "progress.json"
     deadline = time.time() + 120
     while not (progress.exists() and json.loads(progress.read_text()).get("step", 0) >= 60):
@@ -212,3 +245,5 @@ def test_a_row_job_that_times_out_is_requeued_and_resumes_from_its_checkpoint(cl
     # resumed at its last checkpoint (every 20 steps, and at each epoch's end), not from the start
     assert 60 <= state["started_at_step"] <= before + 20
     assert json.loads((table.parent / "results.json").read_text())["rows"]["vbet"]["seeds"] == [0]
+    assert f"  vbet: slurm job {job_id}, done" in table_status("one", table_config(tiny_mw, out, *args, steps=1500),
+                                                                 quick=True)

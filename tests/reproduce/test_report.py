@@ -13,7 +13,7 @@ from wldm.reproduce.frontpage import load_tables, report
 from wldm.reproduce.intervals import cell_interval, paired_difference
 from wldm.reproduce.publish import publish
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "results"
 COMBOS = ("ODWB", "DOBW", "DBWO")
 

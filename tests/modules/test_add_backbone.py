@@ -2,41 +2,25 @@
 user's folder, its two commands run through the CLI (with a tiny dataset and model appended)."""
 
 import json
-import re
 import shlex
 import sys
 from pathlib import Path
 
 import pytest
 
+from readme_blocks import write_section
 from wldm.cli import main
 from wldm.data.collect import CollectConfig, collect
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 SMALL = ["model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_frames=16", "windows.future_max=24",
          "windows.skill_max=4", "batch_size=64", "log.progress=false", "log.wandb=false"]
-
-
-def readme_section(title: str) -> list[tuple[str, str]]:
-    """``(language, code)`` of every fenced block in the README section ``## title``."""
-    text = README.read_text()
-    section = text.split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```(\w+)\n(.*?)```", section, re.S)
 
 
 @pytest.fixture
 def user_folder(tmp_path, monkeypatch):
     """A working directory with the section's files at the paths their first lines name."""
-    commands, exports = [], []
-    for language, code in readme_section("Add a backbone"):
-        if language == "bash":
-            lines = [line.split("#")[0].strip() for line in code.splitlines() if line.strip() and not line.startswith("#")]
-            exports += [line.removeprefix("export ") for line in lines if line.startswith("export ")]
-            commands += [line for line in lines if not line.startswith("export ")]
-            continue
-        path = tmp_path / code.splitlines()[0].lstrip("# ").strip()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(code)
+    commands, exports = write_section(README, "Add a backbone", tmp_path)
     (tmp_path / "my_pkg" / "__init__.py").touch()
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)

@@ -11,7 +11,7 @@ from wldm.cli import main
 from wldm.data.collect import CollectConfig, collect
 from wldm.data.digest import demonstration_digests, differences
 
-REFERENCE = Path(__file__).resolve().parent / "data" / "mw_seed0_demonstrations.json"
+REFERENCE = Path(__file__).resolve().parent / "mw_seed0_demonstrations.json"
 
 
 @pytest.fixture(scope="module")

@@ -13,9 +13,10 @@ from wldm.config import load_config
 from wldm.data import load_dataset
 from wldm.data.collect import CollectConfig, collect
 from wldm.data.windows import shard_rows
+from tiny_runs import ddp_overrides
 from wldm.train import load_checkpoint, train
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -23,17 +24,6 @@ def tiny(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("tiny") / "mw"
     cfg = CollectConfig(combos=["DOWB", "BODW", "ODWB"], demos_per_combo=1, workers=1, n_clusters=8)
     return collect(cfg, out, progress=False)
-
-
-def overrides(tiny, out_dir, method="wldm"):
-    return [
-        "experiment=mw", f"method={method}", f"dataset={tiny}", f"out_dir={out_dir}",
-        "model.hidden=32", "model.layers=1", "model.heads=2",
-        "model.dropout=0.0",  # each process draws its own dropout masks: equal in distribution only
-        "windows.video_frames=16", "windows.future_max=24", "windows.skill_max=4", "windows.per_video=4",
-        "batch_size=50", "max_steps=3", "threads=1", "grad_clip=1.0",
-        "log.progress=false", "log.wandb=false", "log.every=1",
-    ] + (["method.alpha1=1.0e-3"] if method == "wldm" else [])
 
 
 def test_shard_rows_partition_a_batch():
@@ -86,7 +76,7 @@ def test_two_gloo_processes_give_the_gradient_of_one_unclipped(tiny, tmp_path, m
     """The first backward's gradients, no optimizer and no clipping in between: two DDP processes, each on its
     shard, give the single process's gradient of the same global batch (a wrong scale would show here; Adam
     and clipping hide it in the weights)."""
-    args = overrides(tiny, tmp_path, method)
+    args = ddp_overrides(tiny, tmp_path, method)
     _run([sys.executable, str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "one.pt"), *args], tmp_path)
     _run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
           str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "two.pt"), *args], tmp_path)
@@ -103,12 +93,47 @@ def test_two_gloo_processes_give_the_gradient_of_one_unclipped(tiny, tmp_path, m
     assert all(error(g / 2, one[k]) > 0.4 for k, g in two.items() if one[k].abs().max() > 0)  # a wrong scale fails
 
 
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_two_nodes_on_localhost_give_the_gradient_of_one(tiny, tmp_path):
+    """The multi-node form of the command (docs/training.md): two ``torchrun --nnodes 2`` launchers, node ranks 0
+    and 1, meeting at one address, stand in for two machines; their gradient is the single process's."""
+    args = ddp_overrides(tiny, tmp_path, "wldm")
+    _run([sys.executable, str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "one.pt"), *args], tmp_path)
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    nodes = [subprocess.Popen([sys.executable, "-m", "torch.distributed.run", "--nnodes", "2", "--nproc_per_node", "1",
+                               "--node_rank", str(rank), "--master_addr", "127.0.0.1", "--master_port", str(port),
+                               str(ROOT / "tests" / "ddp_gradients.py"), str(tmp_path / "two.pt"), *args],
+                              cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True) for rank in (0, 1)]
+    try:
+        outputs = [node.communicate(timeout=300)[0] for node in nodes]
+    except subprocess.TimeoutExpired:
+        for node in nodes:
+            os.killpg(node.pid, signal.SIGKILL)
+        _kill_processes_naming(str(tmp_path))
+        pytest.fail("the two torchrun nodes did not finish in 300 s")
+    assert [node.returncode for node in nodes] == [0, 0], outputs
+    assert [f"rank {rank} of world 2" in out for rank, out in enumerate(outputs)] == [True, True], outputs
+    one, two = torch.load(tmp_path / "one.pt"), torch.load(tmp_path / "two.pt")
+    assert one.keys() == two.keys() and len(one) > 10
+    for name, grad in one.items():
+        assert float((two[name] - grad).abs().max() / grad.abs().max().clamp_min(1e-12)) < 1e-5, name
+
+
 @pytest.mark.parametrize("method", ["wldm", "vbet"])
 def test_two_gloo_processes_train_like_one(tiny, tmp_path, method):
     """``torchrun --nproc_per_node 2`` gives the parameters of a single process with the same global batch."""
-    single = train(load_config("train", overrides(tiny, tmp_path / "single", method)))
+    single = train(load_config("train", ddp_overrides(tiny, tmp_path / "single", method)))
     _run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-          "-m", "wldm", "train", *overrides(tiny, tmp_path / "ddp", method)], tmp_path)
+          "-m", "wldm", "train", *ddp_overrides(tiny, tmp_path / "ddp", method)], tmp_path)
     a, b = load_checkpoint(Path(single) / "last.pt"), load_checkpoint(tmp_path / "ddp" / "last.pt")
     assert a["step"] == b["step"] == 3
     for key, value in a["model"].items():

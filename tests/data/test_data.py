@@ -226,14 +226,14 @@ def test_interrupted_collection_leaves_nothing_complete_and_resumes(tmp_path, mo
     def boom(*args, **kwargs):
         raise KeyboardInterrupt
 
-    real_consolidate = collect_mod._consolidate
-    monkeypatch.setattr(collect_mod, "_consolidate", boom)
+    real_consolidate = collect_mod.consolidate
+    monkeypatch.setattr(collect_mod, "consolidate", boom)
     with pytest.raises(KeyboardInterrupt):
         collect(cfg, out, progress=False)
     assert not out.exists() and (tmp_path / ".mw.partial" / "shards" / "BDOW" / "episodes.json").exists()
 
     # Rerun: both combinations' shards are reused, no episode is run again.
-    monkeypatch.setattr(collect_mod, "_consolidate", real_consolidate)
+    monkeypatch.setattr(collect_mod, "consolidate", real_consolidate)
     monkeypatch.setattr(collect_mod, "run_plan", lambda *a, **k: iter(()))
     collect(cfg, out, progress=False)
     assert load_dataset(out).meta["n_episodes"] == 2
