@@ -12,7 +12,7 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
                             "log", "checkpoint_every", "dataset"})
 # read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
 # say what is trained, so a run whose method overrides them trains the same under another suite default
-ALIAS_KEYS = frozenset({"ib_alphas"})
+ALIAS_KEYS = frozenset({"ib_alphas", "past_action_offset_loss_scale"})
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
 ADDED_EVERY_METHOD_KEYS = {"positions": "all"}  # the same for every method's

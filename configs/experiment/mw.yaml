@@ -14,3 +14,7 @@ model:
 ib_alphas:               # the weights of WL-DM's information bottleneck here (every method with the IB reads them)
   alpha1: {kind: delayed, value: 1.0e-3, start: 10}  # 0 for 10 epochs, then 1e-3 (the paper's Table 8 cell)
   alpha2: 10.0
+# C-BeT's offset weight (method.offset_loss_scale, 1000) for the methods whose trunk reads past actions (V-DT and
+# WL-DM on it): at 1000 V-DT copies its previous action on these executed labels and completes nothing; 100 was
+# chosen on the training orders over 3 (data, training) pairs (results/notes/2026-12-24-metaworld-data-and-vdt.md).
+past_action_offset_loss_scale: 100.0

@@ -4,3 +4,5 @@ defaults:
   - _self_
 name: wldm_vdt
 backbone: dt
+offset_loss_scale: ${oc.select:past_action_offset_loss_scale,1000.0}  # the suite's, for a trunk that reads past
+                                                                      # actions (configs/experiment/mw.yaml); else C-BeT's

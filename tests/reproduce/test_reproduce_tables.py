@@ -111,7 +111,7 @@ def test_told_order_budget_table_shares_task_frames_run_and_trains_its_longer_ro
         check_rows("told_order_budget", "kitchen", entries, list(cfg.quick.train))
 
 
-def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
+def test_width_window_and_standardise_tables_share_table1s_row_and_rows_a_profile_makes_equal_are_refused():
     from omegaconf import OmegaConf
 
     from wldm.reproduce.specs import check_rows, row_config, table_entries
@@ -120,8 +120,6 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
     cfg = load_config("reproduce", [])
     for table, suite, key in (("kitchen_width", "kitchen", "model.hidden"),
                               ("kitchen_window", "kitchen", "windows.window"),
-                              ("vdt_action_dropout", "metaworld", "method.trunk.action_dropout"),
-                              ("vdt_action_noise", "metaworld", "method.trunk.action_noise"),
                               ("standardise", "metaworld", "model.standardise_obs"),
                               ("kitchen_standardise", "kitchen", "model.standardise_obs"),
                               ("task_frames", "kitchen", "frames")):
@@ -143,6 +141,26 @@ def test_width_window_and_vdt_action_tables_share_table1s_row_and_rows_a_profile
     with pytest.raises(ValueError, match=r"rows 'vbet' and 'vbet hidden=120' train the same run; expected"):
         check_rows("kitchen_width", "metaworld", table_entries(cfg.tables.kitchen_width), [])  # 120 wide already
     check_rows("table4", "metaworld", table_entries(cfg.tables.table4), list(cfg.quick.train))  # own data: distinct
+
+
+def test_meta_worlds_v_dt_takes_the_offset_weight_chosen_for_it_and_the_v_dt_studies_keep_c_bets():
+    """V-DT (and WL-DM on its trunk) on Meta-World: offset weight 100, so Table 1's V-DT is the offset study's
+    chosen row; every other method, every suite else, and every row of the V-DT studies measured at 1000 keep it."""
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce.specs import row_config, table_entries
+    from wldm.train import config_differences
+
+    for suite, scales in (("metaworld", {"vdt": 100.0, "wldm_vdt": 100.0}), ("kitchen", {})):
+        for method in ("wldm", "vbet", "vdt", "vima", "vip", "wldm_vdt", "wldm_vima"):
+            assert row_config(suite, method, [], []).method.offset_loss_scale == scales.get(method, 1000.0), (suite, method)
+    cfg = load_config("reproduce", [])
+    chosen = row_config("metaworld", "vdt", ["method.offset_loss_scale=100.0"], [])
+    table1 = OmegaConf.to_container(row_config("metaworld", "vdt", [], []), resolve=True)
+    assert not config_differences(table1, chosen)  # the offset study's three pairs are Table 1's V-DT runs
+    for study in ("vdt_action_dropout", "vdt_action_noise", "vdt_history_dropout", "vdt_past_actions"):
+        for label, method, overrides in table_entries(cfg.tables[study]):
+            assert row_config("metaworld", method, overrides, []).method.offset_loss_scale == 1000.0, (study, label)
 
 
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
