@@ -19,6 +19,26 @@ from wldm.data.storage import file_sha256
 from wldm.data.kmeans import ActionKMeans
 from wldm.modules import PolicyParts, make_policy
 
+# Migrations of older checkpoints: the values that config keys newer than a checkpoint had before they existed.
+ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
+ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
+ADDED_EVERY_METHOD_KEYS = {"positions": "all"}  # the same for every method's
+ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
+
+
+def with_added_keys(saved: dict) -> dict:
+    """A checkpoint's config ``saved`` with the values that keys newer than it had before they existed
+    (:data:`ADDED_KEYS`, and per loss and backbone those of its ``method``): what it trained, in today's keys."""
+    saved = ADDED_KEYS | saved
+    method = saved.get("method")
+    if isinstance(method, dict):
+        method = ADDED_EVERY_METHOD_KEYS | method
+    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
+        method = ADDED_METHOD_KEYS[method["loss"]] | method
+    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
+        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
+    return saved if method is None else saved | {"method": method}
+
 CHECKPOINT_FORMAT = 1
 
 

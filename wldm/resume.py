@@ -1,5 +1,6 @@
-"""Resuming a run: which config keys a resumed run may change, and the values that keys newer than a
-checkpoint had before they existed (so that an older checkpoint resumes, and is recognised, as what it trained)."""
+"""Resuming a run: which config keys a resumed run may change, and whether a config trains what a checkpoint
+trained (its config read through :func:`wldm.checkpoint.with_added_keys`, so that an older checkpoint resumes,
+and is recognised, as what it trained)."""
 
 from __future__ import annotations
 
@@ -7,32 +8,14 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from wldm.checkpoint import ADDED_KEYS, with_added_keys  # noqa: F401  (the checkpoints' migrations)
+
 # keys a resumed run may change: how long and where it runs, not what it learns
 RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads", "device", "compile", "distributed",
                             "log", "checkpoint_every", "dataset"})
 # read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
 # say what is trained, so a run whose method overrides them trains the same under another suite default
 ALIAS_KEYS = frozenset({"ib_alphas", "past_action_offset_loss_scale"})
-ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
-ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
-ADDED_EVERY_METHOD_KEYS = {"positions": "all"}  # the same for every method's
-ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
-
-
-def with_added_keys(saved: dict) -> dict:
-    """A checkpoint's config ``saved`` with the values that keys newer than it had before they existed
-    (:data:`ADDED_KEYS`, and per loss and backbone those of its ``method``): what it trained, in today's keys."""
-    saved = ADDED_KEYS | saved
-    method = saved.get("method")
-    if isinstance(method, dict):
-        method = ADDED_EVERY_METHOD_KEYS | method
-    if isinstance(method, dict) and method.get("loss") in ADDED_METHOD_KEYS:
-        method = ADDED_METHOD_KEYS[method["loss"]] | method
-    if isinstance(method, dict) and isinstance(method.get("trunk"), dict) and method.get("backbone") in ADDED_TRUNK_KEYS:
-        method = method | {"trunk": ADDED_TRUNK_KEYS[method["backbone"]] | method["trunk"]}
-    return saved if method is None else saved | {"method": method}
-
-
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
     else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the

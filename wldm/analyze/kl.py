@@ -25,7 +25,7 @@ def kl_profile(ckpt: Path, data, batches: int) -> torch.Tensor:
     from wldm.methods import build_loss
     from wldm.train import window_sampler
 
-    from wldm.resume import with_added_keys
+    from wldm.checkpoint import with_added_keys
 
     state = load_checkpoint(ckpt)
     cfg = OmegaConf.create(with_added_keys(state["config"]))
