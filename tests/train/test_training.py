@@ -182,7 +182,10 @@ def test_every_method_config_composes_and_trains_a_step(tiny, method):
 def test_every_method_trains_with_cbets_decoder_dropout_and_no_weight_decay(tiny, suite):
     for method in METHODS:
         cfg = load_config("train", [f"experiment={suite}", f"method={method}"])
-        assert cfg.method.offset_loss_scale == 1000.0 and cfg.method.focal_gamma == 2.0, method
+        # C-BeT's offset weight, but for a trunk that reads past actions on Meta-World (configs/experiment/mw.yaml)
+        reads_actions = suite == "mw" and method in ("vdt", "wldm_vdt")
+        assert cfg.method.offset_loss_scale == (100.0 if reads_actions else 1000.0), method
+        assert cfg.method.focal_gamma == 2.0, method
         assert cfg.weight_decay == 0.0, method
         # Kitchen's measured departures (configs/experiment/kitchen.yaml); Meta-World keeps C-BeT's and the paper's
         assert (cfg.model.dropout, cfg.lr) == ((0.1, 3.0e-4) if suite == "mw" else (0.0, 1.0e-3)), method
