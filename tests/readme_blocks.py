@@ -25,3 +25,16 @@ def write_section(readme: Path, title: str, folder: Path) -> tuple[list[str], li
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(code)
     return commands, exports
+
+
+def enter_user_folder(monkeypatch, folder: Path, exports: list[str]) -> None:
+    """Work from ``folder`` as a user who ran the section's ``export PYTHONPATH=.`` there: this process and the
+    ones it starts import the user's package from it; wldm's config folders are the user's to name."""
+    assert exports == ["PYTHONPATH=."]  # what a new interpreter (or a worker process) then puts first on sys.path
+    import sys
+
+    (folder / "my_pkg" / "__init__.py").touch()
+    monkeypatch.chdir(folder)
+    monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)
+    monkeypatch.setenv("PYTHONPATH", str(folder))
+    monkeypatch.setattr(sys, "path", [str(folder), *(p for p in sys.path if p not in ("", ".", str(folder)))])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from readme_blocks import write_section
+from readme_blocks import enter_user_folder, write_section
 from wldm.cli import main
 
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -29,12 +29,7 @@ def forget_suite() -> None:
 @pytest.fixture
 def user_folder(tmp_path, monkeypatch):
     commands, exports = write_section(README, "Add a suite", tmp_path)
-    (tmp_path / "my_pkg" / "__init__.py").touch()
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)
-    assert exports == ["PYTHONPATH=."]  # collection's worker processes find my_pkg through it
-    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
-    monkeypatch.setattr(sys, "path", [str(tmp_path), *(p for p in sys.path if p not in ("", "."))])
+    enter_user_folder(monkeypatch, tmp_path, exports)  # (collection's worker processes find my_pkg through it)
     yield tmp_path, commands
     forget_suite()
 

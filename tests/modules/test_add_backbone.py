@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from readme_blocks import write_section
+from readme_blocks import enter_user_folder, write_section
 from wldm.cli import main
 from wldm.data.collect import CollectConfig, collect
 
@@ -21,13 +21,7 @@ SMALL = ["model.hidden=32", "model.layers=1", "model.heads=2", "windows.video_fr
 def user_folder(tmp_path, monkeypatch):
     """A working directory with the section's files at the paths their first lines name."""
     commands, exports = write_section(README, "Add a backbone", tmp_path)
-    (tmp_path / "my_pkg" / "__init__.py").touch()
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("WLDM_CONFIG_PATH", "")  # (restored after the test: the CLI sets it)
-    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path))])
-    assert exports == ["PYTHONPATH=."]  # what a new interpreter puts first on sys.path
-    monkeypatch.setenv("PYTHONPATH", ".")
-    sys.path.insert(0, str(tmp_path))
+    enter_user_folder(monkeypatch, tmp_path, exports)
     yield tmp_path, commands
     sys.modules.pop("my_pkg.my_trunk", None)
     sys.modules.pop("my_pkg", None)
