@@ -18,6 +18,7 @@ defaults:
       - vdt_history_dropout
       - vdt_offset_scale
       - vdt_action_noise
+      - vima_actions
   - _self_
 suite: metaworld
 dataset: null               # null: data/mw (Meta-World) or data/kitchen; collected with the paper's defaults if missing
