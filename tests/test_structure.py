@@ -36,3 +36,16 @@ def test_no_module_outside_wldm_envs_names_a_suite():
         found += [f"{path.relative_to(WLDM)}:{node.lineno}" for node in ast.walk(tree)
                   if isinstance(node, ast.Constant) and node.value in names and id(node) not in docstrings]
     assert not found, f"suite names in code outside wldm/envs/: {found}"
+
+
+TESTS = Path(__file__).resolve().parent
+MAX_TEST_FILE_LINES = 600
+TEST_AREAS = ("envs", "data", "modules", "objectives", "eval", "reproduce", "train")
+
+
+def test_tests_live_by_area_and_no_test_file_is_over_600_lines():
+    long_files = [f"{p.relative_to(TESTS)} ({n})" for p in sorted(TESTS.rglob("test_*.py"))
+                  if (n := len(p.read_text().splitlines())) > MAX_TEST_FILE_LINES]
+    missing = [area for area in TEST_AREAS if not any((TESTS / area).glob("test_*.py"))]
+    assert not long_files, f"test files over {MAX_TEST_FILE_LINES} lines: {long_files}"
+    assert not missing, f"test areas without tests: {missing}"
