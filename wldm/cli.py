@@ -213,9 +213,11 @@ def _data(args: argparse.Namespace) -> int:
 
 
 def _results(args: argparse.Namespace) -> int:
-    """``wldm results merge`` (``publish``: :func:`_publish_or_report`)."""
+    """``wldm results merge`` and ``compare`` (``publish``: :func:`_publish_or_report`)."""
     if args.results_command == "publish":
         return _publish_or_report(args)
+    if args.results_command == "compare":
+        return _compare(args)
     import json
 
     from wldm.reproduce.merge import merge_into, merge_tables
@@ -227,6 +229,21 @@ def _results(args: argparse.Namespace) -> int:
     merged = merge_into(new, args.into, new_name=", ".join(args.sources))
     print(f"{args.into}: " + "; ".join(f"{label} seeds {row['seeds']}" for label, row in merged["rows"].items()))
     return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    """``wldm results compare RERUN --against COMMITTED``: 0 when every shared (row, seed) is identical."""
+    import json
+
+    from wldm.reproduce.compare import compare_tables
+
+    seeds = compare_tables(json.loads(Path(args.rerun).read_text()), json.loads(Path(args.against).read_text()),
+                           args.rerun, args.against)
+    for seed in seeds:
+        print(seed.line())
+    same = sum(s.identical for s in seeds)
+    print(f"{same} of {len(seeds)} (row, seed) reproduced exactly")
+    return 0 if same == len(seeds) else 1
 
 
 def _analyze(args: argparse.Namespace) -> int:

@@ -92,13 +92,17 @@ def _data_commands(sub) -> None:
 
 
 def _results_commands(sub) -> None:
-    """results merge | publish, report."""
+    """results merge | compare | publish, report."""
     res = sub.add_parser("results", help="table results JSONs")
     res_sub = res.add_subparsers(dest="results_command", required=True)
     merge = res_sub.add_parser("merge", help="merge the rows and seeds of tables' results.json into one JSON "
                                              "(e.g. results/runs/table1-mw-quick.json); never drops a row or seed")
     merge.add_argument("sources", nargs="+", help="results JSONs of one table (e.g. <out_dir>/table1-mw-quick/results.json)")
     merge.add_argument("--into", required=True, help="the JSON to merge them into (created if missing)")
+    cmp = res_sub.add_parser("compare", help="does a rerun reproduce a committed table? every (row, seed) both hold, "
+                                             "value for value and its data's hash; exit 1 where one differs")
+    cmp.add_argument("rerun", help="the rerun's results JSON (e.g. <out_dir>/table1-mw-quick/results.json)")
+    cmp.add_argument("--against", required=True, help="the committed table (e.g. results/metaworld/table1.json)")
     pub = res_sub.add_parser("publish", help="put a table into results/: its JSON at results/<suite>/<table>.json "
                                              "(merged: rows and seeds added) and its evaluations under results/runs/")
     pub.add_argument("source", help="a table's results JSON (e.g. <out_dir>/table1-mw-quick/results.json)")

@@ -8,7 +8,6 @@ differs. The k-means bins (``("skill", "cluster")``) are left out: they follow f
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 
 from tensordict import TensorDict

@@ -28,7 +28,8 @@ class MergeConflict(ValueError):
 NEUTRAL_OVERRIDES = ("checkpoint_every", "log")
 
 
-def _protocol(summary: dict) -> dict:
+def comparable_protocol(summary: dict) -> dict:
+    """``summary``'s protocol without what two runs of one table may differ in (its seeds, logging overrides)."""
     protocol = {k: v for k, v in (summary.get("protocol") or {}).items() if k != "seeds"}
     if "train_overrides" in protocol:
         protocol["train_overrides"] = [o for o in protocol["train_overrides"]
@@ -36,7 +37,7 @@ def _protocol(summary: dict) -> dict:
     return protocol
 
 
-def _per_seed(row: dict, seed_index: int, label: str, source: str) -> dict:
+def seed_values(row: dict, seed_index: int, label: str, source: str) -> dict:
     """One seed's values of ``row``: ``{key: value}`` over the per-seed lists it holds."""
     out = {}
     for key in PER_SEED_KEYS:
@@ -74,9 +75,9 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
         if old.get(key) != new.get(key):
             raise MergeConflict(f"cannot merge {new_name} into {old_name}: {key} {new.get(key)!r} against "
                                 f"{old.get(key)!r}")
-    if _protocol(old) != _protocol(new):
-        differ = sorted(k for k in set(_protocol(old)) | set(_protocol(new))
-                        if _protocol(old).get(k) != _protocol(new).get(k))
+    if comparable_protocol(old) != comparable_protocol(new):
+        differ = sorted(k for k in set(comparable_protocol(old)) | set(comparable_protocol(new))
+                        if comparable_protocol(old).get(k) != comparable_protocol(new).get(k))
         raise MergeConflict(f"cannot merge {new_name} into {old_name}: their protocols differ in {differ}")
     rows = {}
     for label in [*old["rows"], *(k for k in new["rows"] if k not in old["rows"])]:
@@ -90,7 +91,7 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
                 raise MergeConflict(f"row {label!r}: headline bins {row.get('bins')!r} in {name}, {bins!r} before")
             bins = row.get("bins")
             for i, seed in enumerate(row["seeds"]):
-                values = _per_seed(row, i, label, name)
+                values = seed_values(row, i, label, name)
                 if seed in seeds:
                     mine = {k: v for k, v in seeds[seed].items() if k not in PROVENANCE_KEYS}
                     theirs = {k: v for k, v in values.items() if k not in PROVENANCE_KEYS}

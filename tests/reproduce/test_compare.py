@@ -1,0 +1,69 @@
+"""`wldm results compare`: a rerun reproduces a committed table only when every shared (row, seed) is identical."""
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from wldm.cli import main
+from wldm.reproduce.compare import compare_tables
+from wldm.reproduce.merge import MergeConflict
+
+COMMITTED = Path(__file__).resolve().parents[2] / "results" / "runs" / "mw_table1_paired" / "table1-mw-quick.json"
+
+
+@pytest.fixture
+def committed() -> dict:
+    return json.loads(COMMITTED.read_text())
+
+
+def write(path: Path, table: dict) -> str:
+    path.write_text(json.dumps(table))
+    return str(path)
+
+
+def test_a_table_reproduces_itself_and_a_rerun_of_one_row_is_compared_on_that_row_alone(committed, tmp_path, capsys):
+    rerun = copy.deepcopy(committed)
+    rerun["commit"] = "0" * 40  # another commit's rerun: its code stamp is not a value
+    wldm = rerun["rows"]["wldm"]
+    keep = wldm["seeds"].index(2)
+    for key, values in list(wldm.items()):
+        if isinstance(values, list) and len(values) == len(committed["rows"]["wldm"]["seeds"]):
+            wldm[key] = [values[keep]]
+    for values in wldm["by_bins"].values():
+        for key in values:
+            values[key] = [values[key][keep]]
+    wldm["runs"] = ["another_folder"]
+    del rerun["rows"]["vbet"]
+    assert main(["results", "compare", write(tmp_path / "rerun.json", rerun), "--against", str(COMMITTED)]) == 0
+    out = capsys.readouterr().out
+    assert "wldm seed 2: identical (held out 2.27, training 3.02, data e39c67c8)" in out
+    assert "1 of 1 (row, seed) reproduced exactly" in out
+
+
+def test_one_ulp_or_other_data_is_named_and_fails(committed, tmp_path, capsys):
+    rerun = copy.deepcopy(committed)
+    score = rerun["rows"]["vbet"]["heldout_ordered"][1]
+    rerun["rows"]["vbet"]["heldout_ordered"][1] = math.nextafter(score, math.inf)
+    rerun["rows"]["wldm"]["dataset_hashes"][0] = "f" * 64
+    assert main(["results", "compare", write(tmp_path / "rerun.json", rerun), "--against", str(COMMITTED)]) == 1
+    out = capsys.readouterr().out
+    assert f"vbet seed 1: DIFFERS (heldout_ordered {math.nextafter(score, math.inf)!r} here, {score!r} committed)" in out
+    assert "wldm seed 0: DIFFERS (dataset_hashes 'ffff" in out
+    assert "vbet seed 0: identical" in out and "3 of 5 (row, seed) reproduced exactly" in out
+
+
+def test_other_tables_protocols_or_no_shared_seed_are_refused(committed):
+    other_suite = dict(copy.deepcopy(committed), suite="kitchen")
+    with pytest.raises(MergeConflict, match="not the same table: suite 'kitchen' against 'metaworld'"):
+        compare_tables(other_suite, committed)
+    other_protocol = copy.deepcopy(committed)
+    other_protocol["protocol"]["eval"]["runs_per_video"] = 1
+    with pytest.raises(MergeConflict, match=r"other protocols: \['eval'\]"):
+        compare_tables(other_protocol, committed)
+    unshared = copy.deepcopy(committed)
+    unshared["rows"] = {"vima": dict(committed["rows"]["wldm"])}
+    with pytest.raises(MergeConflict, match="share no \\(row, seed\\)"):
+        compare_tables(unshared, committed)

@@ -1,0 +1,70 @@
+"""Does a rerun reproduce a committed table? Every (row, seed) the two JSONs share, value for value.
+
+``wldm results compare RERUN --against COMMITTED`` (exit 1 where one differs). A row's seed is
+reproduced when its scores under every bins mode, on the held-out and the training combinations,
+and the hash of the data it was trained on are the same to the last bit; the commit and the run's
+name may differ (the code stamps and folders of two reruns are their own).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wldm.reproduce.merge import IDENTITY_KEYS, PROVENANCE_KEYS, MergeConflict, comparable_protocol, seed_values
+
+
+@dataclass
+class SeedComparison:
+    """One (row, seed) of both tables: ``differences`` maps each value that differs to (rerun, committed)."""
+
+    row: str
+    seed: int
+    rerun: dict
+    differences: dict[str, tuple]
+
+    @property
+    def identical(self) -> bool:
+        return not self.differences
+
+    def line(self) -> str:
+        """One line for the terminal: the scores, and what differs if anything does."""
+        data = str(self.rerun.get("dataset_hashes") or "?")[:8]
+        scores = (f"held out {self.rerun.get('heldout_ordered', float('nan')):.2f}, "
+                  f"training {self.rerun.get('train_ordered', float('nan')):.2f}, data {data}")
+        if self.identical:
+            return f"{self.row} seed {self.seed}: identical ({scores})"
+        differ = "; ".join(f"{key} {mine!r} here, {theirs!r} committed" for key, (mine, theirs)
+                           in sorted(self.differences.items()))
+        return f"{self.row} seed {self.seed}: DIFFERS ({differ})"
+
+
+def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
+                   committed_name: str = "the committed table") -> list[SeedComparison]:
+    """Compare every (row, seed) that ``rerun`` and ``committed`` both hold; refuses two JSONs of other tables
+    or protocols, or two that share no (row, seed), naming what each holds."""
+    for key in IDENTITY_KEYS:
+        if rerun.get(key) != committed.get(key):
+            raise MergeConflict(f"{rerun_name} and {committed_name} are not the same table: {key} "
+                                f"{rerun.get(key)!r} against {committed.get(key)!r}")
+    mine, theirs = comparable_protocol(rerun), comparable_protocol(committed)
+    if mine != theirs:
+        differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+        raise MergeConflict(f"{rerun_name} and {committed_name} were evaluated under other protocols: {differ}")
+    out = []
+    for label, row in rerun["rows"].items():
+        other = committed["rows"].get(label)
+        if other is None:
+            continue
+        for i, seed in enumerate(row["seeds"]):
+            if seed not in other["seeds"]:
+                continue
+            a = {k: v for k, v in seed_values(row, i, label, rerun_name).items() if k not in PROVENANCE_KEYS}
+            b = {k: v for k, v in seed_values(other, other["seeds"].index(seed), label, committed_name).items()
+                 if k not in PROVENANCE_KEYS}
+            differences = {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+            out.append(SeedComparison(label, seed, a, differences))
+    if not out:
+        held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
+        raise MergeConflict(f"{rerun_name} and {committed_name} share no (row, seed): {held(rerun)} against "
+                            f"{held(committed)}")
+    return out
