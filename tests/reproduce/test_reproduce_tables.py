@@ -145,7 +145,8 @@ def test_width_window_and_standardise_tables_share_table1s_row_and_rows_a_profil
 
 def test_meta_worlds_v_dt_takes_the_offset_weight_chosen_for_it_and_the_v_dt_studies_keep_c_bets():
     """V-DT (and WL-DM on its trunk) on Meta-World: offset weight 100, so Table 1's V-DT is the offset study's
-    chosen row; every other method, every suite else, and every row of the V-DT studies measured at 1000 keep it."""
+    chosen row; every other method, every suite else, and every row of the V-DT studies measured at 1000 keep it
+    (the one row at 100 names it in its label)."""
     from omegaconf import OmegaConf
 
     from wldm.reproduce.specs import row_config, table_entries
@@ -158,9 +159,14 @@ def test_meta_worlds_v_dt_takes_the_offset_weight_chosen_for_it_and_the_v_dt_stu
     chosen = row_config("metaworld", "vdt", ["method.offset_loss_scale=100.0"], [])
     table1 = OmegaConf.to_container(row_config("metaworld", "vdt", [], []), resolve=True)
     assert not config_differences(table1, chosen)  # the offset study's three pairs are Table 1's V-DT runs
+    at_100 = []
     for study in ("vdt_action_dropout", "vdt_action_noise", "vdt_history_dropout", "vdt_past_actions"):
         for label, method, overrides in table_entries(cfg.tables[study]):
-            assert row_config("metaworld", method, overrides, []).method.offset_loss_scale == 1000.0, (study, label)
+            named = [float(o.split("=")[1]) for o in overrides if o.startswith("method.offset_loss_scale=")]
+            scale = row_config("metaworld", method, overrides, []).method.offset_loss_scale
+            assert scale == (named[0] if named else 1000.0), (study, label)  # 1000 unless the row says otherwise
+            at_100 += [label] if scale != 1000.0 else []
+    assert at_100 == ["vdt offset_loss_scale=100 history_dropout=0.5"]
 
 
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
