@@ -22,6 +22,7 @@ from wldm.checkpoint import load_checkpoint
 from wldm.cli import main
 from wldm.config import UnknownConfigKeyError, load_config
 from wldm.data.collect import CollectConfig, collect
+from wldm.interrupt import SIGTERM_EXIT
 from wldm.rundir import OutputExistsError, OutputLockedError
 from wldm.train import train
 
@@ -92,21 +93,28 @@ def test_a_second_run_into_a_run_directory_is_refused_and_the_first_checkpoint_k
 # 2: two trainings on one out_dir both "succeeded", the config of one beside the checkpoint of the other
 def test_a_second_training_while_the_first_works_in_the_directory_is_refused_with_its_pid(tiny, tmp_path):
     run = tmp_path / "shared"
-    args = ["experiment=mw", "method=wldm", f"dataset={tiny}", f"out_dir={run}", *SMALL, "max_steps=400"]
+    args = ["experiment=mw", "method=wldm", f"dataset={tiny}", f"out_dir={run}", *SMALL, "max_steps=4000",
+            "checkpoint_every=10"]
     first = subprocess.Popen([sys.executable, "-m", "wldm", "train", *args, "seed=1"], cwd=ROOT,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
+
+    def wait_for(path: Path, what: str) -> None:
         deadline = time.time() + 120
-        while not (run / "progress.json").exists():  # written once the first run holds the lock
+        while not path.exists():
             assert first.poll() is None, first.stderr.read().decode()[-2000:]
-            assert time.time() < deadline, "the first run never started"
+            assert time.time() < deadline, f"the first run never {what}"
             time.sleep(0.2)
+
+    try:
+        wait_for(run / "progress.json", "started")  # written once the first run holds the lock
         with pytest.raises(OutputExistsError):  # its config.yaml is there
             train(load_config("train", [*args, "seed=2"]))
         with pytest.raises(OutputLockedError, match=rf"in use by another wldm process \(PID {first.pid}\)"):
             train(load_config("train", [*args, "seed=1", "resume=true"]))  # the same run, while it trains
+        wait_for(run / "last.pt", "checkpointed")
     finally:
-        assert first.wait(timeout=600) == 0
+        first.terminate()  # (it would train 4000 steps: long enough to be refused while it works)
+        assert first.wait(timeout=120) == SIGTERM_EXIT
     state = load_checkpoint(run / "last.pt")
     assert state["seed"] == 1 and "seed: 1" in (run / "config.yaml").read_text()
 
