@@ -11,7 +11,7 @@ from wldm.cli import main
 from wldm.reproduce.compare import compare_tables
 from wldm.reproduce.merge import MergeConflict
 
-COMMITTED = Path(__file__).resolve().parents[2] / "results" / "runs" / "mw_table1_paired" / "table1-mw-quick.json"
+COMMITTED = Path(__file__).resolve().parents[2] / "results" / "metaworld" / "table1.json"
 
 
 @pytest.fixture
@@ -36,7 +36,7 @@ def test_a_table_reproduces_itself_and_a_rerun_of_one_row_is_compared_on_that_ro
         for key in values:
             values[key] = [values[key][keep]]
     wldm["runs"] = ["another_folder"]
-    del rerun["rows"]["vbet"]
+    rerun["rows"] = {"wldm": wldm}
     assert main(["results", "compare", write(tmp_path / "rerun.json", rerun), "--against", str(COMMITTED)]) == 0
     out = capsys.readouterr().out
     assert "wldm seed 2: identical (held out 2.27, training 3.02, data e39c67c8)" in out
@@ -52,7 +52,8 @@ def test_one_ulp_or_other_data_is_named_and_fails(committed, tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"vbet seed 1: DIFFERS (heldout_ordered {math.nextafter(score, math.inf)!r} here, {score!r} committed)" in out
     assert "wldm seed 0: DIFFERS (dataset_hashes 'ffff" in out
-    assert "vbet seed 0: identical" in out and "3 of 5 (row, seed) reproduced exactly" in out
+    shared = sum(len(row["seeds"]) for row in committed["rows"].values())
+    assert "vbet seed 0: identical" in out and f"{shared - 2} of {shared} (row, seed) reproduced exactly" in out
 
 
 def test_other_tables_protocols_or_no_shared_seed_are_refused(committed):
