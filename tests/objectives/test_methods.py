@@ -115,11 +115,14 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())
 
 
-def test_dt_hides_whole_action_histories_of_a_share_of_windows_in_training():
-    """``method.trunk.history_dropout``: a window's features depend on all of its past actions or on none;
-    at 0.5 some windows keep their history and some lose all of it; in evaluation every window keeps it."""
-    cfg = load_config("train", ["experiment=mw", "method=vdt", *SMALL, "method.trunk.history_dropout=0.5",
-                                "model.dropout=0.0"])
+@pytest.mark.parametrize("method, overrides", [
+    ("vdt", ["method.trunk.history_dropout=0.5"]),
+    ("vima", ["+method.trunk.actions=true", "+method.trunk.history_dropout=0.5"])])
+def test_a_trunk_that_reads_actions_hides_whole_action_histories_of_a_share_of_windows_in_training(method, overrides):
+    """``method.trunk.history_dropout`` (V-DT, and VIMA reading actions): a window's features depend on all of
+    its past actions or on none; at 0.5 some windows keep their history and some lose all of it; in
+    evaluation every window keeps it."""
+    cfg = load_config("train", ["experiment=mw", f"method={method}", *SMALL, *overrides, "model.dropout=0.0"])
     parts, _ = build(cfg, shapes())
     encoder = parts.encoder.module
     torch.manual_seed(1)
@@ -143,6 +146,8 @@ def test_dt_hides_whole_action_histories_of_a_share_of_windows_in_training():
             .abs().amax(dim=(1, 2)) > 0).all()
     with pytest.raises(ValueError, match="history_dropout must be in"):
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.history_dropout=-0.1"]), shapes())
+    with pytest.raises(ValueError, match=r"history_dropout=0.5 hides action tokens: it needs actions=true"):
+        build(load_config("train", ["method=vima", *SMALL, "+method.trunk.history_dropout=0.5"]), shapes())
 
 
 def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_noise_existed_still_match():

@@ -167,6 +167,23 @@ class GPTTrunk(Trunk):
         return self.norm(x[:, 0])
 
 
+def check_share(name: str, share: float) -> float:
+    """``share`` as a float, refused unless in [0, 1] (a share of tokens or windows)."""
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"{name} must be in [0, 1], got {share}")
+    return float(share)
+
+
+def hide_history(actions: torch.Tensor, share: float, training: bool) -> torch.Tensor:
+    """Past-motion dropout: in training, the whole action history of a ``share`` of the windows set to zero.
+
+    ``actions``: ``[B, W, H]`` action tokens; returned as they are outside training or at share 0."""
+    if not training or share <= 0:
+        return actions
+    keep = torch.rand(actions.shape[0], 1, 1, device=actions.device) >= share  # [B, 1, 1]: whole windows
+    return actions * keep.to(actions.dtype)
+
+
 @register_trunk("dt")
 class DTTrunk(Trunk):
     """V-DT: causal self-attention over ``[video, o_1, a_1, o_2, a_2, ...]``; features at the ``o_t``.
@@ -190,14 +207,11 @@ class DTTrunk(Trunk):
     def __init__(self, action_dropout: float = 0.0, action_noise: float = 0.0, history_dropout: float = 0.0,
                  **kwargs) -> None:
         super().__init__(**kwargs)
-        for name, share in (("action_dropout", action_dropout), ("history_dropout", history_dropout)):
-            if not 0.0 <= share <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {share}")
         if not action_noise >= 0.0:
             raise ValueError(f"action_noise must be a standard deviation >= 0, got {action_noise}")
-        self.action_dropout = float(action_dropout)
+        self.action_dropout = check_share("action_dropout", action_dropout)
         self.action_noise = float(action_noise)
-        self.history_dropout = float(history_dropout)
+        self.history_dropout = check_share("history_dropout", history_dropout)
         self.blocks = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
@@ -207,9 +221,7 @@ class DTTrunk(Trunk):
         if self.training and self.action_dropout > 0:
             keep = torch.rand(B, W, 1, device=actions.device) >= self.action_dropout  # [B, W, 1]
             actions = actions * keep.to(actions.dtype)
-        if self.training and self.history_dropout > 0:
-            keep = torch.rand(B, 1, 1, device=actions.device) >= self.history_dropout  # [B, 1, 1]: whole windows
-            actions = actions * keep.to(actions.dtype)
+        actions = hide_history(actions, self.history_dropout, self.training)
         traj = torch.stack([self._embed_window(obs, 1), self._embed_window(actions, 2)], 2).reshape(B, 2 * W, H)
         traj_mask = obs_mask.repeat_interleave(2, dim=1)
         x = self.drop(traj)  # [B, 2W, H]
@@ -247,13 +259,18 @@ class VIMATrunk(Trunk):
     ``actions``: the trajectory is ``[o_1, a_1, o_2, a_2, ...]``, as the paper's Appendix A has it
     ("both observations and actions in the trajectory"), with the features read at the ``o_t``;
     ``False`` (the default): observations only.
+    ``history_dropout``: with ``actions``, past-motion dropout as :class:`DTTrunk` has it (in training, the
+    share of windows whose whole action history is hidden).
     """
 
-    def __init__(self, actions: bool = False, **kwargs) -> None:
+    def __init__(self, actions: bool = False, history_dropout: float = 0.0, **kwargs) -> None:
         super().__init__(**kwargs)
         if not isinstance(actions, bool):
             raise ValueError(f"actions must be true or false, got {actions!r}")
+        if history_dropout and not actions:
+            raise ValueError(f"history_dropout={history_dropout} hides action tokens: it needs actions=true")
         self.uses_actions = actions
+        self.history_dropout = check_share("history_dropout", history_dropout)
         self.cross = nn.ModuleList(Block(self.hidden, self.heads, self.dropout, cross=True) for _ in range(self.layers))
         self.selfs = nn.ModuleList(Block(self.hidden, self.heads, self.dropout) for _ in range(self.layers))
 
@@ -269,6 +286,8 @@ class VIMATrunk(Trunk):
         return traj, obs_mask.repeat_interleave(2, dim=1)
 
     def forward(self, video, video_mask, obs, obs_mask, actions=None, video_index=None):
+        if self.uses_actions and actions is not None:
+            actions = hide_history(actions, self.history_dropout, self.training)
         x, traj_mask = self._trajectory(obs, obs_mask, actions)
         x = self.drop(x)
         self_mask = attention_bias(causal_mask(traj_mask), x.dtype)
