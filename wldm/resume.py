@@ -15,7 +15,7 @@ RESUMABLE_KEYS = frozenset({"epochs", "max_steps", "out_dir", "resume", "threads
                             "log", "checkpoint_every", "dataset"})
 # read only through interpolation into ``method`` (method.alpha1: ${ib_alphas.alpha1}): the resolved method keys
 # say what is trained, so a run whose method overrides them trains the same under another suite default
-ALIAS_KEYS = frozenset({"ib_alphas", "past_action_offset_loss_scale"})
+ALIAS_KEYS = frozenset({"ib_alphas", "past_action_offset_loss_scale", "past_action_history_dropout"})
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
     else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the

@@ -18,3 +18,7 @@ ib_alphas:               # the weights of WL-DM's information bottleneck here (e
 # WL-DM on it): at 1000 V-DT copies its previous action on these executed labels and completes nothing; 100 was
 # chosen on the training orders over 3 (data, training) pairs (results/notes/2026-12-24-metaworld-data-and-vdt.md).
 past_action_offset_loss_scale: 100.0
+# ... and past-motion dropout (method.trunk.history_dropout): in half the training windows the whole action history is
+# hidden, so those windows are acted on from the observations and the video. With the offset weight at 100 it lifts
+# V-DT to V-BET's level on the training orders, chosen there over 3 (data, training) pairs (the same note).
+past_action_history_dropout: 0.5

@@ -102,7 +102,7 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
     parts, _ = build(cfg, shapes())
     encoder = parts.encoder.module
     assert encoder.trunk.action_dropout == 1.0 and parts.config.trunk_kwargs == {"action_dropout": 1.0, "action_noise": 0.0,
-                                                                                   "history_dropout": 0.0}
+                                                                                   "history_dropout": 0.5}  # Meta-World's
     torch.manual_seed(1)
     obs, mask = torch.randn(3, 5, 20), torch.ones(3, 5, dtype=torch.bool)
     video, video_mask = torch.randn(3, 16, 20), torch.ones(3, 16, dtype=torch.bool)
@@ -165,6 +165,7 @@ def test_dt_blurs_its_past_actions_in_training_only_and_runs_saved_before_the_no
     spread = {}
     for noise in (0.0, 0.1, 1.0):
         cfg = load_config("train", ["experiment=mw", "method=vdt", *SMALL, f"method.trunk.action_noise={noise}",
+                                    "method.trunk.history_dropout=0.0",
                                     "model.dropout=0.0"])
         torch.manual_seed(0)
         encoder = build(cfg, shapes())[0].encoder.module

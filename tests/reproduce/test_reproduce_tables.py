@@ -143,30 +143,35 @@ def test_width_window_and_standardise_tables_share_table1s_row_and_rows_a_profil
     check_rows("table4", "metaworld", table_entries(cfg.tables.table4), list(cfg.quick.train))  # own data: distinct
 
 
-def test_meta_worlds_v_dt_takes_the_offset_weight_chosen_for_it_and_the_v_dt_studies_keep_c_bets():
-    """V-DT (and WL-DM on its trunk) on Meta-World: offset weight 100, so Table 1's V-DT is the offset study's
-    chosen row; every other method, every suite else, and every row of the V-DT studies measured at 1000 keep it
-    (the one row at 100 names it in its label)."""
+def test_meta_worlds_v_dt_takes_the_remedies_chosen_for_it_and_the_v_dt_studies_keep_what_they_measured():
+    """V-DT (and WL-DM on its trunk) on Meta-World: offset weight 100 and past-motion dropout 0.5, so Table 1's
+    V-DT is the dropout study's chosen row; every other method and every suite else keep C-BeT's 1000 and no
+    dropout, and every row of the V-DT studies trains what its overrides say (1000 and 0 unless it names them)."""
     from omegaconf import OmegaConf
 
     from wldm.reproduce.specs import row_config, table_entries
     from wldm.train import config_differences
 
-    for suite, scales in (("metaworld", {"vdt": 100.0, "wldm_vdt": 100.0}), ("kitchen", {})):
+    for suite, chosen in (("metaworld", {"vdt": (100.0, 0.5), "wldm_vdt": (100.0, 0.5)}), ("kitchen", {})):
         for method in ("wldm", "vbet", "vdt", "vima", "vip", "wldm_vdt", "wldm_vima"):
-            assert row_config(suite, method, [], []).method.offset_loss_scale == scales.get(method, 1000.0), (suite, method)
+            cfg = row_config(suite, method, [], [])
+            dropout = (cfg.method.get("trunk") or {}).get("history_dropout", 0.0)
+            assert (cfg.method.offset_loss_scale, dropout) == chosen.get(method, (1000.0, 0.0)), (suite, method)
     cfg = load_config("reproduce", [])
-    chosen = row_config("metaworld", "vdt", ["method.offset_loss_scale=100.0"], [])
+    study_row = row_config("metaworld", "vdt", ["method.offset_loss_scale=100.0", "method.trunk.history_dropout=0.5"], [])
     table1 = OmegaConf.to_container(row_config("metaworld", "vdt", [], []), resolve=True)
-    assert not config_differences(table1, chosen)  # the offset study's three pairs are Table 1's V-DT runs
-    at_100 = []
-    for study in ("vdt_action_dropout", "vdt_action_noise", "vdt_history_dropout", "vdt_past_actions"):
+    assert not config_differences(table1, study_row)  # the dropout study's three pairs are Table 1's V-DT runs
+    remedied = []
+    for study in ("vdt_action_dropout", "vdt_action_noise", "vdt_history_dropout", "vdt_offset_scale", "vdt_past_actions"):
         for label, method, overrides in table_entries(cfg.tables[study]):
-            named = [float(o.split("=")[1]) for o in overrides if o.startswith("method.offset_loss_scale=")]
-            scale = row_config("metaworld", method, overrides, []).method.offset_loss_scale
-            assert scale == (named[0] if named else 1000.0), (study, label)  # 1000 unless the row says otherwise
-            at_100 += [label] if scale != 1000.0 else []
-    assert at_100 == ["vdt offset_loss_scale=100 history_dropout=0.5"]
+            named = dict(o.split("=") for o in overrides if o.startswith(("method.offset_loss_scale=",
+                                                                          "method.trunk.history_dropout=")))
+            row = row_config("metaworld", method, overrides, []).method
+            assert (row.offset_loss_scale, row.trunk.history_dropout) == (
+                float(named.get("method.offset_loss_scale", 1000.0)),
+                float(named.get("method.trunk.history_dropout", 0.0))), (study, label)
+            remedied += [label] if (row.offset_loss_scale, row.trunk.history_dropout) == (100.0, 0.5) else []
+    assert remedied == ["vdt offset_loss_scale=100 history_dropout=0.5"]
 
 
 def test_status_line_gives_each_rows_phase_and_its_training_time_left(tmp_path):
