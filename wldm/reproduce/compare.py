@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from wldm.reproduce.merge import IDENTITY_KEYS, PROVENANCE_KEYS, MergeConflict, comparable_protocol, seed_values
+from wldm.reproduce.merge import (IDENTITY_KEYS, MergeConflict, comparable_protocol, comparable_values, differing_keys,
+                                  seed_values)
 
 
 @dataclass
@@ -46,9 +47,7 @@ def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
         if rerun.get(key) != committed.get(key):
             raise MergeConflict(f"{rerun_name} and {committed_name} are not the same table: {key} "
                                 f"{rerun.get(key)!r} against {committed.get(key)!r}")
-    mine, theirs = comparable_protocol(rerun), comparable_protocol(committed)
-    if mine != theirs:
-        differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+    if differ := differing_keys(comparable_protocol(rerun), comparable_protocol(committed)):
         raise MergeConflict(f"{rerun_name} and {committed_name} were evaluated under other protocols: {differ}")
     out = []
     for label, row in rerun["rows"].items():
@@ -58,10 +57,9 @@ def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
         for i, seed in enumerate(row["seeds"]):
             if seed not in other["seeds"]:
                 continue
-            a = {k: v for k, v in seed_values(row, i, label, rerun_name).items() if k not in PROVENANCE_KEYS}
-            b = {k: v for k, v in seed_values(other, other["seeds"].index(seed), label, committed_name).items()
-                 if k not in PROVENANCE_KEYS}
-            differences = {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+            a = comparable_values(seed_values(row, i, label, rerun_name))
+            b = comparable_values(seed_values(other, other["seeds"].index(seed), label, committed_name))
+            differences = {k: (a.get(k), b.get(k)) for k in differing_keys(a, b)}
             out.append(SeedComparison(label, seed, a, differences))
     if not out:
         held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731

@@ -37,6 +37,16 @@ def comparable_protocol(summary: dict) -> dict:
     return protocol
 
 
+def comparable_values(values: dict) -> dict:
+    """One seed's values (:func:`seed_values`) without where they came from (:data:`PROVENANCE_KEYS`)."""
+    return {k: v for k, v in values.items() if k not in PROVENANCE_KEYS}
+
+
+def differing_keys(a: dict, b: dict) -> list[str]:
+    """The keys whose values ``a`` and ``b`` disagree on (a key one of them lacks included), sorted."""
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
 def seed_values(row: dict, seed_index: int, label: str, source: str) -> dict:
     """One seed's values of ``row``: ``{key: value}`` over the per-seed lists it holds."""
     out = {}
@@ -75,9 +85,7 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
         if old.get(key) != new.get(key):
             raise MergeConflict(f"cannot merge {new_name} into {old_name}: {key} {new.get(key)!r} against "
                                 f"{old.get(key)!r}")
-    if comparable_protocol(old) != comparable_protocol(new):
-        differ = sorted(k for k in set(comparable_protocol(old)) | set(comparable_protocol(new))
-                        if comparable_protocol(old).get(k) != comparable_protocol(new).get(k))
+    if differ := differing_keys(comparable_protocol(old), comparable_protocol(new)):
         raise MergeConflict(f"cannot merge {new_name} into {old_name}: their protocols differ in {differ}")
     rows = {}
     for label in [*old["rows"], *(k for k in new["rows"] if k not in old["rows"])]:
@@ -93,10 +101,7 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
             for i, seed in enumerate(row["seeds"]):
                 values = seed_values(row, i, label, name)
                 if seed in seeds:
-                    mine = {k: v for k, v in seeds[seed].items() if k not in PROVENANCE_KEYS}
-                    theirs = {k: v for k, v in values.items() if k not in PROVENANCE_KEYS}
-                    if mine != theirs:
-                        differ = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+                    if differ := differing_keys(comparable_values(seeds[seed]), comparable_values(values)):
                         raise MergeConflict(f"row {label!r} seed {seed}: {new_name} and {old_name} differ in "
                                             f"{differ}; keep one (remove the row's seed from the other) and merge again")
                     if values.get("evals") and not seeds[seed].get("evals"):  # published since
