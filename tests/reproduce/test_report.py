@@ -52,14 +52,20 @@ def test_one_seed_interval_resamples_episodes_and_covers_its_mean():
     assert cell_interval([scores]) == interval  # a fixed generator: the page regenerates byte for byte
 
 
-def test_seed_interval_spans_the_seeds_and_a_shift_moves_it():
+def _shifted(per_seed: dict[int, dict[str, list[float]]], shifts: list[float]) -> dict[int, dict[str, list[float]]]:
+    return {s: {c: [x + shift for x in v] for c, v in per_seed[s].items()} for s, shift in zip(per_seed, shifts)}
+
+
+def test_seed_interval_is_students_t_over_the_seeds_avgs():
     rng = np.random.default_rng(4)
-    seeds = [_scores(rng) for _ in range(3)]
-    avgs = [np.mean([np.mean(s[c]) for c in COMBOS]) for s in seeds]
+    base = _scores(rng)
+    seeds = list(_shifted({s: base for s in range(3)}, [0.0, 1.0, 2.0]).values())  # Avgs a, a + 1, a + 2
+    a = np.mean([np.mean(base[c]) for c in COMBOS])
     interval = cell_interval(seeds)
-    assert min(avgs) <= interval.low < interval.high <= max(avgs)
-    shifted = cell_interval([{c: [x + 0.5 for x in s[c]] for c in COMBOS} for s in seeds])
-    assert shifted.low == pytest.approx(interval.low + 0.5) and shifted.high == pytest.approx(interval.high + 0.5)
+    half = 4.302653 * 1.0 / np.sqrt(3)  # t(2) at 97.5% x sd 1 / sqrt(3)
+    assert interval.mean == pytest.approx(a + 1)
+    assert interval.low == pytest.approx(a + 1 - half, abs=1e-5) and interval.high == pytest.approx(a + 1 + half, abs=1e-5)
+    assert interval.low < a and interval.high > a + 2  # wider than the seeds' range, as 3 seeds warrant
 
 
 def test_paired_difference_pairs_seeds_and_says_beyond_the_noise():
@@ -74,6 +80,18 @@ def test_paired_difference_pairs_seeds_and_says_beyond_the_noise():
     assert not paired_difference(other, reference).excludes_zero
     with pytest.raises(ValueError, match="no seed in common"):
         paired_difference({7: reference[0]}, reference)
+
+
+def test_three_seeds_that_agree_in_sign_are_not_yet_beyond_the_noise():
+    """Over 3 seeds, differences of +0.2, +1.0 and +0.6 have the same sign but a spread as large as their
+    mean: t(2) keeps 0 inside. Five tightly spread seeds exclude it."""
+    rng = np.random.default_rng(6)
+    reference = {s: _scores(rng) for s in range(5)}
+    few = paired_difference(_shifted({s: reference[s] for s in range(3)}, [0.2, 1.0, 0.6]), reference)
+    assert few.mean == pytest.approx(0.6) and few.low < 0 < few.high and not few.excludes_zero
+    assert few.high - few.low == pytest.approx(2 * 4.302653 * 0.4 / np.sqrt(3), abs=1e-5)
+    many = paired_difference(_shifted(reference, [0.5, 0.6, 0.7, 0.8, 0.9]), reference)
+    assert many.mean == pytest.approx(0.7) and many.low > 0.45 and many.excludes_zero
 
 
 def _table_with_evals(tmp_path: Path) -> tuple[Path, Path]:

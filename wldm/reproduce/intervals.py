@@ -1,19 +1,20 @@
 """Confidence intervals of a table's cells and of paired differences, by a stated rule.
 
-The rule (``wldm report`` quotes it on the page): a percentile bootstrap (``scipy.stats.bootstrap``,
-10,000 resamples, 95%, a fixed generator so that the page regenerates byte-identically).
+The rule (``wldm report`` quotes it on the page), 95%:
 
 - A cell is one row's Avg: the mean over combinations of each combination's mean over its episodes,
-  averaged over seeds. With two or more seeds, whole seeds are resampled: one seed's policy is one draw
-  of the data and the training, and it plays every combination, so its combinations are not independent
-  draws. A seed's Avg carries its own episodes' noise, so resampling the top level covers that too. With
-  one seed, the episodes are resampled within each combination (stratified, as rliable's stratified
-  bootstrap is by task).
-- A difference to a reference row (WL-DM) pairs the seeds the two rows share: the per-seed differences
-  of the Avg are resampled. With one shared seed, the two rows' episodes are resampled independently
-  within each combination.
-- With 3 seeds a percentile interval is narrow (a bootstrap of 3 values sees at most their range):
-  read it as the least uncertainty there is, and add seeds where a difference is close.
+  averaged over seeds. With two or more seeds, a seed is the unit: one seed's policy is one draw of the
+  data and the training, and it plays every combination, so its combinations are not independent draws.
+  The interval is Student's t over the per-seed Avgs (mean +- t(n-1) x sd / sqrt(n)). A seed's Avg carries
+  its own episodes' noise, so this covers that too. A percentile bootstrap of 3 seeds cannot pass their
+  range and says "beyond the noise" whenever all seeds agree in sign; t at n-1 degrees of freedom widens
+  with few seeds as it should (t(2) = 4.30).
+- With one seed, the episodes are resampled within each combination: a stratified percentile bootstrap
+  (``scipy.stats.bootstrap``, 10,000 resamples, a fixed generator so that the page regenerates
+  byte-identically), as rliable's stratified bootstrap is by task. It covers the episodes' noise only.
+- A difference to a reference row (WL-DM) pairs the seeds the two rows share: the t interval of the
+  per-seed differences of the Avg. With one shared seed, the two rows' episodes are resampled
+  independently within each combination.
 
 "Beyond the noise" means the difference's interval excludes 0.
 """
@@ -24,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import bootstrap
+from scipy.stats import bootstrap, t
 
 RESAMPLES = 10_000
 LEVEL = 0.95
@@ -85,6 +86,16 @@ def _bootstrap(samples: list[np.ndarray], signs: list[float], n_strata: int) -> 
     return Interval(mean, float(low), float(high))
 
 
+def _t_interval(values: np.ndarray) -> Interval:
+    """Student's t interval of the mean of ``values`` (one per seed; at least two)."""
+    mean = float(np.mean(values))
+    spread = float(np.std(values, ddof=1))
+    if spread == 0:  # nothing varies: the interval is the point
+        return Interval(mean, mean, mean)
+    half = float(t.ppf(0.5 + LEVEL / 2, df=len(values) - 1)) * spread / np.sqrt(len(values))
+    return Interval(mean, mean - half, mean + half)
+
+
 def cell_interval(per_seed: EpisodeScores) -> Interval:
     """The Avg over combinations of one row and its interval (the module's rule). ``per_seed``: for each
     seed, ``{combination: [episode score, ...]}``."""
@@ -92,7 +103,7 @@ def cell_interval(per_seed: EpisodeScores) -> Interval:
     if len(per_seed) == 1:
         samples = [np.asarray(per_seed[0][c], dtype=float) for c in combos]
         return _bootstrap(samples, [1.0] * len(samples), len(combos))
-    return _bootstrap([np.array([_avg(scores, combos) for scores in per_seed])], [1.0], 1)
+    return _t_interval(np.array([_avg(scores, combos) for scores in per_seed]))
 
 
 def paired_difference(row: Mapping[int, Mapping[str, Sequence[float]]],
@@ -111,7 +122,7 @@ def paired_difference(row: Mapping[int, Mapping[str, Sequence[float]]],
             signs += [1.0, -1.0]
         return _bootstrap(samples, signs, len(combos))
     differences = np.array([_avg(row[s], combos) - _avg(reference[s], combos) for s in shared])
-    return _bootstrap([differences], [1.0], 1)
+    return _t_interval(differences)
 
 
 def _avg(scores: Mapping[str, Sequence[float]], combos: list[str]) -> float:
