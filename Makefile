@@ -13,7 +13,7 @@ run: setup
 	$(PY) -m wldm quickstart
 
 test: setup
-	$(PY) -m pytest tests -p no:cacheprovider
+	$(PY) -m pytest tests -p no:cacheprovider --durations=15
 
 check: setup
 	$(PY) -m wldm.envs.check metaworld --episodes 10
