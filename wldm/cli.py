@@ -243,6 +243,9 @@ def _compare(args: argparse.Namespace) -> int:
         print(seed.line())
     same = sum(s.identical for s in seeds)
     print(f"{same} of {len(seeds)} (row, seed) reproduced exactly")
+    if any(s.other_cpu_kind for s in seeds if not s.identical):
+        print("Training rounds differently on another CPU kind: compare with rows made on this one "
+              "(docs/reproduce.md, 'To reproduce a committed row exactly').")
     return 0 if same == len(seeds) else 1
 
 

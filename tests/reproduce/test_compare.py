@@ -68,3 +68,22 @@ def test_other_tables_protocols_or_no_shared_seed_are_refused(committed):
     unshared["rows"] = {"vima": dict(committed["rows"]["wldm"])}
     with pytest.raises(MergeConflict, match="share no \\(row, seed\\)"):
         compare_tables(unshared, committed)
+
+
+def test_a_difference_made_on_another_cpu_kind_says_so(committed, tmp_path, capsys):
+    """The committed WL-DM seed 0 was trained on an AVX2 EPYC; a rerun on an AVX-512 one differs and is told why.
+    A difference on the same kind gets no such line."""
+    rerun = copy.deepcopy(committed)
+    rerun.pop("sources")
+    rerun["machine"] = "AMD EPYC (family 26 model 2, avx512f avx512_bf16), 2 cores available, 1 torch thread(s)"
+    rerun["rows"]["wldm"]["heldout_ordered"][0] += 0.02
+    score = rerun["rows"]["vbet"]["heldout_ordered"][2]
+    rerun["rows"]["vbet"]["heldout_ordered"][2] = math.nextafter(score, math.inf)  # trained on that very kind
+    assert main(["results", "compare", write(tmp_path / "rerun.json", rerun), "--against", str(COMMITTED)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    wldm = next(line for line in lines if line.startswith("wldm seed 0:"))
+    assert wldm.endswith("; made on another CPU kind: AMD EPYC (family 26 model 2, avx512f avx512_bf16) here, "
+                         "AMD EPYC (family 25 model 1, avx2) committed")
+    vbet = next(line for line in lines if line.startswith("vbet seed 2:"))
+    assert "DIFFERS" in vbet and "CPU kind" not in vbet
+    assert lines[-1].startswith("Training rounds differently on another CPU kind")

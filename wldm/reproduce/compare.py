@@ -3,11 +3,14 @@
 ``wldm results compare RERUN --against COMMITTED`` (exit 1 where one differs). A row's seed is
 reproduced when its scores under every bins mode, on the held-out and the training combinations,
 and the hash of the data it was trained on are the same to the last bit; the commit and the run's
-name may differ (the code stamps and folders of two reruns are their own).
+name may differ (the code stamps and folders of two reruns are their own). Where a seed differs and
+the two were made on other CPU kinds, the line says so: the training rounds differently on another
+vector extension, so an exact rerun needs a row made on the same kind.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from wldm.reproduce.merge import (IDENTITY_KEYS, MergeConflict, comparable_protocol, comparable_values, differing_keys,
@@ -22,10 +25,17 @@ class SeedComparison:
     seed: int
     rerun: dict
     differences: dict[str, tuple]
+    machines: tuple[str | None, str | None] = (None, None)  # (rerun's, committed's)
 
     @property
     def identical(self) -> bool:
         return not self.differences
+
+    @property
+    def other_cpu_kind(self) -> bool:
+        """Both machines are known and their CPUs (model, family, vector extension) are not the same."""
+        here, there = (cpu_kind(m) if m else None for m in self.machines)
+        return here is not None and there is not None and here != there
 
     def line(self) -> str:
         """One line for the terminal: the scores, and what differs if anything does."""
@@ -36,7 +46,24 @@ class SeedComparison:
             return f"{self.row} seed {self.seed}: identical ({scores})"
         differ = "; ".join(f"{key} {mine!r} here, {theirs!r} committed" for key, (mine, theirs)
                            in sorted(self.differences.items()))
-        return f"{self.row} seed {self.seed}: DIFFERS ({differ})"
+        kinds = (f"; made on another CPU kind: {cpu_kind(self.machines[0])} here, {cpu_kind(self.machines[1])} "
+                 "committed") if self.other_cpu_kind else ""
+        return f"{self.row} seed {self.seed}: DIFFERS ({differ}){kinds}"
+
+
+def cpu_kind(machine: str) -> str:
+    """The CPU of a results JSON's machine line: ``"AMD EPYC (family 26 model 2, avx512f avx512_bf16)"`` of
+    ``"AMD EPYC (family 26 model 2, avx512f avx512_bf16), 2 cores available, ..."``."""
+    return re.match(r"[^,(]*(\([^)]*\))?", machine).group(0).strip()
+
+
+def seed_machine(table: dict, label: str, seed: int) -> str | None:
+    """The machine a table's (row, seed) was written on: the last of its ``sources`` that holds it, else the
+    table's own."""
+    for source in reversed(table.get("sources") or []):
+        if seed in (source.get("rows") or {}).get(label, []):
+            return source.get("machine")
+    return table.get("machine")
 
 
 def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
@@ -60,7 +87,8 @@ def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
             a = comparable_values(seed_values(row, i, label, rerun_name))
             b = comparable_values(seed_values(other, other["seeds"].index(seed), label, committed_name))
             differences = {k: (a.get(k), b.get(k)) for k in differing_keys(a, b)}
-            out.append(SeedComparison(label, seed, a, differences))
+            machines = (seed_machine(rerun, label, seed), seed_machine(committed, label, seed))
+            out.append(SeedComparison(label, seed, a, differences, machines))
     if not out:
         held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
         raise MergeConflict(f"{rerun_name} and {committed_name} share no (row, seed): {held(rerun)} against "
