@@ -65,7 +65,7 @@ def test_other_tables_protocols_or_no_shared_seed_are_refused(committed):
     with pytest.raises(MergeConflict, match=r"other protocols: \['eval'\]"):
         compare_tables(other_protocol, committed)
     unshared = copy.deepcopy(committed)
-    unshared["rows"] = {"vima": dict(committed["rows"]["wldm"])}
+    unshared["rows"] = {"a row it lacks": dict(committed["rows"]["wldm"])}
     with pytest.raises(MergeConflict, match="share no \\(row, seed\\)"):
         compare_tables(unshared, committed)
 
