@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 
 
 def cpu_description() -> str:
@@ -26,6 +27,11 @@ def cpu_description() -> str:
                vector + (" avx512_bf16" if "avx512_bf16" in flags else "")]
     details = [d for d in details if d]
     return fields.get("model name", cpu) + (f" ({', '.join(details)})" if details else "")
+
+
+def cpu_of(machine_line: str) -> str:
+    """The :func:`cpu_description` that begins a :func:`machine` line (e.g. one stamped in a results JSON)."""
+    return re.sub(r", \d+ cores available.*$", "", machine_line).strip()
 
 
 def machine() -> str:

@@ -10,9 +10,9 @@ vector extension, so an exact rerun needs a row made on the same kind.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
+from wldm.machine import cpu_of
 from wldm.reproduce.merge import (IDENTITY_KEYS, MergeConflict, comparable_protocol, comparable_values, differing_keys,
                                   seed_values)
 
@@ -34,8 +34,8 @@ class SeedComparison:
     @property
     def other_cpu_kind(self) -> bool:
         """Both machines are known and their CPUs (model, family, vector extension) are not the same."""
-        here, there = (cpu_kind(m) if m else None for m in self.machines)
-        return here is not None and there is not None and here != there
+        here, there = self.machines
+        return bool(here and there) and cpu_of(here) != cpu_of(there)
 
     def line(self) -> str:
         """One line for the terminal: the scores, and what differs if anything does."""
@@ -46,15 +46,9 @@ class SeedComparison:
             return f"{self.row} seed {self.seed}: identical ({scores})"
         differ = "; ".join(f"{key} {mine!r} here, {theirs!r} committed" for key, (mine, theirs)
                            in sorted(self.differences.items()))
-        kinds = (f"; made on another CPU kind: {cpu_kind(self.machines[0])} here, {cpu_kind(self.machines[1])} "
+        kinds = (f"; made on another CPU kind: {cpu_of(self.machines[0])} here, {cpu_of(self.machines[1])} "
                  "committed") if self.other_cpu_kind else ""
         return f"{self.row} seed {self.seed}: DIFFERS ({differ}){kinds}"
-
-
-def cpu_kind(machine: str) -> str:
-    """The CPU of a results JSON's machine line: ``"AMD EPYC (family 26 model 2, avx512f avx512_bf16)"`` of
-    ``"AMD EPYC (family 26 model 2, avx512f avx512_bf16), 2 cores available, ..."``."""
-    return re.match(r"[^,(]*(\([^)]*\))?", machine).group(0).strip()
 
 
 def seed_machine(table: dict, label: str, seed: int) -> str | None:
