@@ -128,7 +128,11 @@ stop() {
   for pid in $steps; do for _ in $(seq 25); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done; kill -9 "$pid" 2>/dev/null || true; done
   # slurmd and slurmctld first, munged last: each by the PID recorded when it started
   tac "$PIDS" | while read -r pid; do kill "$pid" 2>/dev/null || true; done
-  for _ in $(seq 50); do xargs -r kill -0 < "$PIDS" 2>/dev/null || break; sleep 0.2; done
+  # each daemon gets 10 s to save its state and exit (slurmctld is the slow one under load), then SIGKILL
+  while read -r pid; do
+    for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.2; done
+    kill -9 "$pid" 2>/dev/null || true
+  done < "$PIDS"
   echo "local-slurm: stopped PIDs $(tr '\n' ' ' < "$PIDS")"
   rm -f "$PIDS"
 }

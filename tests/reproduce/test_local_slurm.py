@@ -24,6 +24,21 @@ def alive(pid: int) -> bool:
     return True
 
 
+def completed_jobs_record(folder: Path, job_ids, timeout: float = 60) -> str:
+    """The cluster's record of completed jobs once it has a COMPLETED line for every id in ``job_ids``.
+
+    slurmctld writes that record (jobcomp/filetxt) after the job has left the queue, so a client that has seen its
+    job finish can still read the file before the line is there."""
+    record_file = folder / "jobs.txt"
+    deadline = time.time() + timeout
+    while True:
+        lines = record_file.read_text().splitlines() if record_file.exists() else []
+        if all(any(f"JobId={job} " in line and "JobState=COMPLETED" in line for line in lines) for job in job_ids):
+            return "\n".join(lines)
+        assert time.time() < deadline, f"no COMPLETED record for every job of {list(job_ids)} in {record_file}"
+        time.sleep(0.5)
+
+
 def test_the_local_cluster_runs_submitted_jobs_and_stops_only_its_own_daemons(tmp_path):
     folder = tmp_path / "slurm"
     env = os.environ | {"WLDM_SLURM_DIR": str(folder)}
@@ -47,12 +62,7 @@ def test_the_local_cluster_runs_submitted_jobs_and_stops_only_its_own_daemons(tm
             assert time.time() < deadline, (folder / "slurmctld.log").read_text()[-2000:]
             time.sleep(0.5)
         assert [int(out.read_text()) for _, out in jobs] == [job for job, _ in jobs]  # ran as those SLURM jobs
-        deadline = time.time() + 60
-        while sum(f"JobId={job} " in (folder / "jobs.txt").read_text() for job, _ in jobs) < 2:
-            assert time.time() < deadline
-            time.sleep(0.5)
-        record = (folder / "jobs.txt").read_text()
-        assert all(f"JobId={job} " in record and "JobState=COMPLETED" in record for job, _ in jobs)
+        completed_jobs_record(folder, [job for job, _ in jobs])
     finally:
         stopped = subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
     assert stopped.returncode == 0 and "stopped PIDs" in stopped.stdout
@@ -87,18 +97,17 @@ def test_a_sweep_runs_as_slurm_jobs_through_the_submitit_launcher(tmp_path):
              "hydra.launcher.cpus_per_task=1"],
             env=env | {"SLURM_CONF": str(folder / "slurm.conf")}, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr[-3000:]
-        record = (folder / "jobs.txt").read_text()
+        ids = []
+        for seed in (0, 1):
+            run = sweep / f"seed={seed}"
+            assert load_checkpoint(run / "last.pt")["seed"] == seed
+            job = json.loads((run / "progress.json").read_text())["scheduler"]
+            assert job["slurm_array_task_id"] == str(seed)
+            ids.append(job["slurm_job_id"])
+        assert len(set(ids)) == 2
+        completed_jobs_record(folder, ids)
     finally:
         subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
-    ids = []
-    for seed in (0, 1):
-        run = sweep / f"seed={seed}"
-        assert load_checkpoint(run / "last.pt")["seed"] == seed
-        job = json.loads((run / "progress.json").read_text())["scheduler"]
-        assert job["slurm_array_task_id"] == str(seed)
-        ids.append(job["slurm_job_id"])
-        assert f"JobId={job['slurm_job_id']} " in record
-    assert len(set(ids)) == 2 and "JobState=COMPLETED" in record
 
 
 @pytest.fixture
@@ -182,16 +191,16 @@ def test_a_tables_rows_run_as_slurm_jobs_and_give_the_local_table(cluster, tiny_
                          quick=True, threads=1)
     here = reproduce("pair", table_config(tiny_mw, tmp_path / "here", "pair", "[wldm,vbet]"), quick=True, threads=1)
     jobs = json.loads((on_slurm.parent / "jobs.json").read_text())
-    record = (cluster / "jobs.txt").read_text()
+    slurm_ids = []
     for row in ("wldm", "vbet"):
         progress = json.loads((tmp_path / "slurm-out" / "runs" / "mw-quick" / row / "progress.json").read_text())
         job = progress["scheduler"]
         assert jobs[row]["job_id"] == f"{job['slurm_array_job_id']}_{job['slurm_array_task_id']}"
-        assert f"JobId={job['slurm_job_id']} " in record
+        slurm_ids.append(job["slurm_job_id"])
         a, b = (torch.load(root / "runs" / "mw-quick" / row / "last.pt", weights_only=True)["model"]
                 for root in (tmp_path / "slurm-out", tmp_path / "here"))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    assert "JobState=COMPLETED" in record
+    completed_jobs_record(cluster, slurm_ids)
     rows = [json.loads((t.parent / "results.json").read_text())["rows"] for t in (on_slurm, here)]
     assert {k: v["by_bins"] for k, v in rows[0].items()} == {k: v["by_bins"] for k, v in rows[1].items()}
 
