@@ -122,7 +122,9 @@ def test_publish_copies_the_evaluations_and_the_page_reads_them(tmp_path):
         assert all((results / rel).is_file() for e in row["evals"] for rel in e.values())
         assert all(e["heldout"].startswith("runs/metaworld/table2/") for e in row["evals"])
     page = report(results)
-    assert "WL-DM w/o MI+ held out (-0.65)" in page and "wldm reproduce table2 --quick" in page
+    rows = saved["rows"]  # the page's difference is the mean of the per-seed differences of the table's Avgs
+    shift = np.mean(np.subtract(rows["wldm_no_mi_plus"]["heldout_ordered"], rows["wldm"]["heldout_ordered"]))
+    assert f"WL-DM w/o MI+ held out ({shift:+.2f})" in page and "wldm reproduce table2 --quick" in page
     assert (results / "metaworld" / "tables.png").stat().st_size > 10_000
     assert publish(path, [evals], results) == into  # again: the same seeds merge, nothing changes
     assert json.loads(into.read_text())["rows"] == saved["rows"]
