@@ -118,12 +118,13 @@ def test_publish_copies_the_evaluations_and_the_page_reads_them(tmp_path):
     saved = json.loads(into.read_text())
     assert into == results / "metaworld" / "table2.json"
     for row in saved["rows"].values():
-        assert len(row["evals"]) == len(row["seeds"]) == 3
+        assert len(row["evals"]) == len(row["seeds"]) >= 3
         assert all((results / rel).is_file() for e in row["evals"] for rel in e.values())
         assert all(e["heldout"].startswith("runs/metaworld/table2/") for e in row["evals"])
     page = report(results)
-    rows = saved["rows"]  # the page's difference is the mean of the per-seed differences of the table's Avgs
-    shift = np.mean(np.subtract(rows["wldm_no_mi_plus"]["heldout_ordered"], rows["wldm"]["heldout_ordered"]))
+    # the page's difference: the mean over the seeds both rows hold of the per-seed difference of their Avgs
+    held_out = {label: dict(zip(row["seeds"], row["heldout_ordered"])) for label, row in saved["rows"].items()}
+    shift = np.mean([held_out["wldm_no_mi_plus"][s] - held_out["wldm"][s] for s in held_out["wldm_no_mi_plus"]])
     assert f"WL-DM w/o MI+ held out ({shift:+.2f})" in page and "wldm reproduce table2 --quick" in page
     assert (results / "metaworld" / "tables.png").stat().st_size > 10_000
     assert publish(path, [evals], results) == into  # again: the same seeds merge, nothing changes
