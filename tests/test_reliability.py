@@ -347,6 +347,26 @@ def test_merging_a_committed_table_split_in_two_gives_it_back():
         assert merged["rows"][label]["by_bins"] == row["by_bins"]
 
 
+def test_a_seed_read_back_into_a_table_keeps_the_source_it_was_made_on():
+    """Merging a table that holds a committed seed again (read back from its evaluations elsewhere, on another
+    machine) adds a source for its new seeds only, so the committed seed's machine stays the one it was made on."""
+    from wldm.reproduce.compare import seed_machine
+    from wldm.reproduce.merge import merge_tables
+
+    committed = json.loads((ROOT / "results" / "runs" / "table1-mw-quick.json").read_text())
+    label = next(iter(committed["rows"]))
+    seeds = committed["rows"][label]["seeds"]
+    old = json.loads(json.dumps(committed))
+    old.pop("sources", None)
+    old["machine"] = "the machine it was trained on"
+    again = json.loads(json.dumps(committed))
+    again.pop("sources", None)
+    again["machine"] = "a machine that only read it back"
+    merged = merge_tables(old, again)
+    assert [s["machine"] for s in merged["sources"]] == ["the machine it was trained on"]
+    assert seed_machine(merged, label, seeds[0]) == "the machine it was trained on"
+
+
 def test_paired_data_trains_each_seed_on_its_own_collection(tiny, tmp_path):
     """``paired_data=true``: seed s trains on ``<dataset>-seed<s>``, collected with seed s, and the table records
     each seed's data; a folder there that holds another seed's data is refused before anything trains."""

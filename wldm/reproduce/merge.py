@@ -79,8 +79,9 @@ def _row_from_seeds(seeds: dict[int, dict], bins: str) -> dict:
 
 
 def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new_name: str = "the new table") -> dict:
-    """The union of two results JSONs of one table: every row and seed of both. Raises :class:`MergeConflict`
-    when they are of another table, suite, profile or protocol, or hold one seed of a row with other values."""
+    """The union of two results JSONs of one table: every row and seed of both. A seed both hold keeps ``old``'s
+    source (``sources``: where each row's seeds were made). Raises :class:`MergeConflict` when they are of another
+    table, suite, profile or protocol, or hold one seed of a row with other values."""
     for key in IDENTITY_KEYS:
         if old.get(key) != new.get(key):
             raise MergeConflict(f"cannot merge {new_name} into {old_name}: {key} {new.get(key)!r} against "
@@ -109,7 +110,14 @@ def merge_tables(old: dict, new: dict, old_name: str = "the existing table", new
                     continue
                 seeds[seed] = values
         rows[label] = _row_from_seeds(seeds, bins)
-    sources = [*(old.get("sources") or [table_source(old)]), *(new.get("sources") or [table_source(new)])]
+    # a seed both tables hold keeps the source it came from: a table that read it back made nothing new of it
+    held = {label: set(row["seeds"]) for label, row in old["rows"].items()}
+    added = []
+    for source in new.get("sources") or [table_source(new)]:
+        fresh = {label: [s for s in seeds if s not in held.get(label, set())] for label, seeds in source["rows"].items()}
+        if any(fresh.values()):
+            added.append(dict(source, rows={label: seeds for label, seeds in fresh.items() if seeds}))
+    sources = [*(old.get("sources") or [table_source(old)]), *added]
     merged = {k: v for k, v in new.items() if k not in ("rows", "sources")}
     merged["protocol"] = dict(new.get("protocol") or {}, seeds=sorted({s for r in rows.values() for s in r["seeds"]}))
     merged["rows"], merged["sources"] = rows, sources
