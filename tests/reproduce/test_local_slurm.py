@@ -24,8 +24,8 @@ def alive(pid: int) -> bool:
     return True
 
 
-def completed_jobs_record(folder: Path, job_ids, timeout: float = 60) -> str:
-    """The cluster's record of completed jobs once it has a COMPLETED line for every id in ``job_ids``.
+def wait_for_completed_jobs(folder: Path, job_ids: list, timeout: float = 60) -> None:
+    """Wait until the cluster's record of completed jobs has a COMPLETED line for every id in ``job_ids``.
 
     slurmctld writes that record (jobcomp/filetxt) after the job has left the queue, so a client that has seen its
     job finish can still read the file before the line is there."""
@@ -34,7 +34,7 @@ def completed_jobs_record(folder: Path, job_ids, timeout: float = 60) -> str:
     while True:
         lines = record_file.read_text().splitlines() if record_file.exists() else []
         if all(any(f"JobId={job} " in line and "JobState=COMPLETED" in line for line in lines) for job in job_ids):
-            return "\n".join(lines)
+            return
         assert time.time() < deadline, f"no COMPLETED record for every job of {list(job_ids)} in {record_file}"
         time.sleep(0.5)
 
@@ -62,7 +62,7 @@ def test_the_local_cluster_runs_submitted_jobs_and_stops_only_its_own_daemons(tm
             assert time.time() < deadline, (folder / "slurmctld.log").read_text()[-2000:]
             time.sleep(0.5)
         assert [int(out.read_text()) for _, out in jobs] == [job for job, _ in jobs]  # ran as those SLURM jobs
-        completed_jobs_record(folder, [job for job, _ in jobs])
+        wait_for_completed_jobs(folder, [job for job, _ in jobs])
     finally:
         stopped = subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
     assert stopped.returncode == 0 and "stopped PIDs" in stopped.stdout
@@ -105,7 +105,7 @@ def test_a_sweep_runs_as_slurm_jobs_through_the_submitit_launcher(tmp_path):
             assert job["slurm_array_task_id"] == str(seed)
             ids.append(job["slurm_job_id"])
         assert len(set(ids)) == 2
-        completed_jobs_record(folder, ids)
+        wait_for_completed_jobs(folder, ids)
     finally:
         subprocess.run([str(SCRIPT), "stop"], env=env, capture_output=True, text=True, timeout=120)
 
@@ -200,7 +200,7 @@ def test_a_tables_rows_run_as_slurm_jobs_and_give_the_local_table(cluster, tiny_
         a, b = (torch.load(root / "runs" / "mw-quick" / row / "last.pt", weights_only=True)["model"]
                 for root in (tmp_path / "slurm-out", tmp_path / "here"))
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    completed_jobs_record(cluster, slurm_ids)
+    wait_for_completed_jobs(cluster, slurm_ids)
     rows = [json.loads((t.parent / "results.json").read_text())["rows"] for t in (on_slurm, here)]
     assert {k: v["by_bins"] for k, v in rows[0].items()} == {k: v["by_bins"] for k, v in rows[1].items()}
 
