@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wldm.machine import cpu_of
 from wldm.reproduce.frontpage import load_tables, report
 from wldm.reproduce.intervals import cell_interval, paired_difference
 from wldm.reproduce.publish import publish
@@ -126,6 +127,13 @@ def test_publish_copies_the_evaluations_and_the_page_reads_them(tmp_path):
     held_out = {label: dict(zip(row["seeds"], row["heldout_ordered"])) for label, row in saved["rows"].items()}
     shift = np.mean([held_out["wldm_no_mi_plus"][s] - held_out["wldm"][s] for s in held_out["wldm_no_mi_plus"]])
     assert f"WL-DM w/o MI+ held out ({shift:+.2f})" in page and "wldm reproduce table2 --quick" in page
+    # the page names the CPU kind each seed was evaluated on: an exact rerun needs the same kind
+    wldm = saved["rows"]["wldm"]
+    kinds = {seed: cpu_of(json.loads((results / e["heldout"]).read_text())["provenance"]["machine"])
+             for seed, e in zip(wldm["seeds"], wldm["evals"])}
+    assert len(set(kinds.values())) == 2  # the committed WL-DM row: seeds trained on Zen 3 and on Zen 5
+    first_kind = [seed for seed in wldm["seeds"] if kinds[seed] == kinds[0]]
+    assert f"on {kinds[0]} for WL-DM seeds {', '.join(map(str, first_kind))}" in page
     assert (results / "metaworld" / "tables.png").stat().st_size > 10_000
     assert publish(path, [evals], results) == into  # again: the same seeds merge, nothing changes
     assert json.loads(into.read_text())["rows"] == saved["rows"]

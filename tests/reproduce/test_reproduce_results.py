@@ -131,6 +131,11 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     shutil.copy(runs / "wldm" / "eval-argmax" / "results.json", store / "wldm_seed0_heldout.json")
     shutil.copy(runs / "wldm" / "eval-train-argmax" / "results.json", store / "wldm_seed0_train.json")
     (store / "notes.json").write_text(json.dumps({"not": "an evaluation"}))
+    for kept in ("wldm_seed0_heldout.json", "wldm_seed0_train.json"):  # as if evaluated elsewhere, at another commit
+        saved = json.loads((store / kept).read_text())
+        saved["provenance"].update(commit="c" * 40, machine="the machine it was evaluated on",
+                                   date="2026-01-02T03:04:05+0000")
+        (store / kept).write_text(json.dumps(saved))
     shutil.rmtree(first)
     second = tmp_path / "second"
     # --status says which rows the table would read back, and runs nothing
@@ -143,6 +148,16 @@ def test_a_table_reads_seeds_back_from_stored_evaluations_whose_runs_are_gone(ti
     assert not (second / "runs" / "mw-quick" / "wldm" / "last.pt").exists()  # read back, not trained
     assert (second / "runs" / "mw-quick" / "vbet" / "last.pt").exists()  # none stored: trained
     assert f"wldm: read from {store / 'wldm_seed0_heldout.json'}" in text
+    # the seed read back keeps where it was made; the seed trained here is this machine's
+    made = json.loads((second / "pair-mw-quick" / "results.json").read_text())
+    trained = json.loads((second / "runs" / "mw-quick" / "vbet" / "eval-argmax" / "results.json").read_text())
+    here = trained["provenance"]
+    assert here["commit"] == made["commit"]
+    assert [(s["commit"], s["machine"], s["date"], s["rows"]) for s in made["sources"]] == [
+        ("c" * 40, "the machine it was evaluated on", "2026-01-02", {"wldm": [0]}),
+        (here["commit"], here["machine"], here["date"][:10], {"vbet": [0]})]
+    kept_table = json.loads((second / "results" / "pair-mw-quick.json").read_text())
+    assert kept_table["sources"] == made["sources"]
     for key in ("heldout_ordered", "heldout_set", "train_ordered", "train_set"):
         assert after["wldm"][key] == before["wldm"][key]
         assert after["vbet"][key] == before["vbet"][key]  # (vbet: trained again from its seed, the same run)
@@ -282,9 +297,10 @@ def test_reproduce_trains_each_row_per_seed_and_writes_the_results_json(tiny, tm
     saved = json.loads((tmp_path / "results" / "seeded-mw-quick.json").read_text())
     own = json.loads((tmp_path / "seeded-mw-quick" / "results.json").read_text())
     # merged into the (empty) results_dir: the table as it is, with where its seeds came from
-    assert saved.pop("sources") == [{"commit": own["commit"], "machine": own["machine"], "date": own["date"],
-                                     "rows": {label: row["seeds"] for label, row in own["rows"].items()}}]
     assert saved == own
+    made_by = json.loads((runs / "vbet" / "eval-argmax" / "results.json").read_text())["provenance"]
+    assert saved["sources"] == [{"commit": own["commit"], "machine": made_by["machine"], "date": own["date"],
+                                 "rows": {"vbet": [0, 1]}}]
     assert {k: saved[k] for k in ("table", "suite", "profile")} == {"table": "seeded", "suite": "metaworld",
                                                                     "profile": "quick"}
     assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?|unknown", saved["commit"])

@@ -15,6 +15,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from wldm.envs.registry import DEFAULT_SUITE, registered_suites
+from wldm.machine import cpu_of
 from wldm.reproduce.intervals import RESAMPLES, Interval, cell_interval, paired_difference
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -39,6 +40,7 @@ class Row:
     episodes: dict[str, list[dict]] = field(default_factory=dict)  # per split, every seed's episodes
     dataset_hashes: set[str] = field(default_factory=set)
     commits: set[str] = field(default_factory=set)
+    cpus: dict[int, str] = field(default_factory=dict)  # per seed, the CPU kind its held-out evaluation ran on
 
 
 @dataclass
@@ -69,6 +71,8 @@ def load_rows(saved: dict, results_dir: Path, source: Path) -> dict[str, Row]:
                 row.episodes.setdefault(split, []).extend(saved_eval["episodes"])
                 row.dataset_hashes.add(saved_eval["provenance"]["dataset_hash"])
                 row.commits.add(saved_eval["provenance"]["commit"][:7])
+                if split == "heldout":
+                    row.cpus[seed] = cpu_of(saved_eval["provenance"].get("machine") or "an unrecorded machine")
         rows[label] = row
     return rows
 
@@ -160,7 +164,7 @@ def table_lines(table: Table, cells: Cells, paper: dict, hashes: dict[str, str])
         paper_avg = published.get(label, {}).get("avg")
         lines.append(f"| {name} | {len(row.seeds)} | {cell[0]} | {cell[1]} | "
                      f"{'' if paper_avg is None else f'{paper_avg:.2f}'} | {delta[0]} | {delta[1]} |")
-    lines += [""] + _noise_lines(table, cells, order, published) + [""] + _made_on_lines(table, hashes)
+    lines += [""] + _noise_lines(table, cells, order, published) + [""] + _made_on_lines(table, hashes, published)
     return lines
 
 
@@ -189,7 +193,20 @@ def _noise_lines(table: Table, cells: Cells, order: list[str], published: dict) 
     return lines
 
 
-def _made_on_lines(table: Table, hashes: dict[str, str]) -> list[str]:
+def _cpu_text(table: Table, published: dict) -> str:
+    """The CPU kinds the rows' seeds were evaluated on: a run reproduces exactly only on its own kind."""
+    by_cpu: dict[str, list[str]] = {}
+    for label, row in table.rows.items():
+        for cpu in dict.fromkeys(row.cpus.values()):
+            seeds = [s for s in row.seeds if row.cpus.get(s) == cpu]
+            name = published.get(label, {}).get("name", label)
+            by_cpu.setdefault(cpu, []).append(f"{name} seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}")
+    if len(by_cpu) == 1:
+        return f"on {next(iter(by_cpu))}"
+    return ", and ".join(f"on {cpu} for {' and '.join(rows)}" for cpu, rows in by_cpu.items())
+
+
+def _made_on_lines(table: Table, hashes: dict[str, str], published: dict) -> list[str]:
     data = sorted({h for r in table.rows.values() for h in r.dataset_hashes})
     reference = hashes.get(table.suite)
     if reference in data and len(data) == 1:
@@ -201,8 +218,8 @@ def _made_on_lines(table: Table, hashes: dict[str, str]) -> list[str]:
         data_text = (f"data `{', '.join(h[:8] for h in data)}`, which a fresh clone here does not collect "
                      f"(it collects `{(reference or '?')[:8]}`; docs/data.md): not reproducible as it stands")
     trained = sorted({c for r in table.rows.values() for c in r.commits})
-    return [f"Made on {data_text}. Trained and evaluated at {', '.join(f'`{c}`' for c in trained)}; "
-            f"table written at `{str(table.saved.get('commit', ''))[:7]}` on {table.saved.get('machine', '?')}.",
+    return [f"Made on {data_text}. Trained and evaluated at {', '.join(f'`{c}`' for c in trained)}, "
+            f"{_cpu_text(table, published)}. Table written at `{str(table.saved.get('commit', ''))[:7]}`.",
             "", "```", reproduce_command(table) + " dataset=<data>", "```"]
 
 

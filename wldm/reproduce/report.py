@@ -107,8 +107,26 @@ def table_results(table: str, suite: str, profile: str, by_row: dict[str, list[R
                     "commits": [(r.report.provenance or {}).get("commit") for r in results]}
             for label, results in by_row.items()}
     stamp = code_stamp()
+    date = time.strftime("%Y-%m-%d")
     return {"table": table, "suite": suite, "profile": profile, "commit": stamp["commit"], "machine": stamp["machine"],
-            "date": time.strftime("%Y-%m-%d"), "version": stamp["version"], "protocol": protocol, "rows": rows}
+            "date": date, "version": stamp["version"], "protocol": protocol, "rows": rows,
+            "sources": seed_sources(by_row, {"commit": stamp["commit"], "machine": stamp["machine"], "date": date})}
+
+
+def seed_sources(by_row: dict[str, list[RowResult]], here: dict) -> list[dict]:
+    """Where each row's seeds were made, as ``sources`` (:func:`wldm.reproduce.merge.table_source`): the commit,
+    machine and date of the seed's headline evaluation, which for a seed read back from ``stored_evals`` or a
+    reused evaluation is another command's, maybe on another machine. ``here``: this command's, for a report
+    that records none."""
+    grouped: dict[tuple, dict[str, list[int]]] = {}
+    for label, results in by_row.items():
+        for r in results:
+            made = r.report.provenance or {}
+            key = (made.get("commit") or here["commit"], made.get("machine") or here["machine"],
+                   str(made.get("date") or here["date"])[:10])
+            grouped.setdefault(key, {}).setdefault(label, []).append(r.seed)
+    return [{"commit": commit, "machine": machine, "date": date, "rows": rows}
+            for (commit, machine, date), rows in grouped.items()]
 
 
 def row_timings(runs_of: list, results: list) -> dict[str, str]:
