@@ -15,6 +15,13 @@ metaworld:
       wldm_no_mi_plus: {name: "WL-DM w/o MI+", per_combo: [1.00, 2.00, 1.83, 1.67, 1.67, 1.67, 2.00], avg: 1.69, std: 0.46}
       wldm_no_mi_minus: {name: "WL-DM w/o MI-", per_combo: [2.00, 2.00, 2.00, 2.00, 1.67, 2.00, 3.33], avg: 2.14, std: 0.64}
       wldm_state_prior: {name: "WL-DM w ∅", per_combo: [2.00, 2.13, 1.93, 2.00, 2.00, 1.33, 2.00], avg: 1.91, std: 0.37}
+  table7:  # (Appendix D.5 gives only the Avg ± std; ``against``: the row a difference is taken to, its base)
+    combos: [ODWB, DOBW, DBWO, WBOD, BDOW, BDWO, BWDO]
+    rows:
+      vdt: {name: V-DT, avg: 1.24, std: 0.86}
+      wldm_vdt: {name: WL-DM+V-DT, avg: 1.72, std: 0.68, against: vdt}
+      vima: {name: VIMA, avg: 0.87, std: 0.84}
+      wldm_vima: {name: WL-DM+VIMA, avg: 1.84, std: 0.84, against: vima}
 kitchen:
   table1:
     combos: [MBTH, MBLS, MBTL, KBTH, MTLH, KBLS, KBTS]

@@ -95,12 +95,14 @@ def test_three_seeds_that_agree_in_sign_are_not_yet_beyond_the_noise():
     assert many.mean == pytest.approx(0.7) and many.low > 0.45 and many.excludes_zero
 
 
-def _table_with_evals(tmp_path: Path) -> tuple[Path, Path]:
-    """A committed table's JSON and the folder of its evaluations, copied out of results/."""
-    source = RESULTS / "metaworld" / "table2.json"
-    table = json.loads(source.read_text())
-    keep = {"wldm": table["rows"]["wldm"], "wldm_no_mi_plus": table["rows"]["wldm_no_mi_plus"]}
-    table["rows"] = keep
+def _table_with_evals(tmp_path: Path, source: str = "table2", rows: dict[str, str] | None = None,
+                      name: str | None = None) -> tuple[Path, Path]:
+    """A committed table's JSON, with ``rows`` (label: the committed row it is) and the folder of their
+    evaluations, copied out of results/; ``name``: the table it is published as."""
+    table = json.loads((RESULTS / "metaworld" / f"{source}.json").read_text())
+    rows = rows or {"wldm": "wldm", "wldm_no_mi_plus": "wldm_no_mi_plus"}
+    keep = {label: table["rows"][committed] for label, committed in rows.items()}
+    table["rows"], table["table"] = keep, name or table["table"]
     evals = tmp_path / "evals"
     evals.mkdir()
     for row in keep.values():
@@ -148,3 +150,20 @@ def test_publish_refuses_a_seed_without_its_evaluation_and_writes_nothing(tmp_pa
     with pytest.raises(ValueError, match=r"row 'wldm_no_mi_plus', seed 1: no evaluation .* held"):
         publish(path, [evals], results)
     assert not results.exists()
+
+
+def test_a_row_with_a_base_is_compared_with_it_not_with_wldm(tmp_path):
+    """Table 7: WL-DM's loss on another backbone against that backbone alone (the paper row's ``against``).
+    Two committed rows stand in for it: Table 1's V-DT as the base, its WL-DM as WL-DM+V-DT."""
+    path, evals = _table_with_evals(tmp_path, "table1", {"vdt": "vdt", "wldm_vdt": "wldm"}, name="table7")
+    results = tmp_path / "results"
+    saved = json.loads(publish(path, [evals], results).read_text())
+    page = report(results, figures=False)
+    held_out = {label: dict(zip(row["seeds"], row["heldout_ordered"])) for label, row in saved["rows"].items()}
+    shift = np.mean([held_out["wldm_vdt"][s] - held_out["vdt"][s] for s in held_out["vdt"]])
+    assert "### Table 7: WL-DM's loss on the V-DT and VIMA backbones" in page
+    assert "| held out − base | training − base |" in page
+    assert f"WL-DM+V-DT − V-DT held out ({shift:+.2f})" in page
+    line = next(ln for ln in page.splitlines() if ln.startswith("| WL-DM+V-DT |"))
+    assert line.split(" | ")[5].strip("*").startswith(f"{shift:+.2f}")  # (bold where beyond the noise)
+    assert next(ln for ln in page.splitlines() if ln.startswith("| V-DT |")).endswith("|  |  |")  # the base: none

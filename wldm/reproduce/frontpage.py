@@ -26,7 +26,8 @@ def suite_titles() -> dict[str, str]:
     return {name: definition.title for name, definition in registered_suites().items()}
 
 REFERENCE = "wldm"
-TABLE_NAMES = {"table1": "Table 1: WL-DM and the baselines", "table2": "Table 2: ablations of WL-DM"}
+TABLE_NAMES = {"table1": "Table 1: WL-DM and the baselines", "table2": "Table 2: ablations of WL-DM",
+               "table7": "Table 7: WL-DM's loss on the V-DT and VIMA backbones"}
 SPLIT_NAMES = {"heldout": "held out", "train": "training orders"}
 
 
@@ -127,14 +128,21 @@ class Cells:
     diff: dict[tuple[str, str], Interval]
 
 
-def compute_cells(table: Table) -> Cells:
+def base_of(label: str, published: dict) -> str:
+    """The row ``label`` is compared with: the paper row's ``against`` (Table 7: WL-DM's loss on a backbone,
+    against that backbone alone), else WL-DM."""
+    return published.get(label, {}).get("against", REFERENCE)
+
+
+def compute_cells(table: Table, paper: dict) -> Cells:
     avg, diff = {}, {}
-    reference = table.rows.get(REFERENCE)
+    published = paper_rows(paper, table)
     for label, row in table.rows.items():
+        base = table.rows.get(base_of(label, published))
         for split, per_seed in row.scores.items():
             avg[label, split] = cell_interval([per_seed[s] for s in sorted(per_seed)])
-            if reference is not None and label != REFERENCE and split in reference.scores:
-                diff[label, split] = paired_difference(per_seed, reference.scores[split])
+            if base is not None and base is not row and split in base.scores:
+                diff[label, split] = paired_difference(per_seed, base.scores[split])
     return Cells(avg, diff)
 
 
@@ -151,10 +159,13 @@ def table_lines(table: Table, cells: Cells, paper: dict, hashes: dict[str, str])
     published = paper_rows(paper, table)
     seeds = sorted({s for r in table.rows.values() for s in r.seeds})
     title = TABLE_NAMES.get(table.name, table.name)
+    bases = {base_of(label, published) for label in order}
+    base = "WL-DM" if bases <= {REFERENCE} else "base"
     lines = [f"### {title}", "",
              f"Profile `{table.saved.get('profile')}`, {len(seeds)} seed(s) per row ({', '.join(map(str, seeds))}), "
-             f"`{table.path.relative_to(table.path.parents[1]).as_posix()}`.", "",
-             "| row | seeds | held out | training orders | paper | held out − WL-DM | training − WL-DM |",
+             f"`{table.path.relative_to(table.path.parents[1]).as_posix()}`."
+             + ("" if base == "WL-DM" else " A difference is to the row's base: the same backbone without WL-DM's loss."),
+             "", f"| row | seeds | held out | training orders | paper | held out − {base} | training − {base} |",
              "|---|---|---|---|---|---|---|"]
     for label in order:
         row = table.rows[label]
@@ -183,6 +194,9 @@ def _noise_lines(table: Table, cells: Cells, order: list[str], published: dict) 
             if interval is None:
                 continue
             name = published.get(label, {}).get("name", label)
+            base = base_of(label, published)
+            if base != REFERENCE:
+                name += f" − {published.get(base, {}).get('name', base)}"
             entry = f"{name} {split_name} ({interval.mean:+.2f})"
             (beyond if interval.excludes_zero else inside).append(entry)
     lines = []
@@ -265,7 +279,7 @@ def report(results_dir: Path, figures: bool = True, write: bool = True) -> str:
 
     paper, hashes = paper_values(), reference_hashes()
     tables = load_tables(results_dir)
-    cells = {(t.suite, t.name): compute_cells(t) for t in tables}
+    cells = {(t.suite, t.name): compute_cells(t, paper) for t in tables}
     shown: dict[str, list[str]] = {}
     for suite in suite_titles():
         of_suite = [t for t in tables if t.suite == suite]
