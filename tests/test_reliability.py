@@ -270,6 +270,28 @@ def test_a_resume_refused_for_its_dataset_changes_nothing(trained, other_tiny, t
     assert snapshot(run) == before
 
 
+def test_every_methods_run_is_the_same_training_to_the_code_that_made_it():
+    """A run resumes, is shared and is read back only where its saved config trains what the config now does.
+    A method that leaves out a trunk key with a default (WL-DM+V-DT's ``action_noise``) once failed that
+    against its own checkpoint: its interrupted runs could not resume, and its evaluations were not read back."""
+    from omegaconf import OmegaConf
+
+    from wldm.reproduce.specs import row_config
+    from wldm.train import config_differences
+
+    methods = sorted(p.stem for p in (ROOT / "configs" / "method").glob("*.yaml"))
+    assert {"wldm_vdt", "vdt", "wldm", "vbet"} <= set(methods)
+    for suite in ("metaworld", "kitchen"):
+        for method in methods:
+            cfg = row_config(suite, method, [], [])
+            saved = OmegaConf.to_container(cfg, resolve=True)  # as its checkpoint and evaluations hold it
+            assert not config_differences(saved, cfg), (suite, method)
+    # a difference that trains something else is still one, whichever side omits the key
+    vdt = row_config("metaworld", "wldm_vdt", ["+method.trunk.action_noise=0.3"], [])
+    saved = OmegaConf.to_container(row_config("metaworld", "wldm_vdt", [], []), resolve=True)
+    assert list(config_differences(saved, vdt)) == ["method"]
+
+
 # 12: a one-row, one-seed rerun replaced the committed four-row, three-seed table
 def tiny_reproduce_config(tiny, out_dir, *extra):
     from omegaconf import OmegaConf

@@ -19,8 +19,10 @@ ALIAS_KEYS = frozenset({"ib_alphas", "past_action_offset_loss_scale", "past_acti
 def config_differences(saved: dict, cfg: DictConfig) -> dict[str, tuple]:
     """``{key: (saved value, value in cfg)}`` for the top-level keys that make ``cfg`` train something
     else than a run saved with config ``saved`` (what :data:`RESUMABLE_KEYS` may change, and the
-    :data:`ALIAS_KEYS` whose values reach training only through the compared ``method``, are left out)."""
-    now = OmegaConf.to_container(cfg, resolve=True)
+    :data:`ALIAS_KEYS` whose values reach training only through the compared ``method``, are left out). Both
+    sides get the values of keys a config may omit (:func:`with_added_keys`): a config without a key trains as
+    one with its default, whichever of the two omits it."""
+    now = with_added_keys(OmegaConf.to_container(cfg, resolve=True))
     saved = with_added_keys(saved)
     return {k: (saved.get(k), now.get(k)) for k in sorted(set(saved) | set(now))
             if k not in RESUMABLE_KEYS | ALIAS_KEYS and saved.get(k) != now.get(k)}
