@@ -286,10 +286,14 @@ def test_every_methods_run_is_the_same_training_to_the_code_that_made_it():
             cfg = row_config(suite, method, [], [])
             saved = OmegaConf.to_container(cfg, resolve=True)  # as its checkpoint and evaluations hold it
             assert not config_differences(saved, cfg), (suite, method)
-    # a difference that trains something else is still one, whichever side omits the key
-    vdt = row_config("metaworld", "wldm_vdt", ["+method.trunk.action_noise=0.3"], [])
+    # WL-DM+V-DT's runs from before its config named the dt trunk's defaults (the committed Table 7's) still match
     saved = OmegaConf.to_container(row_config("metaworld", "wldm_vdt", [], []), resolve=True)
+    older = saved | {"method": saved["method"] | {"trunk": {"history_dropout": 0.5}}}
+    assert not config_differences(older, row_config("metaworld", "wldm_vdt", [], []))
+    # a difference that trains something else is still one, whichever side omits the key
+    vdt = row_config("metaworld", "wldm_vdt", ["method.trunk.action_noise=0.3"], [])
     assert list(config_differences(saved, vdt)) == ["method"]
+    assert list(config_differences(older, vdt)) == ["method"]
 
 
 # 12: a one-row, one-seed rerun replaced the committed four-row, three-seed table

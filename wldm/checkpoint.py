@@ -23,7 +23,7 @@ from wldm.modules import PolicyParts, make_policy
 ADDED_KEYS = {"precision": "fp32", "split": None, "imports": [], "lr_schedule": "constant"}  # config keys newer than some checkpoints: their value before they existed
 ADDED_METHOD_KEYS = {"wldm": {"kl_reduction": "sum"}}  # the same for the method's loss hyper-parameters, per loss
 ADDED_EVERY_METHOD_KEYS = {"positions": "all"}  # the same for every method's
-ADDED_TRUNK_KEYS = {"dt": {"action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
+ADDED_TRUNK_KEYS = {"dt": {"action_dropout": 0.0, "action_noise": 0.0, "history_dropout": 0.0}}  # the same for the trunk's own arguments (method.trunk), per backbone
 
 
 def with_added_keys(saved: dict) -> dict:

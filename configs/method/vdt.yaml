@@ -1,4 +1,7 @@
 # V-DT: observation and action tokens after the video prefix, BC only.
+defaults:
+  - /method_parts/past_actions@_here_
+  - _self_
 name: vdt
 backbone: dt
 loss: bc
@@ -6,10 +9,3 @@ prior: null
 mi_minus: false
 mi_plus: false
 deterministic: true
-trunk:
-  action_dropout: 0.0    # share of past-action tokens hidden in training (against copying a_{t-1})
-  action_noise: 0.0      # std of Gaussian noise on the visible past actions in training (the same aim)
-  history_dropout: ${oc.select:past_action_history_dropout,0.0}  # share of windows whose whole action history is
-                                                                   # hidden in training (past-motion dropout): the suite's
-offset_loss_scale: ${oc.select:past_action_offset_loss_scale,1000.0}  # the suite's, for a trunk that reads past
-                                                                      # actions (configs/experiment/mw.yaml); else C-BeT's

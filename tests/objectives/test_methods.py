@@ -115,6 +115,20 @@ def test_a_trunks_own_arguments_come_from_the_method_config_and_dt_can_hide_past
         build(load_config("train", ["method=vdt", *SMALL, "method.trunk.action_dropout=2"]), shapes())
 
 
+@pytest.mark.parametrize("suite", ["mw", "kitchen"])
+def test_every_method_on_the_dt_trunk_takes_the_same_past_action_settings_and_can_override_each(suite):
+    """V-DT and WL-DM+V-DT read their trunk's settings from one place (``configs/method_parts/past_actions.yaml``):
+    the same keys and values on each suite, each settable without ``+``."""
+    settings = {}
+    for method in ("vdt", "wldm_vdt"):
+        cfg = load_config("train", [f"experiment={suite}", f"method={method}"]).method
+        settings[method] = (OmegaConf.to_container(cfg.trunk, resolve=True), cfg.offset_loss_scale)
+        moved = load_config("train", [f"experiment={suite}", f"method={method}", "method.trunk.action_noise=0.1"])
+        assert moved.method.trunk.action_noise == 0.1
+    assert settings["vdt"] == settings["wldm_vdt"]
+    assert set(settings["vdt"][0]) == {"action_dropout", "action_noise", "history_dropout"}
+
+
 @pytest.mark.parametrize("method, overrides", [
     ("vdt", ["method.trunk.history_dropout=0.5"]),
     ("vima", ["+method.trunk.actions=true", "+method.trunk.history_dropout=0.5"])])
