@@ -213,11 +213,13 @@ def _data(args: argparse.Namespace) -> int:
 
 
 def _results(args: argparse.Namespace) -> int:
-    """``wldm results merge`` and ``compare`` (``publish``: :func:`_publish_or_report`)."""
+    """``wldm results merge``, ``compare`` and ``difference`` (``publish``: :func:`_publish_or_report`)."""
     if args.results_command == "publish":
         return _publish_or_report(args)
     if args.results_command == "compare":
         return _compare(args)
+    if args.results_command == "difference":
+        return _difference(args)
     import json
 
     from wldm.reproduce.merge import merge_into, merge_tables
@@ -247,6 +249,23 @@ def _compare(args: argparse.Namespace) -> int:
         print("Training rounds differently on another CPU kind: compare with rows made on this one "
               "(docs/reproduce.md, 'To reproduce a committed row exactly').")
     return 0 if same == len(seeds) else 1
+
+
+def _difference(args: argparse.Namespace) -> int:
+    """``wldm results difference TABLE --against REFERENCE``: each row's paired difference, with its interval."""
+    import json
+
+    from wldm.reproduce.compare import paired_differences, training_differences
+
+    table, reference = json.loads(Path(args.table).read_text()), json.loads(Path(args.against).read_text())
+    rows = paired_differences(table, reference, args.bins, args.table, args.against)
+    mine, theirs = training_differences(table, reference)
+    trained = f"{' '.join(mine) or 'nothing more'} against {' '.join(theirs) or 'nothing more'}"
+    bins = args.bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
+    print(f"{args.table} - {args.against}, ordered success under {bins} bins (trained with {trained}):")
+    for row in rows:
+        print(row.line())
+    return 0
 
 
 def _analyze(args: argparse.Namespace) -> int:

@@ -92,7 +92,7 @@ def _data_commands(sub) -> None:
 
 
 def _results_commands(sub) -> None:
-    """results merge | compare | publish, report."""
+    """results merge | compare | difference | publish, report."""
     res = sub.add_parser("results", help="table results JSONs")
     res_sub = res.add_subparsers(dest="results_command", required=True)
     merge = res_sub.add_parser("merge", help="merge the rows and seeds of tables' results.json into one JSON "
@@ -103,6 +103,12 @@ def _results_commands(sub) -> None:
                                              "value for value and its data's hash; exit 1 where one differs")
     cmp.add_argument("rerun", help="the rerun's results JSON (e.g. <out_dir>/table1-mw-quick/results.json)")
     cmp.add_argument("--against", required=True, help="the committed table (e.g. results/metaworld/table1.json)")
+    dif = res_sub.add_parser("difference", help="how far a table trained differently (e.g. precision=bf16) is from "
+                                                "another of the same evaluation: each row's paired difference over the "
+                                                "seeds both hold, with its t interval")
+    dif.add_argument("table", help="a table's results JSON (e.g. results/runs/mw_table1_bf16/table1-mw-quick-bf16.json)")
+    dif.add_argument("--against", required=True, help="the reference table (e.g. results/metaworld/table1.json)")
+    dif.add_argument("--bins", default=None, help="the bins mode (default: the table's first)")
     pub = res_sub.add_parser("publish", help="put a table into results/: its JSON at results/<suite>/<table>.json "
                                              "(merged: rows and seeds added) and its evaluations under results/runs/")
     pub.add_argument("source", help="a table's results JSON (e.g. <out_dir>/table1-mw-quick/results.json)")

@@ -87,3 +87,61 @@ def test_a_difference_made_on_another_cpu_kind_says_so(committed, tmp_path, caps
     vbet = next(line for line in lines if line.startswith("vbet seed 2:"))
     assert "DIFFERS" in vbet and "CPU kind" not in vbet
     assert lines[-1].startswith("Training rounds differently on another CPU kind")
+
+
+def trained_otherwise(committed: dict, shifts: dict[int, float], machine: str | None = None) -> dict:
+    """The committed table as if WL-DM's seeds ``shifts`` had trained in bf16, each held-out Avg moved by its shift
+    (the training orders by half of it); every other row left out."""
+    table = copy.deepcopy(committed)
+    table["profile"] = "quick-bf16"
+    table["protocol"]["train_overrides"] = [*table["protocol"]["train_overrides"], "precision=bf16", "checkpoint_every=1000"]
+    if machine:
+        table.pop("sources")
+        table["machine"] = machine
+    wldm = table["rows"]["wldm"]
+    keep = [wldm["seeds"].index(s) for s in shifts]
+    argmax = wldm["by_bins"]["argmax"]
+    for key in ("heldout_ordered", "train_ordered"):
+        half = 1.0 if key == "heldout_ordered" else 0.5
+        argmax[key] = [argmax[key][i] + half * shift for i, shift in zip(keep, shifts.values())]
+    wldm["seeds"] = list(shifts)
+    table["rows"] = {"wldm": wldm}
+    return table
+
+
+def test_a_table_trained_otherwise_is_told_its_paired_difference_and_whether_it_is_beyond_the_noise(
+        committed, tmp_path, capsys):
+    """``wldm results difference``: per seed, table − reference; the t interval over 3 seeds by hand
+    (mean 0.30, sd 0.20, t(2) = 4.303: half-width 0.497); a tight shift is beyond the noise."""
+    spread = write(tmp_path / "spread.json", trained_otherwise(committed, {0: 0.1, 1: 0.3, 2: 0.5}))
+    assert main(["results", "difference", spread, "--against", str(COMMITTED)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].endswith("ordered success under argmax bins (trained with precision=bf16 against nothing more):")
+    assert lines[1] == "wldm held out: +0.10, +0.30, +0.50 (seeds 0, 1, 2) -> +0.30 [-0.20, +0.80], inside the noise"
+    assert lines[2] == "wldm training orders: +0.05, +0.15, +0.25 (seeds 0, 1, 2) -> +0.15 [-0.10, +0.40], inside the noise"
+    assert len(lines) == 3  # V-BET, V-DT, VIMA: not in the table, not compared
+    tight = write(tmp_path / "tight.json", trained_otherwise(committed, {1: 0.30, 3: 0.31, 4: 0.29}))
+    main(["results", "difference", tight, "--against", str(COMMITTED)])
+    assert "-> +0.30 [+0.28, +0.32], beyond the noise" in capsys.readouterr().out
+    one = write(tmp_path / "one.json", trained_otherwise(committed, {2: -0.4}))
+    main(["results", "difference", one, "--against", str(COMMITTED)])
+    assert "wldm held out: -0.40 (seeds 2) -> -0.40 (one seed: no interval)" in capsys.readouterr().out
+
+
+def test_a_paired_difference_names_the_seeds_made_on_other_cpu_kinds_and_refuses_another_evaluation(
+        committed, tmp_path, capsys):
+    """The committed WL-DM seeds 0-2 were made on an AVX2 EPYC, seeds 3-4 on an AVX-512 one."""
+    from wldm.reproduce.compare import paired_differences
+
+    zen5 = "AMD EPYC (family 26 model 2, avx512f avx512_bf16), 2 cores available, 1 torch thread(s)"
+    table = trained_otherwise(committed, {0: 0.1, 3: 0.2, 4: 0.3}, machine=zen5)
+    main(["results", "difference", write(tmp_path / "t.json", table), "--against", str(COMMITTED)])
+    assert capsys.readouterr().out.splitlines()[1].endswith("inside the noise; seeds 0 made on other CPU kinds")
+    other_eval = copy.deepcopy(table)
+    other_eval["protocol"]["eval"]["runs_per_video"] = 1
+    with pytest.raises(MergeConflict, match=r"evaluated under other protocols: \['eval'\]"):
+        paired_differences(other_eval, committed)
+    with pytest.raises(MergeConflict, match="not the same table: suite 'kitchen' against 'metaworld'"):
+        paired_differences(dict(table, suite="kitchen"), committed)
+    with pytest.raises(MergeConflict, match=r"row 'wldm' has no 'sampled' bins; it has \['argmax'\]"):
+        paired_differences(table, committed, bins="sampled")

@@ -6,6 +6,10 @@ and the hash of the data it was trained on are the same to the last bit; the com
 name may differ (the code stamps and folders of two reruns are their own). Where a seed differs and
 the two were made on other CPU kinds, the line says so: the training rounds differently on another
 vector extension, so an exact rerun needs a row made on the same kind.
+
+``wldm results difference TABLE --against REFERENCE`` asks another question of two tables of one
+protocol that trained differently (``precision=bf16`` against fp32, say): by how much each row moves,
+seed by seed, with the t interval over the shared seeds (:mod:`wldm.reproduce.intervals`' rule).
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from wldm.machine import cpu_of
+from wldm.reproduce.intervals import Interval, t_interval
 from wldm.reproduce.merge import (IDENTITY_KEYS, MergeConflict, comparable_protocol, comparable_values, differing_keys,
                                   seed_values)
 
@@ -34,8 +39,7 @@ class SeedComparison:
     @property
     def other_cpu_kind(self) -> bool:
         """Both machines are known and their CPUs (model, family, vector extension) are not the same."""
-        here, there = self.machines
-        return bool(here and there) and cpu_of(here) != cpu_of(there)
+        return _other_cpu_kind(*self.machines)
 
     def line(self) -> str:
         """One line for the terminal: the scores, and what differs if anything does."""
@@ -87,4 +91,87 @@ def compare_tables(rerun: dict, committed: dict, rerun_name: str = "the rerun",
         held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
         raise MergeConflict(f"{rerun_name} and {committed_name} share no (row, seed): {held(rerun)} against "
                             f"{held(committed)}")
+    return out
+
+
+SPLITS = {"heldout": "held out", "train": "training orders"}
+
+
+@dataclass
+class PairedDifference:
+    """One row's ordered success in ``table`` minus ``reference`` on one split, seed by seed over the seeds
+    both hold; ``interval`` is the t interval over those differences (None with one shared seed)."""
+
+    row: str
+    split: str  # a key of SPLITS
+    seeds: list[int]
+    differences: list[float]  # per shared seed: table − reference
+    interval: Interval | None
+    other_cpu_seeds: list[int]  # the shared seeds whose two sides were made on other CPU kinds
+
+    def line(self) -> str:
+        """One line for the terminal: each seed's difference, their mean and interval, and the noise's verdict."""
+        each = ", ".join(f"{d:+.2f}" for d in self.differences)
+        seeds = ", ".join(map(str, self.seeds))
+        if self.interval is None:
+            verdict = f"{self.differences[0]:+.2f} (one seed: no interval)"
+        else:
+            noise = "beyond the noise" if self.interval.excludes_zero else "inside the noise"
+            verdict = f"{self.interval.text(signed=True)}, {noise}"
+        cpus = (f"; seeds {', '.join(map(str, self.other_cpu_seeds))} made on other CPU kinds"
+                if self.other_cpu_seeds else "")
+        return f"{self.row} {SPLITS[self.split]}: {each} (seeds {seeds}) -> {verdict}{cpus}"
+
+
+def _other_cpu_kind(machine: str | None, other: str | None) -> bool:
+    return bool(machine and other) and cpu_of(machine) != cpu_of(other)
+
+
+def training_differences(table: dict, reference: dict) -> tuple[list[str], list[str]]:
+    """The training overrides that change what trains (not logging's or checkpointing's) each table's protocol
+    holds and the other's does not: (table's, reference's)."""
+    mine = comparable_protocol(table).get("train_overrides") or []
+    theirs = comparable_protocol(reference).get("train_overrides") or []
+    return [o for o in mine if o not in theirs], [o for o in theirs if o not in mine]
+
+
+def paired_differences(table: dict, reference: dict, bins: str | None = None, table_name: str = "the table",
+                       reference_name: str = "the reference") -> list[PairedDifference]:
+    """Every row both tables hold, on each split both evaluated: ``table`` − ``reference`` in ordered success
+    under ``bins`` (default: the first bins mode of ``table``'s protocol), paired by seed.
+
+    Refuses two JSONs of other tables, suites or evaluations (their training may differ: that is what is
+    measured), a bins mode either lacks, and two that share no (row, seed)."""
+    for key in ("table", "suite"):
+        if table.get(key) != reference.get(key):
+            raise MergeConflict(f"{table_name} and {reference_name} are not the same table: {key} "
+                                f"{table.get(key)!r} against {reference.get(key)!r}")
+    evaluation = lambda t: {k: v for k, v in comparable_protocol(t).items() if k in ("eval", "validation")}  # noqa: E731
+    if differ := differing_keys(evaluation(table), evaluation(reference)):
+        raise MergeConflict(f"{table_name} and {reference_name} were evaluated under other protocols: {differ}")
+    bins = bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
+    out = []
+    for label, row in table["rows"].items():
+        other = reference["rows"].get(label)
+        if other is None:
+            continue
+        shared = [s for s in row["seeds"] if s in other["seeds"]]
+        if not shared:
+            continue
+        for name, side in (("table", row), ("reference", other)):
+            if bins not in (side.get("by_bins") or {}):
+                raise MergeConflict(f"{table_name if name == 'table' else reference_name}: row {label!r} has no "
+                                    f"{bins!r} bins; it has {sorted(side.get('by_bins') or {})}")
+        other_cpu = [s for s in shared if _other_cpu_kind(seed_machine(table, label, s), seed_machine(reference, label, s))]
+        for split in SPLITS:
+            mine, theirs = row["by_bins"][bins].get(f"{split}_ordered"), other["by_bins"][bins].get(f"{split}_ordered")
+            if not mine or not theirs:  # (a table that skipped the training combinations)
+                continue
+            differences = [mine[row["seeds"].index(s)] - theirs[other["seeds"].index(s)] for s in shared]
+            interval = t_interval(differences) if len(shared) > 1 else None
+            out.append(PairedDifference(label, split, shared, differences, interval, other_cpu))
+    if not out:
+        held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
+        raise MergeConflict(f"{table_name} and {reference_name} share no (row, seed): {held(table)} against "
+                            f"{held(reference)}")
     return out

@@ -86,8 +86,11 @@ def _bootstrap(samples: list[np.ndarray], signs: list[float], n_strata: int) -> 
     return Interval(mean, float(low), float(high))
 
 
-def _t_interval(values: np.ndarray) -> Interval:
+def t_interval(values: Sequence[float] | np.ndarray) -> Interval:
     """Student's t interval of the mean of ``values`` (one per seed; at least two)."""
+    values = np.asarray(values, dtype=float)
+    if len(values) < 2:
+        raise ValueError(f"a t interval needs at least two seeds' values, got {len(values)}")
     mean = float(np.mean(values))
     spread = float(np.std(values, ddof=1))
     if spread == 0:  # nothing varies: the interval is the point
@@ -103,7 +106,7 @@ def cell_interval(per_seed: EpisodeScores) -> Interval:
     if len(per_seed) == 1:
         samples = [np.asarray(per_seed[0][c], dtype=float) for c in combos]
         return _bootstrap(samples, [1.0] * len(samples), len(combos))
-    return _t_interval(np.array([_avg(scores, combos) for scores in per_seed]))
+    return t_interval(np.array([_avg(scores, combos) for scores in per_seed]))
 
 
 def paired_difference(row: Mapping[int, Mapping[str, Sequence[float]]],
@@ -122,7 +125,7 @@ def paired_difference(row: Mapping[int, Mapping[str, Sequence[float]]],
             signs += [1.0, -1.0]
         return _bootstrap(samples, signs, len(combos))
     differences = np.array([_avg(row[s], combos) - _avg(reference[s], combos) for s in shared])
-    return _t_interval(differences)
+    return t_interval(differences)
 
 
 def _avg(scores: Mapping[str, Sequence[float]], combos: list[str]) -> float:
