@@ -257,12 +257,13 @@ def _difference(args: argparse.Namespace) -> int:
 
     from wldm.reproduce.compare import paired_differences, training_differences
 
-    table, reference = json.loads(Path(args.table).read_text()), json.loads(Path(args.against).read_text())
-    rows = paired_differences(table, reference, args.bins, args.table, args.against)
-    mine, theirs = training_differences(table, reference)
+    table = json.loads(Path(args.table).read_text())
+    references = [json.loads(Path(path).read_text()) for path in args.against]
+    rows = paired_differences(table, references, args.bins, args.table, args.against, args.same_cpu_kind)
+    mine, theirs = training_differences(table, references[0])
     trained = f"{' '.join(mine) or 'nothing more'} against {' '.join(theirs) or 'nothing more'}"
     bins = args.bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
-    print(f"{args.table} - {args.against}, ordered success under {bins} bins (trained with {trained}):")
+    print(f"{args.table} - {args.against[0]}, ordered success under {bins} bins (trained with {trained}):")
     for row in rows:
         print(row.line())
     return 0

@@ -107,7 +107,11 @@ def _results_commands(sub) -> None:
                                                 "another of the same evaluation: each row's paired difference over the "
                                                 "seeds both hold, with its t interval")
     dif.add_argument("table", help="a table's results JSON (e.g. results/runs/mw_table1_bf16/table1-mw-quick-bf16.json)")
-    dif.add_argument("--against", required=True, help="the reference table (e.g. results/metaworld/table1.json)")
+    dif.add_argument("--against", required=True, nargs="+",
+                     help="the reference table (e.g. results/metaworld/table1.json), or several: each (row, seed) from "
+                          "the first that holds it made on the table's CPU kind, else the first that holds it")
+    dif.add_argument("--same-cpu-kind", action="store_true",
+                     help="leave out the seeds whose reference was made on another CPU kind")
     dif.add_argument("--bins", default=None, help="the bins mode (default: the table's first)")
     pub = res_sub.add_parser("publish", help="put a table into results/: its JSON at results/<suite>/<table>.json "
                                              "(merged: rows and seeds added) and its evaluations under results/runs/")

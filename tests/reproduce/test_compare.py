@@ -137,6 +137,16 @@ def test_a_paired_difference_names_the_seeds_made_on_other_cpu_kinds_and_refuses
     table = trained_otherwise(committed, {0: 0.1, 3: 0.2, 4: 0.3}, machine=zen5)
     main(["results", "difference", write(tmp_path / "t.json", table), "--against", str(COMMITTED)])
     assert capsys.readouterr().out.splitlines()[1].endswith("inside the noise; seeds 0 made on other CPU kinds")
+    # a second reference holding seed 0 on the table's kind is taken for it; --same-cpu-kind drops what has none
+    rerun = trained_otherwise(committed, {0: -0.1}, machine=zen5)
+    rerun["protocol"] = committed["protocol"]
+    paths = [str(COMMITTED), write(tmp_path / "rerun.json", rerun)]
+    main(["results", "difference", write(tmp_path / "t.json", table), "--against", *paths])
+    held_out = capsys.readouterr().out.splitlines()[1]
+    assert held_out.startswith("wldm held out: +0.20, +0.20, +0.30 (seeds 0, 3, 4)")  # seed 0: 0.1 - (-0.1)
+    assert held_out.endswith(f"-> +0.23 [+0.09, +0.38], beyond the noise; seed 0 against {paths[1]}")
+    main(["results", "difference", str(tmp_path / "t.json"), "--against", str(COMMITTED), "--same-cpu-kind"])
+    assert capsys.readouterr().out.splitlines()[1].startswith("wldm held out: +0.20, +0.30 (seeds 3, 4)")
     other_eval = copy.deepcopy(table)
     other_eval["protocol"]["eval"]["runs_per_video"] = 1
     with pytest.raises(MergeConflict, match=r"evaluated under other protocols: \['eval'\]"):

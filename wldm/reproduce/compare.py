@@ -14,7 +14,7 @@ seed by seed, with the t interval over the shared seeds (:mod:`wldm.reproduce.in
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from wldm.machine import cpu_of
 from wldm.reproduce.intervals import Interval, t_interval
@@ -99,7 +99,7 @@ SPLITS = {"heldout": "held out", "train": "training orders"}
 
 @dataclass
 class PairedDifference:
-    """One row's ordered success in ``table`` minus ``reference`` on one split, seed by seed over the seeds
+    """One row's ordered success in a table minus its reference on one split, seed by seed over the seeds
     both hold; ``interval`` is the t interval over those differences (None with one shared seed)."""
 
     row: str
@@ -108,6 +108,8 @@ class PairedDifference:
     differences: list[float]  # per shared seed: table − reference
     interval: Interval | None
     other_cpu_seeds: list[int]  # the shared seeds whose two sides were made on other CPU kinds
+    other_references: dict[int, str] = field(default_factory=dict)  # seed: the reference it was taken from, where
+                                                                      # that is not the first
 
     def line(self) -> str:
         """One line for the terminal: each seed's difference, their mean and interval, and the noise's verdict."""
@@ -120,7 +122,8 @@ class PairedDifference:
             verdict = f"{self.interval.text(signed=True)}, {noise}"
         cpus = (f"; seeds {', '.join(map(str, self.other_cpu_seeds))} made on other CPU kinds"
                 if self.other_cpu_seeds else "")
-        return f"{self.row} {SPLITS[self.split]}: {each} (seeds {seeds}) -> {verdict}{cpus}"
+        taken = "".join(f"; seed {seed} against {name}" for seed, name in self.other_references.items())
+        return f"{self.row} {SPLITS[self.split]}: {each} (seeds {seeds}) -> {verdict}{cpus}{taken}"
 
 
 def _other_cpu_kind(machine: str | None, other: str | None) -> bool:
@@ -135,13 +138,7 @@ def training_differences(table: dict, reference: dict) -> tuple[list[str], list[
     return [o for o in mine if o not in theirs], [o for o in theirs if o not in mine]
 
 
-def paired_differences(table: dict, reference: dict, bins: str | None = None, table_name: str = "the table",
-                       reference_name: str = "the reference") -> list[PairedDifference]:
-    """Every row both tables hold, on each split both evaluated: ``table`` − ``reference`` in ordered success
-    under ``bins`` (default: the first bins mode of ``table``'s protocol), paired by seed.
-
-    Refuses two JSONs of other tables, suites or evaluations (their training may differ: that is what is
-    measured), a bins mode either lacks, and two that share no (row, seed)."""
+def _check_same_evaluation(table: dict, reference: dict, table_name: str, reference_name: str) -> None:
     for key in ("table", "suite"):
         if table.get(key) != reference.get(key):
             raise MergeConflict(f"{table_name} and {reference_name} are not the same table: {key} "
@@ -149,29 +146,63 @@ def paired_differences(table: dict, reference: dict, bins: str | None = None, ta
     evaluation = lambda t: {k: v for k, v in comparable_protocol(t).items() if k in ("eval", "validation")}  # noqa: E731
     if differ := differing_keys(evaluation(table), evaluation(reference)):
         raise MergeConflict(f"{table_name} and {reference_name} were evaluated under other protocols: {differ}")
+
+
+def _reference_of(references: list[tuple[str, dict]], label: str, seed: int, machine: str | None):
+    """The (name, table) among ``references`` that holds row ``label``'s ``seed``: the first made on
+    ``machine``'s CPU kind, else the first; None where none holds it."""
+    holding = [(name, ref) for name, ref in references if seed in (ref["rows"].get(label) or {}).get("seeds", [])]
+    same = [(name, ref) for name, ref in holding if not _other_cpu_kind(machine, seed_machine(ref, label, seed))]
+    return (same or holding or [None])[0]
+
+
+def paired_differences(table: dict, references: dict | list[dict], bins: str | None = None,
+                       table_name: str = "the table", reference_names: list[str] | None = None,
+                       same_cpu_kind: bool = False) -> list[PairedDifference]:
+    """Every row ``table`` and its references hold, on each split both evaluated: ``table`` − reference in
+    ordered success under ``bins`` (default: the first bins mode of ``table``'s protocol), paired by seed.
+
+    ``references``: one table, or several; each (row, seed) is taken from the first that holds it made on
+    the same CPU kind as ``table``'s, else from the first that holds it (``same_cpu_kind``: that seed is left
+    out). Refuses JSONs of other tables, suites or evaluations (their training may differ: that is what is
+    measured), a bins mode a side lacks, and references that share no (row, seed) with ``table``."""
+    references = [references] if isinstance(references, dict) else list(references)
+    names = reference_names or [f"reference {i + 1}" for i in range(len(references))]
+    for name, reference in zip(names, references):
+        _check_same_evaluation(table, reference, table_name, name)
     bins = bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
     out = []
     for label, row in table["rows"].items():
-        other = reference["rows"].get(label)
-        if other is None:
-            continue
-        shared = [s for s in row["seeds"] if s in other["seeds"]]
-        if not shared:
-            continue
-        for name, side in (("table", row), ("reference", other)):
-            if bins not in (side.get("by_bins") or {}):
-                raise MergeConflict(f"{table_name if name == 'table' else reference_name}: row {label!r} has no "
-                                    f"{bins!r} bins; it has {sorted(side.get('by_bins') or {})}")
-        other_cpu = [s for s in shared if _other_cpu_kind(seed_machine(table, label, s), seed_machine(reference, label, s))]
-        for split in SPLITS:
-            mine, theirs = row["by_bins"][bins].get(f"{split}_ordered"), other["by_bins"][bins].get(f"{split}_ordered")
-            if not mine or not theirs:  # (a table that skipped the training combinations)
+        pairs = []  # (seed, reference name, its row, other CPU kind)
+        for seed in row["seeds"]:
+            machine = seed_machine(table, label, seed)
+            found = _reference_of(list(zip(names, references)), label, seed, machine)
+            if found is None:
                 continue
-            differences = [mine[row["seeds"].index(s)] - theirs[other["seeds"].index(s)] for s in shared]
-            interval = t_interval(differences) if len(shared) > 1 else None
-            out.append(PairedDifference(label, split, shared, differences, interval, other_cpu))
+            other_kind = _other_cpu_kind(machine, seed_machine(found[1], label, seed))
+            if not (same_cpu_kind and other_kind):
+                pairs.append((seed, found[0], found[1]["rows"][label], other_kind))
+        for name, side in [(table_name, row), *((n, r) for _, n, r, _ in pairs)]:
+            if bins not in (side.get("by_bins") or {}):
+                raise MergeConflict(f"{name}: row {label!r} has no {bins!r} bins; it has "
+                                    f"{sorted(side.get('by_bins') or {})}")
+        for split in SPLITS:
+            mine = row["by_bins"][bins].get(f"{split}_ordered")
+            used = [(seed, name, other) for seed, name, other, _ in pairs
+                    if other["by_bins"][bins].get(f"{split}_ordered")]
+            if not mine or not used:  # (a table that skipped the training combinations)
+                continue
+            differences = [mine[row["seeds"].index(seed)]
+                           - other["by_bins"][bins][f"{split}_ordered"][other["seeds"].index(seed)]
+                           for seed, _, other in used]
+            seeds = [seed for seed, _, _ in used]
+            out.append(PairedDifference(
+                label, split, seeds, differences, t_interval(differences) if len(seeds) > 1 else None,
+                [seed for seed, _, _, other_kind in pairs if other_kind and seed in seeds],
+                {seed: name for seed, name, _ in used if name != names[0]}))
     if not out:
         held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
-        raise MergeConflict(f"{table_name} and {reference_name} share no (row, seed): {held(table)} against "
-                            f"{held(reference)}")
+        raise MergeConflict(f"{table_name} and {', '.join(names)} share no (row, seed): {held(table)} against "
+                            f"{[held(r) for r in references]}"
+                            + (" made on the same CPU kind" if same_cpu_kind else ""))
     return out
