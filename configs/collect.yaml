@@ -7,7 +7,7 @@ pixels: false           # also store rendered frames (pixel videos)
 image_size: 64
 camera: null            # null: wldm_front (Meta-World), the env's view (Kitchen)
 seed: 0
-workers: 2              # ParallelEnv workers
+workers: 2              # worker processes; they also decide which replacements are kept (wldm/data/collect.py): the published data uses 2
 max_episode_steps: null # null: the suite's budget (1000 Meta-World, 500 Kitchen)
 n_clusters: 32          # action k-means bins (BeT head and skill labels)
 max_passes: null         # null: 4 (Meta-World), 10 (Kitchen: some chains succeed ~60% of the time)

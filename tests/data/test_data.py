@@ -240,6 +240,32 @@ def test_interrupted_collection_leaves_nothing_complete_and_resumes(tmp_path, mo
     assert not (tmp_path / ".mw.partial").exists()
 
 
+def test_which_replacement_is_kept_depends_on_the_workers_and_is_part_of_the_datas_identity(tmp_path):
+    """Seed 4's DWOB: its 15th planned episode fails, so a second pass plans two replacements, of 492 and
+    466 steps. One worker runs them in turn and keeps the first; two workers run one each, and the second
+    finishes first and is kept. So `workers` (and `frames_per_batch`, which sets the lockstep) decide the data:
+    both are in its meta and in the fingerprint a resumed collection must match. (Seed 4 of the published
+    Meta-World results was collected with 1 worker; docs/data.md, "Reproducing the data".)"""
+    from wldm.data.collect import episode_seed
+    from wldm.envs.tasks import get_suite
+
+    index = get_suite("metaworld").all_combos().index("DWOB")
+    first_pass = [episode_seed(4, index, 0, k) for k in range(15)]
+    replacements = [episode_seed(4, index, 1, k) for k in range(2)]
+    kept = {}
+    for workers in (1, 2):
+        cfg = CollectConfig(combos=["DWOB"], demos_per_combo=15, workers=workers, seed=4, n_clusters=4,
+                            frames_per_batch=10)
+        ds = load_dataset(collect(cfg, tmp_path / f"workers{workers}", progress=False))
+        assert ds.meta["collection"]["rejected"] == 1 and ds.meta["config"]["workers"] == workers
+        assert ds.meta["config"]["frames_per_batch"] == 10
+        kept[workers] = (ds.episodes["seed"].tolist(), ds.episodes["length"].tolist()[-1])
+    assert kept[1] == (first_pass[:14] + [replacements[0]], 492)
+    assert kept[2] == (first_pass[:14] + [replacements[1]], 466)
+    assert CollectConfig(workers=1).fingerprint() != CollectConfig(workers=2).fingerprint()
+    assert CollectConfig(frames_per_batch=10).fingerprint() != CollectConfig().fingerprint()
+
+
 def test_pixel_dataset_stores_upright_uint8_frames(tmp_path):
     cfg = CollectConfig(combos=["BWDO"], demos_per_combo=1, workers=1, pixels=True, image_size=32, n_clusters=4)
     ds = load_dataset(collect(cfg, tmp_path / "px", progress=False))

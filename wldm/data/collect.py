@@ -9,6 +9,15 @@ Resuming: demonstrations are first written per combination into a hidden
 ``.<name>.partial`` directory next to the output; a rerun with the same settings
 reuses the finished combinations, a rerun with other settings starts over.  The
 dataset itself appears (by a rename) only once it is complete.
+
+Which demonstrations are kept: a combination keeps its first ``demos_per_combo`` successes to
+*finish*, and its replacements for rejected episodes run in a later pass, split with the rest of
+that pass's plan over the workers, which step in lockstep, ``frames_per_batch`` frames at a time.
+When a combination's replacements fall to two workers, the one that finishes first is kept. So the
+data is a deterministic function of the settings *and* of ``workers`` and ``frames_per_batch``
+(the same on every CPU tried), and both are part of the collection's identity: recorded in its
+``meta.json`` and in the fingerprint a resumed collection must match. ``wldm collect --seed 4``
+gives other data with 2 workers than with 1 (docs/data.md, "Reproducing the data").
 """
 
 from __future__ import annotations
@@ -53,11 +62,11 @@ class CollectConfig:
     image_size: int = 64
     camera: str | None = None  # default: the suite's ("wldm_front" Meta-World, the env's view Kitchen)
     seed: int = 0
-    workers: int = 2
+    workers: int = 2  # changes which replacements are kept (the module's docstring): the published data uses 2
     max_episode_steps: int | None = None  # default: the suite's budget (1000 Meta-World, 500 Kitchen)
     n_clusters: int = 32
     max_passes: int | None = None  # rounds of replacement episodes for rejected demonstrations (the suite's: 4; Kitchen 10)
-    frames_per_batch: int = 200  # per worker
+    frames_per_batch: int = 200  # per worker; changes which replacements are kept, like ``workers``
     expert: dict = field(default_factory=dict)  # settings of the suite's expert to change, e.g. {"dart_std": 0.1}
 
     def expert_config(self):
@@ -89,8 +98,9 @@ class CollectConfig:
         self.expert_config()
 
     def fingerprint(self) -> str:
-        """What the demonstrations depend on (not ``workers``: results do not)."""
-        keys = ("suite", "pixels", "image_size", "camera", "seed", "max_episode_steps")
+        """What the demonstrations depend on, ``workers`` and ``frames_per_batch`` included (which of a
+        combination's replacements is kept depends on them: the module's docstring)."""
+        keys = ("suite", "pixels", "image_size", "camera", "seed", "max_episode_steps", "workers", "frames_per_batch")
         record = {k: getattr(self, k) for k in keys}
         if self.expert:
             record["expert"] = asdict(self.expert_config())
@@ -307,7 +317,7 @@ def _collect(cfg: CollectConfig, out: Path, replace: bool, progress: bool) -> Pa
             kept[combo].append((order_key, steps.exclude("task_order", "episode_seed"), meta))
             bar.update(1)
             bar.set_postfix(kept=bar.n, rejected=rejected)
-            if len(kept[combo]) == cfg.demos_per_combo:
+            if len(kept[combo]) == cfg.demos_per_combo:  # the first to finish: the module's docstring
                 kept[combo].sort(key=lambda e: e[0])
                 _write_shard(shards, combo, [e[1] for e in kept[combo]], [e[2] for e in kept[combo]])
                 done.add(combo)
