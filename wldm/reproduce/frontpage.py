@@ -227,7 +227,8 @@ def _made_on_lines(table: Table, hashes: dict[str, str], published: dict) -> lis
         data_text = f"data `{reference[:8]}`, what a fresh clone's `wldm collect --suite {table.suite}` writes here"
     elif reference in data:
         data_text = (f"data `{', '.join(h[:8] for h in data)}`: seed 0 on `{reference[:8]}`, what a fresh clone "
-                     f"collects here, and each other seed on its own collection (`paired_data=true`)")
+                     f"collects here, and each other seed on its own collection (`paired_data=true`; each seed's "
+                     f"command and hash: docs/data.md)")
     else:
         data_text = (f"data `{', '.join(h[:8] for h in data)}`, which a fresh clone here does not collect "
                      f"(it collects `{(reference or '?')[:8]}`; docs/data.md): not reproducible as it stands")
