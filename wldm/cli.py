@@ -255,14 +255,14 @@ def _difference(args: argparse.Namespace) -> int:
     """``wldm results difference TABLE --against REFERENCE``: each row's paired difference, with its interval."""
     import json
 
-    from wldm.reproduce.compare import paired_differences, training_differences
+    from wldm.reproduce.compare import paired_differences, table_bins, training_differences
 
     table = json.loads(Path(args.table).read_text())
     references = [json.loads(Path(path).read_text()) for path in args.against]
     rows = paired_differences(table, references, args.bins, args.table, args.against, args.same_cpu_kind)
     mine, theirs = training_differences(table, references[0])
     trained = f"{' '.join(mine) or 'nothing more'} against {' '.join(theirs) or 'nothing more'}"
-    bins = args.bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
+    bins = args.bins or table_bins(table)
     print(f"{args.table} - {args.against[0]}, ordered success under {bins} bins (trained with {trained}):")
     for row in rows:
         print(row.line())

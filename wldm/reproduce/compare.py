@@ -126,6 +126,11 @@ class PairedDifference:
         return f"{self.row} {SPLITS[self.split]}: {each} (seeds {seeds}) -> {verdict}{cpus}{taken}"
 
 
+def table_bins(table: dict) -> str:
+    """The bins mode a table reports first (its protocol's; argmax where it names none)."""
+    return ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
+
+
 def _other_cpu_kind(machine: str | None, other: str | None) -> bool:
     return bool(machine and other) and cpu_of(machine) != cpu_of(other)
 
@@ -170,7 +175,7 @@ def paired_differences(table: dict, references: dict | list[dict], bins: str | N
     names = reference_names or [f"reference {i + 1}" for i in range(len(references))]
     for name, reference in zip(names, references):
         _check_same_evaluation(table, reference, table_name, name)
-    bins = bins or ((table.get("protocol") or {}).get("bins") or ["argmax"])[0]
+    bins = bins or table_bins(table)
     out = []
     for label, row in table["rows"].items():
         pairs = []  # (seed, reference name, its row, other CPU kind)
@@ -188,18 +193,17 @@ def paired_differences(table: dict, references: dict | list[dict], bins: str | N
                                     f"{sorted(side.get('by_bins') or {})}")
         for split in SPLITS:
             mine = row["by_bins"][bins].get(f"{split}_ordered")
-            used = [(seed, name, other) for seed, name, other, _ in pairs
-                    if other["by_bins"][bins].get(f"{split}_ordered")]
+            used = [pair for pair in pairs if pair[2]["by_bins"][bins].get(f"{split}_ordered")]
             if not mine or not used:  # (a table that skipped the training combinations)
                 continue
             differences = [mine[row["seeds"].index(seed)]
                            - other["by_bins"][bins][f"{split}_ordered"][other["seeds"].index(seed)]
-                           for seed, _, other in used]
-            seeds = [seed for seed, _, _ in used]
+                           for seed, _, other, _ in used]
+            seeds = [seed for seed, _, _, _ in used]
             out.append(PairedDifference(
                 label, split, seeds, differences, t_interval(differences) if len(seeds) > 1 else None,
-                [seed for seed, _, _, other_kind in pairs if other_kind and seed in seeds],
-                {seed: name for seed, name, _ in used if name != names[0]}))
+                [seed for seed, _, _, other_kind in used if other_kind],
+                {seed: name for seed, name, _, _ in used if name != names[0]}))
     if not out:
         held = lambda t: {label: r["seeds"] for label, r in t["rows"].items()}  # noqa: E731
         raise MergeConflict(f"{table_name} and {', '.join(names)} share no (row, seed): {held(table)} against "
